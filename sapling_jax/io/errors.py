@@ -1,0 +1,22 @@
+"""The one error type for bad input files.
+
+Every reader raises :class:`InputError` naming the file (and the line where there is one); the
+command-line entry points turn it into one line on stderr and a non-zero exit.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(ValueError):
+    """Bad or unusable input: ``<path>:<line>: <problem>``."""
+
+    def __init__(self, path: str | Path | None, problem: str, line: int | None = None):
+        self.path = None if path is None else str(path)
+        self.line = line
+        self.problem = problem
+        where = self.path or "<input>"
+        if line is not None:
+            where = f"{where}:{line}"
+        super().__init__(f"{where}: {problem}")
