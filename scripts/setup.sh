@@ -23,6 +23,13 @@ if [ ${#need[@]} -gt 0 ]; then
   fi
 fi
 
+# The test suite opens the HTML report in headless Chromium (skipped when it cannot be installed).
+if [ "$what" = test ] && ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  echo "setup: installing chromium for the report test"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+    || echo "setup: chromium could not be installed; the report test will be skipped" >&2
+fi
+
 if [ -z "${VIRTUAL_ENV:-}" ]; then
   [ -x .venv/bin/python ] || python3 -m venv .venv
   # shellcheck disable=SC1091

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -21,3 +24,23 @@ def real_path(*parts: str) -> Path:
 @pytest.fixture
 def real_data() -> Path:
     return real_path()
+
+
+def chromium_image_check(page: Path) -> tuple[int, int]:
+    """Open ``page`` in headless Chromium; return (images loaded, images broken) as the page reports them.
+
+    Skips when no Chromium is installed (``apt-get install chromium``; scripts/setup.sh does it as root).
+    """
+    exe = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if exe is None:
+        pytest.skip("chromium not installed (apt-get install chromium)")
+    args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            f"--user-data-dir={page.parent / '.chromium-profile'}", "--allow-file-access-from-files",
+            "--virtual-time-budget=10000", "--dump-dom", page.resolve().as_uri()]
+    dom = subprocess.run(args, capture_output=True, text=True, timeout=120).stdout
+    shutil.rmtree(page.parent / ".chromium-profile", ignore_errors=True)
+    ok = re.search(r'data-images-ok="(\d+)"', dom)
+    bad = re.search(r'data-images-broken="(\d+)"', dom)
+    assert ok and bad, f"report did not finish loading in Chromium: {dom[:300]!r}"
+    return int(ok.group(1)), int(bad.group(1))
