@@ -1,0 +1,37 @@
+"""File formats of the field, read and written losslessly (int64 ns stamps, float64 poses, quaternion orders).
+
+Every reader raises :class:`InputError` naming the file (and line) on bad input; every writer is atomic.
+"""
+
+from .atomic import atomic_dir, atomic_path, jsonable, to_json, write_bytes, write_json, write_text
+from .calibration import read_calibration, write_calibration
+from .cameras import CameraModel, RigCalibration
+from .cloud import Cloud
+from .cloud_files import read_cloud, write_cloud
+from .errors import InputError
+from .frames import Frames
+from .gnss import GnssFixes, read_gnss_csv, write_gnss_csv
+from .gnss_files import read_gnss
+from .images import image_name_to_ns, ns_to_image_name, read_image, write_image
+from .nmea import read_nmea
+from .pose_graph import PoseGraph, PoseGraphEdge, info_Rt_to_tR, info_tR_to_Rt
+from .stamps import ns_to_seconds_text, seconds_text_to_ns
+from .trajectory import (
+    Trajectory,
+    read_kitti,
+    read_trajectory,
+    read_tum,
+    read_vilens_csv,
+    session_pose_id,
+    split_pose_id,
+    write_trajectory,
+)
+
+__all__ = [
+    "CameraModel", "Cloud", "Frames", "GnssFixes", "InputError", "PoseGraph", "PoseGraphEdge", "RigCalibration",
+    "Trajectory", "atomic_dir", "atomic_path", "image_name_to_ns", "info_Rt_to_tR", "info_tR_to_Rt", "jsonable",
+    "ns_to_image_name", "ns_to_seconds_text", "read_calibration", "read_cloud", "read_gnss", "read_gnss_csv",
+    "read_image", "read_kitti", "read_nmea", "read_trajectory", "read_tum", "read_vilens_csv", "seconds_text_to_ns",
+    "session_pose_id", "split_pose_id", "to_json", "write_bytes", "write_calibration", "write_cloud",
+    "write_gnss_csv", "write_image", "write_json", "write_text", "write_trajectory",
+]

@@ -1,0 +1,33 @@
+"""Cloud files by extension: ``.ply .pcd .xyz .las .laz``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .cloud import Cloud
+from .errors import InputError
+from .las import read_las, write_las
+from .pcd import read_pcd, write_pcd
+from .ply import read_ply, write_ply
+from .xyz import read_xyz, write_xyz
+
+_READERS = {".ply": read_ply, ".pcd": read_pcd, ".xyz": read_xyz, ".las": read_las, ".laz": read_las}
+_WRITERS = {".ply": write_ply, ".pcd": write_pcd, ".xyz": write_xyz, ".las": write_las, ".laz": write_las}
+
+
+def read_cloud(path: str | Path) -> Cloud:
+    """Read a point cloud; the format is chosen by the file extension."""
+    path = Path(path)
+    reader = _READERS.get(path.suffix.lower())
+    if reader is None:
+        raise InputError(path, f"unknown cloud extension {path.suffix!r}; expected one of {sorted(_READERS)}")
+    return reader(path)
+
+
+def write_cloud(path: str | Path, cloud: Cloud) -> Path:
+    """Write ``cloud`` atomically in the format of the extension (PLY/PCD binary, float64 coordinates)."""
+    path = Path(path)
+    writer = _WRITERS.get(path.suffix.lower())
+    if writer is None:
+        raise ValueError(f"unknown cloud extension {path.suffix!r}; expected one of {sorted(_WRITERS)}")
+    return writer(path, cloud)

@@ -1,0 +1,62 @@
+"""Line-oriented text input: every problem becomes an :class:`InputError` naming file and line."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+from .errors import InputError
+
+
+def read_text(path: str | Path) -> str:
+    """The whole file as text; a missing, unreadable or non-UTF-8 file is an :class:`InputError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "file not found" if not path.exists() else "not a regular file")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(path, f"not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise InputError(path, f"cannot read: {e.strerror}") from None
+
+
+def data_lines(path: str | Path, comment: str = "#") -> Iterator[tuple[int, str]]:
+    """(1-based line number, stripped line) for every non-blank, non-comment line."""
+    for lineno, raw in enumerate(read_text(path).splitlines(), start=1):
+        line = raw.strip()
+        if line and not line.startswith(comment):
+            yield lineno, line
+
+
+def split_row(line: str, sep: str | None = None) -> list[str]:
+    """Tokens of a row split on ``sep`` (commas) or on whitespace when ``sep`` is None."""
+    if sep is None:
+        return line.split()
+    return [tok.strip() for tok in line.split(sep)]
+
+
+def parse_float(token: str, path, lineno: int, what: str = "value") -> float:
+    """A finite float; NaN, inf and non-numbers are rejected."""
+    try:
+        x = float(token)
+    except ValueError:
+        raise InputError(path, f"{what} {token!r} is not a number", lineno) from None
+    if not math.isfinite(x):
+        raise InputError(path, f"{what} {token!r} is not finite", lineno)
+    return x
+
+
+def parse_int(token: str, path, lineno: int, what: str = "value") -> int:
+    """A decimal integer (no fraction, no exponent)."""
+    t = token.strip()
+    body = t[1:] if t[:1] in "+-" else t
+    if not body.isdigit() or not body.isascii():
+        raise InputError(path, f"{what} {token!r} is not an integer", lineno)
+    return int(t)
+
+
+def expect_columns(tokens: list[str], n: int, path, lineno: int, what: str = "row") -> None:
+    if len(tokens) != n:
+        raise InputError(path, f"{what} has {len(tokens)} columns, expected {n}", lineno)
