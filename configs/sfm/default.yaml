@@ -1,0 +1,23 @@
+# SfM + loose coupling settings (sapling_jax.sfm.pipeline.SfmConfig); CPU-bounded for a 2-core machine.
+colmap:
+  max_image_size: 640        # SIFT on images downscaled to this longer side (keypoints stay in full-res pixels)
+  max_num_features: 2048
+  num_threads: 2
+  matchers: [sequential, spatial]   # spatial pairs by SLAM camera centres (reference mode: exhaustive instead)
+  sequential_overlap: 10
+  spatial_max_neighbors: 20
+  spatial_max_distance_m: 5.0
+  min_num_inliers: 15
+  refine_intrinsics: false   # calibration.yaml intrinsics are trusted
+  min_model_size: 3
+  seed: 0
+max_gap_s: 0.25              # an image needs bracketing SLAM poses at most this far apart
+min_images: 5
+min_registered_frac: 0.5     # below: exit non-zero unless allow_partial
+allow_partial: false
+inlier_threshold_m: 0.1      # Umeyama inlier distance in map metres (null: inlier_threshold_rel x scene size)
+inlier_threshold_rel: 0.05
+ransac_iterations: 1000
+min_spread: 0.01             # camera centres flatter than this (2nd/1st singular value) count as collinear
+warn_rmse_m: 0.1
+aabb_margin_m: 0.05
