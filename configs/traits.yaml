@@ -1,0 +1,10 @@
+# sapling-jax traits cloud=PATH out=DIR [name=<sapling>] [traits.leaf.radius_m=data] [traits/skeleton@traits.accurate=…]
+#   traits.json + skeleton/topology/leaf-nodes/leaf-region/rest-region files of the paper's pipeline + PNGs.
+defaults:
+  - pipeline/stage@_here_
+  - traits: default
+  - _self_
+
+cloud: ???          # .ply .pcd .xyz .las .laz
+name: null          # file name tag (default: the cloud's file stem)
+progress: true

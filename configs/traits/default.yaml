@@ -1,0 +1,19 @@
+# Trait extraction (sapling_jax.traits.measure.measure_traits).
+defaults:
+  - skeleton@accurate: accurate
+  - skeleton@segmentation: segmentation
+  - _self_
+
+ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base
+height:
+  spacing_factor: 5.0        # outlier graph radius = factor x median nearest-neighbour spacing
+  min_cluster: 10            # clusters smaller than this are outliers
+pruning_curve_m: [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12]
+leaf:
+  radius_m: 0.012            # the paper's tip radius; "data" or null: data-derived (terminal-twig length)
+  twig_fraction: 1.0
+  sweep_m: [0.004, 0.008, 0.012, 0.02, 0.03, 0.04, 0.06, 0.08, 0.12, 0.15]
+profile:
+  bandwidth_m: null          # null: Silverman's rule
+  n_samples: 200
+  voxel_m: 0.02

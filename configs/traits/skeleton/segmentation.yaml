@@ -1,0 +1,18 @@
+# The paper's over-skeletonised graph (leaf segmentation): contraction on a 1 mm voxel grid (PC-Skeletor LBC defaults otherwise).
+down_sample: 0.001
+init_contraction: 1.0
+init_attraction: 0.5
+max_contraction: 2048.0
+max_attraction: 1024.0
+amplification: null        # null: PC-Skeletor's "auto" schedule by point count
+termination_ratio: 0.003
+max_iterations: 20
+n_neighbors: 30
+outlier_neighbors: 20
+outlier_std_ratio: 2.0
+normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal before contracting
+max_points: 200000         # the voxel grows until at most this many points are contracted
+fps_fraction: 0.1          # skeleton nodes: farthest-point samples of the contracted cloud
+fps_min: 15
+knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
+prune_length_m: 0.0        # terminal twigs shorter than this are removed before counting bifurcations

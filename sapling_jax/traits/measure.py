@@ -1,0 +1,182 @@
+"""``measure_traits(cloud, cfg) -> Traits``: every trait of one sapling cloud.
+
+Height from the full cloud; bifurcations from the accurate skeleton (``down_sample`` 0.008 m, then
+twigs shorter than ``prune_length_m`` pruned); leaf/wood from the tips of the over-skeletonised graph
+(``down_sample`` 0.001 m); the vertical profile of the leaf points. Coordinates are re-centred on the
+cloud's centroid first (float64 offset kept), so UTM-sized clouds give the same answer as local ones.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from sapling_jax.io.cloud import Cloud
+from sapling_jax.io.errors import InputError
+from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bifurcations, pruning_curve
+from sapling_jax.traits.height import Height, stem_height
+from sapling_jax.traits.profile import Profile, vertical_profile
+from sapling_jax.traits.segmentation import LeafWood, radius_sweep, segment_leaves, wood_scores
+from sapling_jax.traits.skeleton import Contraction, LbcParams, contract
+from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collapse, farthest_point_sample, prune
+
+MIN_POINTS = 50
+# The paper's operating points (used where the config names none): accurate skeleton, over-skeleton.
+ACCURATE = {"down_sample": 0.008}
+SEGMENTATION = {"down_sample": 0.001}
+
+
+@dataclass
+class Skeleton:
+    """One operating point: contraction, rooted tree (pruned), its topology graph and bifurcations."""
+
+    contraction: Contraction
+    tree: TreeGraph
+    topology: Topology
+    bifurcations: Bifurcations
+    pruning: PruningCurve
+    prune_length_m: float
+
+
+@dataclass
+class Traits:
+    name: str
+    n_points: int
+    n_dropped_nonfinite: int
+    offset: np.ndarray  # (3,) re-centring offset: input coordinates = internal + offset
+    height: Height
+    accurate: Skeleton
+    segmentation: Skeleton
+    leaf_wood: LeafWood
+    profile: Profile
+    sweep: list[dict]
+    seconds: dict[str, float] = field(default_factory=dict)
+    wood_scores: dict | None = None  # when the cloud carries labels (0 wood, 1 leaf)
+
+    def summary(self) -> dict[str, Any]:
+        """The ``traits.json`` record."""
+        acc = self.accurate
+        out = {
+            "name": self.name,
+            "height_m": self.height.height_m,
+            "height_method": self.height.method,
+            "ground_z": self.height.ground_z + self.offset[2],
+            "top_z": self.height.top_z + self.offset[2],
+            "bifurcations_deg3": acc.bifurcations.deg3,
+            "bifurcations_sum": acc.bifurcations.sum,
+            "tips": acc.bifurcations.tips,
+            "prune_length_m": acc.prune_length_m,
+            "pruning_curve": {"length_m": acc.pruning.length_m, "deg3": acc.pruning.deg3,
+                              "sum": acc.pruning.sum, "tips": acc.pruning.tips},
+            "n_leaf": self.leaf_wood.n_leaf,
+            "n_wood": self.leaf_wood.n_wood,
+            "lwr": self.leaf_wood.lwr,
+            "leaf_radius_m": self.leaf_wood.radius_m,
+            "leaf_radius_method": self.leaf_wood.radius_method,
+            "leaf_radius_sweep": self.sweep,
+            "n_points": self.n_points,
+            "n_dropped_nonfinite": self.n_dropped_nonfinite,
+            "profile": {"z_m": self.profile.z_m, "density": self.profile.density,
+                        "bandwidth_m": self.profile.bandwidth_m,
+                        "bandwidth_method": self.profile.bandwidth_method,
+                        "layer_z_m": self.profile.layer_z_m, "occupied_m3": self.profile.occupied_m3,
+                        "voxel_m": self.profile.voxel_m, "n_points": self.profile.n_points},
+            "skeleton": {
+                name: {"down_sample": s.contraction.voxel_m, "n_contracted": len(s.contraction.points),
+                       "iterations": s.contraction.iterations, "mass_ratio": s.contraction.mass_ratio,
+                       "n_nodes": len(s.tree.nodes), "n_topology_nodes": len(s.topology.nodes)}
+                for name, s in (("accurate", self.accurate), ("segmentation", self.segmentation))
+            },
+            "seconds": self.seconds,
+        }
+        if self.wood_scores is not None:
+            out["wood_scores"] = self.wood_scores
+        return out
+
+
+def lbc_params(cfg: Mapping | None) -> LbcParams:
+    """:class:`LbcParams` from a config mapping (unknown keys rejected, missing ones default)."""
+    cfg = dict(cfg or {})
+    names = {f.name for f in fields(LbcParams)}
+    unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m"}
+    if unknown:
+        raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
+    return LbcParams(**{k: v for k, v in cfg.items() if k in names})
+
+
+def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), progress: bool = False) -> Skeleton:
+    """Contraction → FPS nodes → MST tree → pruning → topology, at one operating point."""
+    cfg = dict(cfg or {})
+    c = contract(xyz, lbc_params(cfg), progress=progress)
+    nodes = farthest_point_sample(c.contracted, cfg.get("fps_fraction", 0.1), cfg.get("fps_min", 15))
+    tree = build_tree(nodes, cfg.get("knn", 15))
+    curve = pruning_curve(tree, pruning_lengths)
+    length = float(cfg.get("prune_length_m", 0.0))
+    pruned = prune(tree, length)
+    return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned), curve, length)
+
+
+def finite_points(cloud: Cloud) -> tuple[Cloud, int]:
+    """The cloud without non-finite points, and how many were dropped; InputError when unusable."""
+    if len(cloud) == 0:
+        raise InputError(None, "the cloud is empty")
+    ok = np.all(np.isfinite(cloud.xyz), axis=1)
+    if ok.sum() < MIN_POINTS:
+        raise InputError(None, f"only {int(ok.sum())} finite points (of {len(cloud)}); need {MIN_POINTS}")
+    return cloud.select(ok), int((~ok).sum())
+
+
+def check_geometry(xyz: np.ndarray) -> None:
+    """InputError for clouds with no vertical extent (a horizontal plane) or no area (collinear)."""
+    s = np.linalg.svd(xyz - xyz.mean(axis=0), full_matrices=False, compute_uv=False)
+    if s[1] <= 1e-9 * s[0]:
+        raise InputError(None, "all points are collinear: there is no surface to skeletonise")
+    if np.ptp(xyz[:, 2]) <= 1e-6 * max(np.ptp(xyz[:, 0]), np.ptp(xyz[:, 1]), 1e-9):
+        raise InputError(None, "all points lie in a horizontal plane: no vertical extent, no sapling height")
+
+
+def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud", progress: bool = False) -> Traits:
+    """All traits of ``cloud`` with the ``configs/traits`` options ``cfg`` (defaults when None)."""
+    cfg = dict(cfg or {})
+    cloud, n_bad = finite_points(cloud)
+    offset = cloud.xyz.mean(axis=0)
+    xyz = cloud.xyz - offset
+    check_geometry(xyz)
+    seconds: dict[str, float] = {}
+
+    t = time.perf_counter()
+    hcfg = dict(cfg.get("height", {}))
+    ground = cfg.get("ground_z")
+    height = stem_height(xyz, None if ground is None else float(ground) - offset[2], **hcfg)
+    seconds["height"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    try:
+        accurate = skeletonize(xyz, cfg.get("accurate", ACCURATE), cfg.get("pruning_curve_m", (0.0,)), progress)
+        seconds["skeleton_accurate"] = time.perf_counter() - t
+        t = time.perf_counter()
+        over = skeletonize(xyz, cfg.get("segmentation", SEGMENTATION), (0.0,), progress)
+    except ValueError as err:
+        raise InputError(None, f"skeletonisation failed: {err}") from err
+    seconds["skeleton_segmentation"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    lcfg = dict(cfg.get("leaf", {}))
+    radius = lcfg.get("radius_m", 0.012)
+    leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
+                               float(lcfg.get("twig_fraction", 1.0)))
+    labels = cloud.labels
+    sweep = radius_sweep(leaf_wood, lcfg.get("sweep_m", [0.004, 0.008, 0.012, 0.02, 0.04, 0.08]), labels)
+    seconds["segmentation"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    pcfg = dict(cfg.get("profile", {}))
+    profile = vertical_profile(xyz[leaf_wood.leaf], height.ground_z, height.height_m, **pcfg)
+    seconds["profile"] = time.perf_counter() - t
+    scores = None if labels is None else wood_scores(leaf_wood.leaf, labels)
+    return Traits(name, len(cloud), n_bad, offset, height, accurate, over, leaf_wood, profile, sweep,
+                  seconds, scores)

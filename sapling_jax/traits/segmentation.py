@@ -1,0 +1,112 @@
+"""Leaf/wood split by the paper's tip-radius rule: leaf ``L`` = points within ``r`` of a terminal node of
+the over-skeletonised graph, wood ``W`` = the rest, ``LWR = |L| / |W|``.
+
+One KD-tree query gives every point's distance to its nearest tip, so the rule for any radius (and the
+whole sensitivity sweep) is a comparison; the paper's pipeline ran one radius search per point in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sapling_jax.traits.topology import TreeGraph
+
+
+@dataclass
+class LeafWood:
+    leaf: np.ndarray  # (N,) bool
+    radius_m: float
+    radius_method: str
+    tips: np.ndarray  # (T, 3) terminal nodes used
+    tip_distance: np.ndarray  # (N,) distance of each point to its nearest tip
+
+    @property
+    def n_leaf(self) -> int:
+        return int(self.leaf.sum())
+
+    @property
+    def n_wood(self) -> int:
+        return int((~self.leaf).sum())
+
+    @property
+    def lwr(self) -> float:
+        return leaf_wood_ratio(self.n_leaf, self.n_wood)
+
+
+def leaf_wood_ratio(n_leaf: int, n_wood: int) -> float:
+    """``N_leaf / N_wood`` (inf when there is no wood)."""
+    return float(n_leaf / n_wood) if n_wood else float("inf")
+
+
+def tip_distance(xyz: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean distance from each point to its nearest tip (inf when there are no tips)."""
+    if len(tips) == 0:
+        return np.full(len(xyz), np.inf)
+    d, _ = cKDTree(tips).query(xyz, k=1, workers=-1)
+    return d
+
+
+def twig_radius(tree: TreeGraph, fraction: float = 1.0) -> float:
+    """Data-derived radius: ``fraction`` × the median length of the terminal twigs (tip → first branch
+    point) of the over-skeletonised tree, i.e. the size of the structures the tips stand for."""
+    deg = tree.degree
+    length = tree.edge_length
+    twigs = []
+    for t in tree.tips():
+        total, u = 0.0, int(t)
+        while u != tree.root and deg[u] <= 2:
+            total += length[u]
+            u = int(tree.parent[u])
+        twigs.append(total)
+    return float(fraction * np.median(twigs)) if twigs else 0.0
+
+
+def segment_leaves(xyz: np.ndarray, tree: TreeGraph, radius_m: float | None = 0.012,
+                   twig_fraction: float = 1.0) -> LeafWood:
+    """Tip-radius leaf/wood split of ``xyz`` (N, 3) with the tips of ``tree``.
+
+    ``radius_m`` None takes the data-derived :func:`twig_radius`.
+    """
+    tips = tree.nodes[tree.tips()]
+    d = tip_distance(xyz, tips)
+    if radius_m is None:
+        r = twig_radius(tree, twig_fraction)
+        method = f"data: {twig_fraction:g} x median terminal-twig length of the over-skeleton"
+    else:
+        r, method = float(radius_m), "given"
+    return LeafWood(d <= r, r, method, tips, d)
+
+
+def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1) -> dict:
+    """Wood-class precision/recall/F1/IoU and balanced accuracy against labels (others ignored)."""
+    labelled = (labels == wood_label) | (labels == leaf_label)
+    truth_wood = labels[labelled] == wood_label
+    pred_wood = ~leaf_pred[labelled]
+    tp = int(np.sum(pred_wood & truth_wood))
+    fp = int(np.sum(pred_wood & ~truth_wood))
+    fn = int(np.sum(~pred_wood & truth_wood))
+    tn = int(np.sum(~pred_wood & ~truth_wood))
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    iou = tp / (tp + fp + fn) if tp + fp + fn else 0.0
+    tnr = tn / (tn + fp) if tn + fp else 0.0
+    return {"wood_precision": precision, "wood_recall": recall, "wood_f1": f1, "wood_iou": iou,
+            "balanced_accuracy": 0.5 * (recall + tnr) if tn + fp and tp + fn else max(recall, tnr)}
+
+
+def radius_sweep(leaf_wood: LeafWood, radii_m, labels: np.ndarray | None = None) -> list[dict]:
+    """n_leaf, n_wood, LWR (and wood scores when ``labels`` are given) for each radius."""
+    rows = []
+    for r in np.asarray(radii_m, dtype=np.float64):
+        leaf = leaf_wood.tip_distance <= r
+        n_leaf = int(leaf.sum())
+        row = {"radius_m": float(r), "n_leaf": n_leaf, "n_wood": len(leaf) - n_leaf,
+               "lwr": leaf_wood_ratio(n_leaf, len(leaf) - n_leaf)}
+        if labels is not None:
+            row.update(wood_scores(leaf, labels))
+        rows.append(row)
+    return rows

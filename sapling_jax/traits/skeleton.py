@@ -1,0 +1,141 @@
+"""Skeleton ``K`` by Laplacian-based contraction (Cao et al. 2010, the algorithm of PC-Skeletor's LBC).
+
+Each iteration solves, for the contracted positions ``P^{t+1}`` (N, 3),
+
+    [W_L L^t; W_H] P^{t+1} = [0; W_H P^t]     (least squares: (L W_L² L + W_H²) P = W_H² P^t)
+
+with ``L^t, M^t`` the robust point-cloud Laplacian and lumped mass of ``P^t`` (Sharp & Crane 2020,
+``robust_laplacian``), ``W_L ← s_L W_L`` (clipped) and ``W_H = W_H⁰ √(M⁰ / M^t)`` (Cao's one-ring
+area ratio; clipped), until the mean mass ratio ``mean M^t / mean M⁰`` falls below the termination ratio.
+
+Unlike PC-Skeletor the cloud is re-centred and scaled to a fixed bounding-box diagonal (1.6, as the
+original MATLAB code) before contracting, so the weights mean the same thing for a 0.5 m sapling and a
+13 m tree, and far-from-origin (UTM) coordinates lose no precision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+import robust_laplacian
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+from tqdm import tqdm
+
+
+@dataclass(frozen=True)
+class LbcParams:
+    """Operating point of the contraction (defaults: PC-Skeletor's LBC; ``down_sample`` in metres)."""
+
+    down_sample: float = 0.008
+    init_contraction: float = 1.0
+    init_attraction: float = 0.5
+    max_contraction: float = 2048.0
+    max_attraction: float = 1024.0
+    amplification: float | None = None  # None: PC-Skeletor's "auto" schedule by point count
+    termination_ratio: float = 0.003
+    max_iterations: int = 20
+    n_neighbors: int = 30
+    outlier_neighbors: int = 20
+    outlier_std_ratio: float = 2.0
+    normalised_diagonal: float = 1.6
+    max_points: int = 200_000  # the voxel is grown until at most this many points are contracted
+
+
+@dataclass
+class Contraction:
+    """Result of the contraction: ``points`` (sampled cloud) and ``contracted`` (the skeleton cloud)."""
+
+    points: np.ndarray  # (M, 3) float64, input frame
+    contracted: np.ndarray  # (M, 3) float64, input frame
+    iterations: int
+    mass_ratio: float  # mean M^t / mean M^0 at the end
+    voxel_m: float  # voxel actually used (>= down_sample when max_points forced it)
+
+
+def auto_amplification(n: int) -> float:
+    """PC-Skeletor's step-wise contraction amplification ``s_L`` for ``n`` points."""
+    if n < 1000:
+        return 1.0
+    if n < 10_000:
+        return 2.0
+    if n < 1_000_000:
+        return 5.0
+    return 8.0
+
+
+def voxel_down_sample(xyz: np.ndarray, voxel: float) -> np.ndarray:
+    """Mean of the points in each occupied voxel of edge ``voxel`` (no-op for ``voxel <= 0``)."""
+    if voxel <= 0 or len(xyz) == 0:
+        return xyz
+    keys = np.floor((xyz - xyz.min(axis=0)) / voxel).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse, xyz)
+    return sums / counts[:, None]
+
+
+def sample_for_contraction(xyz: np.ndarray, p: LbcParams) -> tuple[np.ndarray, float]:
+    """Voxel down-sampling, statistical outlier removal; returns the points and the voxel used."""
+    voxel = p.down_sample
+    pts = voxel_down_sample(xyz, voxel)
+    while len(pts) > p.max_points:
+        voxel = max(voxel, 1e-4) * (len(pts) / p.max_points) ** 0.5 * 1.05
+        pts = voxel_down_sample(xyz, voxel)
+    if p.outlier_neighbors and p.outlier_std_ratio and len(pts) > p.outlier_neighbors:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        _, keep = pcd.remove_statistical_outlier(nb_neighbors=p.outlier_neighbors, std_ratio=p.outlier_std_ratio)
+        pts = pts[np.asarray(keep, dtype=np.int64)]
+    return pts, voxel
+
+
+def _laplacian(P: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5, n_neighbors=min(k, len(P) - 1))
+    return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
+
+
+def _solve(L: sp.csr_matrix, w_l: float, w_h: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Least-squares step: (w_L² L L + W_H²) P' = W_H² P (L symmetric), one LU for all three columns."""
+    A = (L @ L) * (w_l * w_l) + sp.diags(w_h * w_h)
+    lu = sla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+    return lu.solve((w_h * w_h)[:, None] * P)
+
+
+def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False) -> Contraction:
+    """Contract the (down-sampled) cloud ``xyz`` (N, 3) onto its curve skeleton."""
+    pts, voxel = sample_for_contraction(np.asarray(xyz, dtype=np.float64), p)
+    if len(pts) < 8:
+        raise ValueError(f"{len(pts)} points left after down-sampling to {voxel} m; need at least 8")
+    centre = pts.mean(axis=0)
+    extent = np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))
+    if extent <= 0:
+        raise ValueError("all points coincide")
+    scale = p.normalised_diagonal / extent
+    P = (pts - centre) * scale
+    amp = p.amplification if p.amplification is not None else auto_amplification(len(P))
+
+    L, m = _laplacian(P, p.n_neighbors)
+    m0 = m.copy()
+    w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
+    w_h = np.full(len(P), p.init_attraction)
+    ratio, it = 1.0, 0
+    bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
+    while it < p.max_iterations and ratio > p.termination_ratio:
+        P_new = _solve(L, w_l, w_h, P)
+        if not np.all(np.isfinite(P_new)):
+            break  # singular system: keep the last good positions (as PC-Skeletor)
+        P, it = P_new, it + 1
+        bar.update(1)
+        try:
+            L, m = _laplacian(P, p.n_neighbors)
+        except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
+            break
+        ratio = float(m.mean() / m0.mean())
+        w_l = float(np.clip(w_l * amp, 0.1, p.max_contraction))
+        safe = np.maximum(m, 1e-12 * m0.mean())
+        w_h = np.clip(p.init_attraction * np.sqrt(m0 / safe), 0.1, p.max_attraction)
+    bar.close()
+    return Contraction(pts, P / scale + centre, it, ratio, voxel)
