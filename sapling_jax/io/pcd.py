@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry.quaternion import R_to_quat_wxyz, quat_wxyz_to_R
+from ..geometry import R_to_quat_wxyz, make_T, quat_wxyz_to_R
 from .atomic import atomic_path
 from .cloud import Cloud
 from .errors import InputError
@@ -80,10 +80,7 @@ def _viewpoint(path: Path, vals: list[str]) -> np.ndarray | None:
         raise InputError(path, f"VIEWPOINT quaternion norm {np.linalg.norm(v[3:]):.6g} is not 1")
     if np.allclose(v, [0, 0, 0, 1, 0, 0, 0]):
         return None
-    T = np.eye(4)
-    T[:3, :3] = quat_wxyz_to_R(v[3:])
-    T[:3, 3] = v[:3]
-    return T
+    return make_T(quat_wxyz_to_R(v[3:]), v[:3])
 
 
 def read_pcd(path: str | Path) -> Cloud:

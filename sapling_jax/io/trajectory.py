@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry.quaternion import R_to_quat_xyzw, quat_xyzw_to_R
+from ..geometry import R_to_quat_xyzw, make_T, quat_xyzw_to_R
 from .atomic import write_text
 from .errors import InputError
 from .stamps import ns_to_sec_nsec, ns_to_seconds_text, sec_nsec_to_ns, seconds_text_to_ns
@@ -98,10 +98,7 @@ def _pose_from_xyz_quat(vals: list[float], path, lineno: int) -> np.ndarray:
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > _QUAT_NORM_TOL:
         raise InputError(path, f"quaternion norm {norm:.6g} is not 1", lineno)
-    T = np.eye(4)
-    T[:3, :3] = quat_xyzw_to_R(q)
-    T[:3, 3] = vals[:3]
-    return T
+    return make_T(quat_xyzw_to_R(q), np.asarray(vals[:3]))
 
 
 def _check_increasing(t_ns: np.ndarray, linenos: list[int], path) -> None:
