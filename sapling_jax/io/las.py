@@ -4,7 +4,8 @@ Coordinates are stored as int32 ``X = (x - offset) / scale``. Written with ``sca
 integer-metre ``offset`` at the cloud's lower corner, which keeps UTM-sized coordinates lossless to 0.1 mm
 (a span up to ±214 km). Colour is 16-bit in LAS (read back in [0, 1]; files holding 8-bit values are
 detected by ``max ≤ 255``); ``classification`` ↔ ``labels``; the other non-zero dimensions and the extra
-dimensions ↔ ``fields``.
+dimensions ↔ ``fields``. A field named like a standard dimension that would not fit it losslessly (a
+float ``intensity``) is stored as the extra dimension ``<name>_value`` and renamed back on reading.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from .errors import InputError
 
 SCALE_M = 1e-4
 _NOT_FIELDS = {"X", "Y", "Z", "red", "green", "blue", "classification"}
+_RENAMED = "_value"
+_FIELD_TAG = "field:"
 
 
 def read_las(path: str | Path) -> Cloud:
@@ -43,7 +46,11 @@ def read_las(path: str | Path) -> Cloud:
         if d in _NOT_FIELDS:
             continue
         v = np.array(las[d])
-        if d in extra or np.any(v != 0):
+        if d in extra:
+            desc = (las.point_format.dimension_by_name(d).description or "").rstrip("\x00")
+            renamed = desc.startswith(_FIELD_TAG) and d == desc[len(_FIELD_TAG):] + _RENAMED
+            fields[desc[len(_FIELD_TAG):] if renamed else d] = v
+        elif np.any(v != 0):
             fields[d] = v
     if labels is not None and "label" in fields:  # labels too wide for classification went to 'label'
         labels = fields.pop("label").astype(np.int32)
@@ -74,12 +81,21 @@ def write_las(path: str | Path, cloud: Cloud) -> Path:
         fields["label"], labels = labels, None  # classification is 8-bit
     if cloud.normals is not None:
         fields.update({c: cloud.normals[:, k] for k, c in enumerate(("nx", "ny", "nz"))})
+    on_disk = {}
     for name, v in fields.items():
-        if name not in standard:
-            v = np.asarray(v)
-            if v.ndim != 1:
-                raise ValueError(f"LAS extra dimensions are scalar; field {name!r} has shape {v.shape}")
-            header.add_extra_dim(laspy.ExtraBytesParams(name=name, type=v.dtype))
+        v = np.asarray(v)
+        if v.ndim != 1:
+            raise ValueError(f"LAS dimensions are scalar; field {name!r} has shape {v.shape}")
+        if name in standard:
+            target = np.dtype(laspy.PointFormat(point_format).dimension_by_name(name).dtype)
+            if np.array_equal(v.astype(target), v):
+                on_disk[name] = name
+                continue
+            on_disk[name] = f"{name}{_RENAMED}"  # e.g. float intensity: an extra dimension, renamed back on read
+        else:
+            on_disk[name] = name
+        header.add_extra_dim(laspy.ExtraBytesParams(name=on_disk[name], type=v.dtype,
+                                                    description=f"{_FIELD_TAG}{name}"[:32]))
     las = laspy.LasData(header)
     las.x, las.y, las.z = cloud.xyz[:, 0], cloud.xyz[:, 1], cloud.xyz[:, 2]
     if cloud.rgb is not None:
@@ -88,13 +104,7 @@ def write_las(path: str | Path, cloud: Cloud) -> Path:
     if labels is not None:
         las.classification = labels.astype(np.uint8)
     for name, v in fields.items():
-        v = np.asarray(v)
-        if name in standard:
-            target = las[name].dtype
-            if not np.array_equal(v.astype(target), v):
-                raise ValueError(f"field {name!r} does not fit the LAS {name} dimension ({target}) losslessly")
-            v = v.astype(target)
-        las[name] = v
+        las[on_disk[name]] = np.asarray(v).astype(las[on_disk[name]].dtype) if on_disk[name] == name else v
     with atomic_path(path) as tmp:
         las.write(str(tmp))
     return Path(path)
