@@ -44,3 +44,13 @@ def chromium_image_check(page: Path) -> tuple[int, int]:
     bad = re.search(r'data-images-broken="(\d+)"', dom)
     assert ok and bad, f"report did not finish loading in Chromium: {dom[:300]!r}"
     return int(ok.group(1)), int(bad.group(1))
+
+
+@pytest.fixture(scope="session")
+def tiny_world(tmp_path_factory) -> Path:
+    """The ``tiny`` synthetic world (seed 0), generated once per test session; returns its output folder."""
+    from sapling_jax.synth.world import synthesize
+
+    out = tmp_path_factory.mktemp("tiny_world")
+    synthesize("tiny", out, seed=0)
+    return out

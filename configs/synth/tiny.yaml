@@ -1,0 +1,30 @@
+# CI world: one sapling, two sessions (summer, winter), a short walk with one small dome, 64×48 images.
+name: tiny
+earth: {lat: 51.7733, lon: -1.3380, alt: 120.0, epsg: 32630}   # Wytham Woods, UK
+plot: {size_m: 14.0, cell_m: 1.0, relief_m: 0.3, row_spacing_m: 8.0, n_trees: 3, n_clutter: 4, crown_clusters: 25}
+saplings:
+  heights_m: [0.9]
+  species: [broadleaf]
+  cloud_density_per_m2: 4000
+sessions:
+  - {name: "2026-07", season: summer, start_utc: "2026-07-14T10:00:00", sun_elevation_deg: 52, sun_azimuth_deg: 150}
+  - {name: "2026-12", season: winter, start_utc: "2026-12-09T11:30:00", sun_elevation_deg: 13, sun_azimuth_deg: 175}
+walk:
+  rate_hz: 10
+  walk_speed: 0.9
+  dome_speed: 0.45
+  hold_height_m: 1.3
+  dome_radii_m: [1.0, 1.25]
+  dome_heights_m: [-0.2, 0.35]
+  row_margin_m: 3.0
+  walk_pitch_deg: 12.0
+camera: {width: 64, height: 48, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 1.0, noise_sigma: 0.01, exposure_sigma: 0.08,
+         exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}
+slam: {rate_hz: 2.0, cloud_every: 4, scale_error: 0.006, yaw_bias_deg_per_m: 0.02, tilt_bias_deg_per_m: 0.002,
+       rw_sigma_t_m: 0.002, rw_sigma_r_deg: 0.02, pose_sigma_t_m: 0.004, pose_sigma_r_deg: 0.05}
+lidar: {columns: 120, min_range_m: 0.3, max_range_m: 60.0, range_sigma_m: 0.01, dropout: 0.02,
+        T_base_lidar_xyz: [0.0, 0.0, 0.12]}
+gnss: {rate_hz: 2.0, sigma_open_m: 1.2, sigma_canopy_m: 1.2, tau_s: 20.0, white_m: 0.3, vertical_factor: 1.6,
+       p_drop: 0.02, p_drop_canopy: 0.35, p_outlier: 0.01, outlier_m: 20.0, lever_arm_m: [0.0, 0.0, 0.25], sky_rays: 24}
+tls: {enabled: true, stations: 2, distance_m: 3.0, height_m: 1.5, angular_step_deg: 0.5, footprint_rays: 5,
+      divergence_mrad: 0.3, exit_diameter_m: 0.0035, range_sigma_m: 0.002, min_energy: 0.3, max_range_m: 30.0}
