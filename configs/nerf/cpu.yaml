@@ -1,0 +1,28 @@
+# A small, fast variant for 2 CPU cores (~60-90 s per sapling on the demo dome).
+defaults:
+  - default
+  - _self_
+model:
+  grid:
+    n_levels: 12
+    log2_table: 15
+    finest_cell: 0.004
+  density_hidden: 32
+  color_hidden: 32
+  appearance_dim: 8
+sampler:
+  n_steps: 192
+  sample_budget: 32768
+  n_rays: 512
+  min_rays: 256
+  max_rays: 8192
+  eval_chunk: 4096
+occupancy:
+  resolution: 64
+  start_step: 16
+  warmup_steps: 64
+  update_every: 16
+  n_cells: 32768
+optim:
+  schedule: exponential
+  lr_final: 1.0e-3

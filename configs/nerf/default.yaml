@@ -1,0 +1,55 @@
+# instant-ngp defaults (Müller et al. 2022) for one sapling's radiance field.
+model:
+  grid:
+    n_levels: 16          # L
+    n_features: 2         # F
+    log2_table: 19        # T = 2^19
+    base_resolution: 16   # N_min
+    max_resolution: 2048  # N_max when finest_cell <= 0
+    finest_cell: 0.0      # metres; > 0 sets N_max = grid side / finest_cell (scaled to the scene)
+  density_hidden: 64
+  density_layers: 1
+  geo_features: 15
+  color_hidden: 64
+  color_layers: 2
+  sh_degree: 4
+  appearance_dim: 32      # per-image appearance embedding (0 = off); mean embedding at evaluation
+  exposure: false         # per-image learned log-exposure
+  density_bias: -1.0
+  background: learned     # white | black | learned (the forest behind the sapling)
+sampler:
+  n_steps: 1024           # marching steps over the box diagonal (instant-ngp: sqrt(3)/1024)
+  sample_budget: 262144   # 2^18 samples per step
+  n_rays: 4096            # initial rays per batch, adapted between steps
+  adapt_rays: true
+  min_rays: 1024
+  max_rays: 65536
+  near_min: 0.05
+  grid_margin: 0.0        # cube around the box: extra margin (fraction)
+  eval_chunk: 4096
+occupancy:
+  resolution: 128
+  start_step: 0
+  warmup_steps: 256       # update every step before this
+  update_every: 16
+  n_cells: 524288         # refreshed cells per update (half uniform, half occupied)
+  decay: 0.95
+  threshold: 0.01         # optical thickness per step
+optim:
+  lr: 1.0e-2
+  lr_final: 1.0e-3        # for schedule=exponential
+  b1: 0.9
+  b2: 0.99
+  eps: 1.0e-15
+  weight_decay: 1.0e-6    # L2 on MLP kernels only
+  schedule: step          # step | exponential | constant
+  decay_start: 20000
+  decay_every: 10000
+  decay_factor: 0.33
+  warmup_steps: 0
+  ema: 0.0                # > 0: EMA of weights used for inference (instant-ngp 0.95)
+loss:
+  photometric: huber      # huber | l2
+  huber_delta: 0.1
+  distortion: 0.0
+  opacity: 0.0

@@ -1,0 +1,135 @@
+"""The radiance field: hash grid → density MLP (truncated exp) → colour MLP on SH view directions.
+
+``σ(x) = trunc_exp(h_0(x))`` with ``h = MLP_σ(enc(x))`` and ``c(x, d) = sigmoid(MLP_c([h_{1:}, SH(d), e_i]))``
+where ``e_i`` is the per-image appearance embedding (nerfacto; the mean embedding at evaluation) and,
+optionally, ``c ← c · exp(ε_i)`` with a learned per-image log-exposure ``ε_i``. Points are given in
+box-normalised coordinates ``x ∈ [0, 1]^3``.
+
+``image_idx < 0`` selects the evaluation appearance (mean embedding, zero exposure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from .hash_encoding import HashGridSpec, encode, init_tables
+from .sh import sh_encode
+
+
+@jax.custom_vjp
+def trunc_exp(x: jax.Array) -> jax.Array:
+    """``exp(x)`` whose gradient is ``exp(min(x, 15))`` (instant-ngp's truncated exponential)."""
+    return jnp.exp(x)
+
+
+def _trunc_exp_fwd(x):
+    return jnp.exp(x), x
+
+
+def _trunc_exp_bwd(x, g):
+    return (g * jnp.exp(jnp.minimum(x, 15.0)),)
+
+
+trunc_exp.defvjp(_trunc_exp_fwd, _trunc_exp_bwd)
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Static architecture of :class:`RadianceField` (all config keys under ``nerf.model``)."""
+
+    grid: HashGridSpec = HashGridSpec()
+    density_hidden: int = 64
+    density_layers: int = 1
+    geo_features: int = 15
+    color_hidden: int = 64
+    color_layers: int = 2
+    sh_degree: int = 4
+    n_images: int = 0
+    appearance_dim: int = 32
+    exposure: bool = False
+    density_bias: float = -1.0
+    learned_background: bool = False
+
+
+class RadianceField(nn.Module):
+    """``(σ, rgb)`` of points ``x01 (B, 3)`` seen along unit ``dirs (B, 3)`` from images ``image_idx (B,)``."""
+
+    spec: FieldSpec
+
+    def setup(self) -> None:
+        s = self.spec
+        self.tables = self.param("hash_tables", lambda k: init_tables(k, s.grid))
+        self.density_mlp = [nn.Dense(s.density_hidden, name=f"density_{i}") for i in range(s.density_layers)]
+        self.density_out = nn.Dense(1 + s.geo_features, name="density_out")
+        self.color_mlp = [nn.Dense(s.color_hidden, name=f"color_{i}") for i in range(s.color_layers)]
+        self.color_out = nn.Dense(3, name="color_out")
+        if s.appearance_dim > 0 and s.n_images > 0:
+            self.appearance = self.param("appearance", nn.initializers.normal(0.01), (s.n_images, s.appearance_dim))
+        if s.exposure and s.n_images > 0:
+            self.log_exposure = self.param("log_exposure", nn.initializers.zeros, (s.n_images,))
+        if s.learned_background:
+            self.bg_hidden = nn.Dense(32, name="background_0")
+            self.bg_out = nn.Dense(3, name="background_out")
+
+    def geometry(self, x01: jax.Array) -> tuple[jax.Array, jax.Array]:
+        h = encode(self.tables, x01, self.spec.grid)
+        for layer in self.density_mlp:
+            h = nn.relu(layer(h))
+        h = self.density_out(h)
+        return trunc_exp(h[..., 0] + self.spec.density_bias), h[..., 1:]
+
+    def init_all(self, x01: jax.Array, dirs: jax.Array, image_idx: jax.Array):
+        """Touches every sub-module so ``init(..., method=RadianceField.init_all)`` creates all params."""
+        out = self(x01, dirs, image_idx)
+        if self.spec.learned_background:
+            out = (*out, self.background(dirs))
+        return out
+
+    def background(self, dirs: jax.Array) -> jax.Array:
+        """Learned far-field colour ``c_bg(d) = sigmoid(MLP(SH(d)))`` (the forest behind the sapling), (B, 3)."""
+        return nn.sigmoid(self.bg_out(nn.relu(self.bg_hidden(sh_encode(dirs, 4)))))
+
+    def density(self, x01: jax.Array) -> jax.Array:
+        """``σ(x)``, (B,)."""
+        return self.geometry(x01)[0]
+
+    def __call__(self, x01: jax.Array, dirs: jax.Array, image_idx: jax.Array) -> tuple[jax.Array, jax.Array]:
+        s = self.spec
+        sigma, geo = self.geometry(x01)
+        h = [geo, sh_encode(dirs, s.sh_degree)]
+        valid = image_idx >= 0
+        safe_idx = jnp.clip(image_idx, 0, max(s.n_images - 1, 0))
+        if s.appearance_dim > 0 and s.n_images > 0:
+            emb = jnp.where(valid[:, None], self.appearance[safe_idx], jnp.mean(self.appearance, axis=0))
+            h.append(emb)
+        h = jnp.concatenate(h, axis=-1)
+        for layer in self.color_mlp:
+            h = nn.relu(layer(h))
+        rgb = nn.sigmoid(self.color_out(h))
+        if s.exposure and s.n_images > 0:
+            rgb = rgb * jnp.exp(jnp.where(valid, self.log_exposure[safe_idx], 0.0))[:, None]
+        return sigma, rgb
+
+
+def init_field(key: jax.Array, spec: FieldSpec) -> tuple[RadianceField, dict]:
+    """The module and its freshly initialised parameters."""
+    model = RadianceField(spec)
+    x = jnp.full((1, 3), 0.5)
+    d = jnp.array([[0.0, 0.0, 1.0]])
+    return model, model.init(key, x, d, jnp.zeros((1,), jnp.int32), method=RadianceField.init_all)
+
+
+def field_spec_from_config(model_cfg, n_images: int, grid_max_resolution: int | None = None) -> FieldSpec:
+    """:class:`FieldSpec` from the ``nerf.model`` config (``max_resolution`` may be scaled to the scene)."""
+    g = model_cfg.grid
+    grid = HashGridSpec(int(g.n_levels), int(g.n_features), int(g.log2_table), int(g.base_resolution),
+                        int(grid_max_resolution or g.max_resolution))
+    return FieldSpec(grid, int(model_cfg.density_hidden), int(model_cfg.density_layers),
+                     int(model_cfg.geo_features), int(model_cfg.color_hidden), int(model_cfg.color_layers),
+                     int(model_cfg.sh_degree), int(n_images), int(model_cfg.appearance_dim),
+                     bool(model_cfg.exposure), float(model_cfg.density_bias),
+                     str(model_cfg.background) == "learned")

@@ -1,0 +1,44 @@
+"""Training losses over a ray batch (means over the rays selected by ``mask``).
+
+- photometric: Huber ``ρ_δ(r) = ½r²`` for ``|r| ≤ δ`` else ``δ(|r| − ½δ)`` (instant-ngp) or L2;
+- distortion (Mip-NeRF 360): ``Σ_ij w_i w_j |s_i − s_j| + ⅓ Σ_i w_i² δ_i`` in the O(S) form
+  ``2 Σ_i w_i (s_i W_{<i} − (ws)_{<i}) + ⅓ Σ_i w_i² δ_i``;
+- opacity: binary entropy of the accumulation ``−A log A − (1−A) log(1−A)`` (pushes rays to hit or miss);
+- depth: ``|D − D_lidar|`` where a LiDAR depth is given (``> 0``).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def masked_mean(x: jnp.ndarray, mask: jnp.ndarray) -> jnp.ndarray:
+    m = mask.astype(x.dtype).reshape(mask.shape + (1,) * (x.ndim - mask.ndim))
+    return jnp.sum(x * m) / jnp.maximum(jnp.sum(m) * (x.size // mask.size), 1.0)
+
+
+def photometric(pred: jnp.ndarray, target: jnp.ndarray, mask: jnp.ndarray, kind: str = "huber",
+                delta: float = 0.1) -> jnp.ndarray:
+    r = pred - target
+    if kind == "l2":
+        return masked_mean(r * r, mask)
+    a = jnp.abs(r)
+    return masked_mean(jnp.where(a <= delta, 0.5 * r * r, delta * (a - 0.5 * delta)), mask)
+
+
+def distortion(weights: jnp.ndarray, t: jnp.ndarray, delta: float, mask: jnp.ndarray) -> jnp.ndarray:
+    """Mip-NeRF 360 distortion of ``weights (R, S)`` at sample midpoints ``t (R, S)`` with step ``delta``."""
+    w_before = jnp.cumsum(weights, axis=-1) - weights
+    ws_before = jnp.cumsum(weights * t, axis=-1) - weights * t
+    inter = 2.0 * jnp.sum(weights * (t * w_before - ws_before), axis=-1)
+    intra = jnp.sum(weights**2, axis=-1) * delta / 3.0
+    return masked_mean(inter + intra, mask)
+
+
+def opacity_entropy(acc: jnp.ndarray, mask: jnp.ndarray, eps: float = 1e-5) -> jnp.ndarray:
+    a = jnp.clip(acc, eps, 1.0 - eps)
+    return masked_mean(-(a * jnp.log(a) + (1.0 - a) * jnp.log(1.0 - a)), mask)
+
+
+def depth_l1(depth: jnp.ndarray, target: jnp.ndarray, mask: jnp.ndarray) -> jnp.ndarray:
+    return masked_mean(jnp.abs(depth - target), mask & (target > 0))

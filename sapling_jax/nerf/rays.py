@@ -1,0 +1,78 @@
+"""Camera rays: per-pixel camera-frame directions (undistorted, host side) and rays in the local frame.
+
+For an OpenCV camera the pixel centre ``(u + ½, v + ½)`` is undistorted to normalised coordinates
+``(x, y)`` and gives the camera-frame direction ``d_c = (x, y, 1)``. A pose ``T_local_cam = [R | t]``
+turns it into the ray ``o = t``, ``d = R d_c / ‖R d_c‖`` (done on the device, inside the jitted step,
+so gradients reach learnable poses). ``ray_box`` is the slab test giving near/far inside the box.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from sapling_jax.io.cameras import CameraModel
+
+
+def _distort(x: np.ndarray, y: np.ndarray, model: str, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if model == "OPENCV_FISHEYE":
+        k = np.pad(k, (0, 4 - len(k)))
+        r = np.hypot(x, y)
+        th = np.arctan(r)
+        thd = th * (1 + k[0] * th**2 + k[1] * th**4 + k[2] * th**6 + k[3] * th**8)
+        s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0)
+        return x * s, y * s
+    k = np.pad(k, (0, max(0, 5 - len(k))))
+    k1, k2, p1, p2, k3 = k[:5]
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+def undistort_normalized(xd: np.ndarray, yd: np.ndarray, model: str, dist: np.ndarray,
+                         iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Invert the OpenCV / fisheye distortion of normalised coordinates by Newton steps (numeric Jacobian)."""
+    if model == "PINHOLE" or len(dist) == 0 or not np.any(dist):
+        return xd, yd
+    x, y = xd.copy(), yd.copy()
+    eps = 1e-7
+    for _ in range(iterations):
+        fx, fy = _distort(x, y, model, dist)
+        ex, ey = fx - xd, fy - yd
+        ax, ay = _distort(x + eps, y, model, dist)
+        bx, by = _distort(x, y + eps, model, dist)
+        j00, j10 = (ax - fx) / eps, (ay - fy) / eps
+        j01, j11 = (bx - fx) / eps, (by - fy) / eps
+        det = j00 * j11 - j01 * j10
+        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+        x = x - (j11 * ex - j01 * ey) / det
+        y = y - (-j10 * ex + j00 * ey) / det
+    return x, y
+
+
+def pixel_directions(camera: CameraModel) -> np.ndarray:
+    """``(H·W, 3)`` float32 camera-frame directions ``(x, y, 1)`` of the pixel centres, row-major."""
+    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
+    xd = (u.ravel() + 0.5 - camera.cx) / camera.fx
+    yd = (v.ravel() + 0.5 - camera.cy) / camera.fy
+    x, y = undistort_normalized(xd, yd, camera.model, camera.dist)
+    return np.stack([x, y, np.ones_like(x)], axis=-1).astype(np.float32)
+
+
+def rays_from_poses(R: jnp.ndarray, t: jnp.ndarray, d_cam: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Origins ``t`` and unit directions ``R d_c`` for poses ``R (B, 3, 3)``, ``t (B, 3)``, ``d_cam (B, 3)``."""
+    d = jnp.einsum("bij,bj->bi", R, d_cam)
+    return t, d / jnp.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def ray_box(origins: jnp.ndarray, dirs: jnp.ndarray, aabb: jnp.ndarray, near_min: float = 0.0
+            ) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Slab test: ``near, far`` (B,) of the rays inside ``aabb = [min, max]``; ``near ≥ far`` when missed."""
+    inv = 1.0 / jnp.where(jnp.abs(dirs) < 1e-9, jnp.where(dirs >= 0, 1e-9, -1e-9), dirs)
+    t0 = (aabb[0] - origins) * inv
+    t1 = (aabb[1] - origins) * inv
+    near = jnp.maximum(jnp.max(jnp.minimum(t0, t1), axis=-1), near_min)
+    far = jnp.min(jnp.maximum(t0, t1), axis=-1)
+    return near, far

@@ -1,0 +1,104 @@
+"""Rendering rays through the field: march → field on the compacted samples → composite.
+
+``render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None)`` is a pure function
+(jit/grad-safe; ``origins``/``dirs`` may depend on learnable poses) returning colour, depth, accumulation,
+weights and the per-ray completeness flag. ``render_image`` renders a whole camera in fixed-size
+chunks on the host, re-rendering rays that did not fit the sample budget, so no ray is ever truncated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .field import RadianceField
+from .occupancy import OccupancyGrid
+from .rays import ray_box, rays_from_poses
+from .render import composite, render_weights
+from .sampling import march, scatter_to_rays
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """Static marching/rendering parameters; boxes as ``((min), (max))`` tuples in local coordinates.
+
+    ``aabb`` bounds marching (the sapling box); ``grid_box`` is the cube the hash and occupancy grids
+    cover. ``step = diag(aabb) / n_steps``. ``background`` is ``white``, ``black`` or ``learned``.
+    """
+
+    aabb: tuple
+    grid_box: tuple
+    n_steps: int
+    budget: int
+    background: str = "white"
+    near_min: float = 0.0
+
+    @property
+    def step(self) -> float:
+        lo, hi = np.asarray(self.aabb)
+        return float(np.linalg.norm(hi - lo) / self.n_steps)
+
+
+def background_color(model: RadianceField, params, dirs: jax.Array, spec: RenderSpec) -> jax.Array:
+    if spec.background == "learned":
+        return model.apply(params, dirs, method=RadianceField.background)
+    value = {"white": 1.0, "black": 0.0}[spec.background]
+    return jnp.full(dirs.shape, value, jnp.float32)
+
+
+def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: jax.Array, image_idx: jax.Array,
+                grid: OccupancyGrid, spec: RenderSpec, key: jax.Array | None = None,
+                background: jax.Array | None = None) -> dict[str, jax.Array]:
+    """Render ``R`` rays: ``rgb (R, 3)``, ``depth (R,)``, ``acc (R,)``, ``weights``/``t (R, S)``,
+    ``ray_complete (R,)``, ``n_valid``. ``background (R, 3)`` overrides the spec's background colour."""
+    r = origins.shape[0]
+    aabb = jnp.asarray(spec.aabb, jnp.float32)
+    near, far = ray_box(origins, dirs, aabb, spec.near_min)
+    s = march(key, origins, dirs, near, far, grid, jnp.asarray(spec.grid_box, jnp.float32), spec.n_steps,
+              spec.budget, spec.step)
+    sigma, rgb = model.apply(field_params, s.x01, dirs[s.ray], image_idx[s.ray])
+    sigma = scatter_to_rays(sigma, s, r, spec.n_steps)
+    rgb = scatter_to_rays(rgb, s, r, spec.n_steps)
+    weights, _ = render_weights(sigma, jnp.full_like(sigma, spec.step))
+    bg = background_color(model, field_params, dirs, spec) if background is None else background
+    color, depth, acc = composite(weights, rgb, s.t, bg)
+    return {"rgb": color, "depth": depth, "acc": acc, "weights": weights, "t": s.t,
+            "ray_complete": s.ray_complete, "n_valid": s.n_valid}
+
+
+@partial(jax.jit, static_argnames=("model", "spec"))
+def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec):
+    o, d = rays_from_poses(R, t, d_cam)
+    out = render_rays(model, params, o, d, image_idx, grid, spec)
+    return {k: out[k] for k in ("rgb", "depth", "acc", "ray_complete")}
+
+
+def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarray, d_cam: np.ndarray,
+                       grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1
+                       ) -> dict[str, np.ndarray]:
+    """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``, ``acc``.
+
+    Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
+    p = len(d_cam)
+    out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
+    Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
+    tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
+    idx = jnp.full((chunk,), image_idx, jnp.int32)
+    if spec.budget < spec.n_steps:
+        raise ValueError(f"sample budget {spec.budget} < n_steps {spec.n_steps}: one ray may not fit")
+    cursor = 0
+    while cursor < p:
+        n = min(chunk, p - cursor)
+        d = np.zeros((chunk, 3), np.float32)
+        d[:, 2] = 1.0
+        d[:n] = d_cam[cursor:cursor + n]
+        res = jax.device_get(_render_chunk(model, params, Rb, tb, jnp.asarray(d), idx, grid, spec))
+        done = int(np.argmin(res["ray_complete"][:n])) if not res["ray_complete"][:n].all() else n
+        for k in out:
+            out[k][cursor:cursor + done] = res[k][:done]
+        cursor += done
+    return out

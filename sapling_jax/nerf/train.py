@@ -1,0 +1,313 @@
+"""Training one radiance field: ``train(frames_train, cfg, out_dir, coupling=None) -> TrainResult``.
+
+Per step ``k`` (key ``fold_in(seed, k)``, so a resumed run repeats an uninterrupted one exactly):
+``R`` random pixels of all training images → poses from the pose plug-in (``FixedPoses`` by default,
+inside the jitted step, so gradients reach learnable poses) → rays → static-shape marching with a fixed
+sample budget → field → compositing → loss. The gradient and the Adam update are two jitted functions
+(on XLA:CPU a fused grad+Adam step over a large hash table is much slower; ``train.fused_step=true``
+fuses them); the update donates the state. The occupancy grid is refreshed by its own jitted function
+on instant-ngp's schedule. ``R`` is adapted between steps (powers of two) so that the budget is just
+filled. Stops at ``train.max_steps`` or ``train.max_seconds``, whichever comes first.
+
+The run directory gets ``config.yaml``, ``checkpoints/`` (atomic, every ``train.checkpoint_every``),
+``tb/`` (TensorBoard: losses, PSNR, lr, occupancy fraction, samples/ray, validation renders) and
+``train.json``. A non-finite loss stops training with :class:`TrainingDiverged` naming step and cause.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from sapling_jax.io.atomic import write_json, write_text
+from sapling_jax.io.frames import Frames
+
+from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
+from .data import RayData, build_rays, check_frames, load_images, scaled_frames, scene_box
+from .field import RadianceField, init_field
+from .losses import distortion, masked_mean, opacity_entropy, photometric
+from .occupancy import OccupancyGrid, init_grid, update_grid
+from .optim import ema_update, make_optimizer
+from .poses import FixedPoses, PosePlugin
+from .rays import rays_from_poses
+from .renderer import render_camera_rays, render_rays
+from .scene import SceneSetup, scene_setup, shape_config
+
+log = logging.getLogger("sapling_jax.nerf")
+
+
+class TrainingDiverged(RuntimeError):
+    """Training produced a non-finite loss; ``step`` and ``cause`` say where and why."""
+
+    def __init__(self, step: int, cause: str):
+        self.step, self.cause = step, cause
+        super().__init__(f"training diverged at step {step}: {cause}")
+
+
+@dataclass
+class TrainResult:
+    """A trained field: ``model``/``params`` (EMA weights when enabled), occupancy ``grid``, ``scene``
+    specs, learned ``pose_params`` of the plug-in, and the run's figures."""
+
+    model: RadianceField
+    params: Any
+    grid: OccupancyGrid
+    scene: SceneSetup
+    pose_params: Any
+    coupling: Any
+    steps: int
+    seconds: float
+    samples_per_second: float
+    final_loss: float
+    final_psnr: float
+    run_dir: Path
+    history: list[dict] = field(default_factory=list)
+
+
+def _device_rays(rays: RayData) -> dict[str, jax.Array]:
+    return {"d_cam": jnp.asarray(rays.d_cam), "rgb": jnp.asarray(rays.rgb), "cam": jnp.asarray(rays.cam_idx)}
+
+
+def _tree_bad_leaves(tree) -> list[str]:
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        if not np.all(np.isfinite(np.asarray(leaf))):
+            out.append(jax.tree_util.keystr(path))
+    return out
+
+
+def diagnose(step: int, params, grads, aux: dict) -> TrainingDiverged:
+    """Why the loss at ``step`` is not finite: bad parameters, bad gradients, or the loss itself."""
+    bad_p = _tree_bad_leaves(params)
+    if bad_p:
+        return TrainingDiverged(step, f"parameters became non-finite ({', '.join(bad_p[:3])}); lower nerf.optim.lr")
+    bad_g = _tree_bad_leaves(grads) if grads is not None else []
+    terms = {k: float(v) for k, v in aux.items() if np.ndim(v) == 0}
+    bad_terms = [k for k, v in terms.items() if not math.isfinite(v)]
+    if bad_g:
+        return TrainingDiverged(step, f"non-finite gradient in {', '.join(bad_g[:3])}; loss terms {bad_terms}")
+    return TrainingDiverged(step, f"non-finite loss terms {bad_terms} (values {terms})")
+
+
+def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, loss_cfg, n_pixels: int):
+    spec = scene.render
+
+    def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
+        k_idx, k_march = jax.random.split(key)
+        idx = jax.random.randint(k_idx, (n_rays,), 0, n_pixels)
+        cam, target = rays["cam"][idx], rays["rgb"][idx]
+        R, t = coupling.camera_poses(pose_params, cam)
+        o, d = rays_from_poses(R, t, rays["d_cam"][idx])
+        out = render_rays(model, params, o, d, cam, grid, spec, key=k_march)
+        mask = out["ray_complete"]
+        l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
+        loss = l_rgb + coupling.loss(pose_params, step)
+        aux = {"loss_rgb": l_rgb}
+        if float(loss_cfg.distortion) > 0:
+            aux["loss_distortion"] = distortion(out["weights"], out["t"], spec.step, mask)
+            loss = loss + float(loss_cfg.distortion) * aux["loss_distortion"]
+        if float(loss_cfg.opacity) > 0:
+            aux["loss_opacity"] = opacity_entropy(out["acc"], mask)
+            loss = loss + float(loss_cfg.opacity) * aux["loss_opacity"]
+        aux.update(loss=loss, mse=masked_mean((out["rgb"] - target) ** 2, mask),
+                   n_valid=out["n_valid"], n_complete=jnp.sum(mask))
+        return loss, aux
+
+    return loss_fn
+
+
+def _adapt_rays(n_rays: int, n_valid: int, budget: int, lo: int, hi: int) -> int:
+    """The power of two of rays whose expected samples fill ``budget`` (kept within ``[lo, hi]``)."""
+    per_ray = max(n_valid / n_rays, 1e-3)
+    target = budget / per_ray
+    new = 2 ** int(math.floor(math.log2(max(target, 1.0))))
+    return int(min(max(new, lo), hi))
+
+
+def _occupancy_due(step: int, occ_cfg) -> bool:
+    if step < int(occ_cfg.start_step):
+        return False
+    return step < int(occ_cfg.warmup_steps) or step % int(occ_cfg.update_every) == 0
+
+
+def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin | None = None,
+          frames_val: Frames | None = None, images: list[np.ndarray] | None = None) -> TrainResult:
+    """Train on ``frames_train`` (images read at ``1/data.downscale`` unless ``images`` are given at the
+    frames' camera size) with the full app config ``cfg`` (``nerf.*``, ``data.*``, ``train.*``)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    check_frames(frames_train)
+    ncfg, tcfg = cfg.nerf, cfg.train
+    downscale = int(cfg.data.downscale) if images is None else 1
+    frames = scaled_frames(frames_train, downscale)
+    if images is None:
+        images = load_images(frames_train, downscale, bool(cfg.data.white_background))
+    aabb = np.asarray(cfg.data.aabb, np.float64) if cfg.data.get("aabb") is not None else scene_box(
+        frames, float(cfg.data.box_scale))
+    rays = build_rays(frames, images)
+    scene = scene_setup(ncfg, aabb, len(frames))
+    coupling = FixedPoses() if coupling is None else coupling
+    pose_params0 = coupling.init(frames)
+
+    max_steps = int(tcfg.max_steps)
+    max_seconds = math.inf if tcfg.get("max_seconds") is None else float(tcfg.max_seconds)
+    tx, sched = make_optimizer(ncfg.optim, max_steps)
+    pose_tx = coupling.optimizer()
+    seed_key = jax.random.PRNGKey(int(tcfg.seed))
+    k_init, k_steps, k_occ = jax.random.split(seed_key, 3)
+    model, params = init_field(k_init, scene.field)
+    ema_decay = float(ncfg.optim.ema)
+    state = {"params": params, "opt_state": tx.init(params), "pose_params": pose_params0,
+             "pose_opt_state": pose_tx.init(pose_params0), "ema": params if ema_decay > 0 else {},
+             "grid": init_grid(int(ncfg.occupancy.resolution)), "step": 0, "n_rays": int(ncfg.sampler.n_rays)}
+    fp = fingerprint(shape_config(cfg))
+    write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    if bool(cfg.get("resume", False)):
+        info = latest_checkpoint(out_dir)
+        if info is not None:
+            state = restore_checkpoint(info, state, fp)
+            log.info("resumed %s at step %d", info["path"], int(state["step"]))
+
+    rays_dev = _device_rays(rays)
+    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb))
+    grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True), static_argnames=("n_rays",))
+
+    def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
+        upd, opt_state = tx.update(grads, opt_state, params)
+        params = optax.apply_updates(params, upd)
+        pupd, pose_opt_state = pose_tx.update(pose_grads, pose_opt_state, pose_params)
+        pose_params = optax.apply_updates(pose_params, pupd)
+        if ema_decay > 0:
+            ema = ema_update(ema, params, ema_decay)
+        return params, opt_state, pose_params, pose_opt_state, ema
+
+    update_fn = jax.jit(apply_update, donate_argnums=(0, 1, 2, 3, 4))
+
+    @partial(jax.jit, static_argnames=("n_rays",), donate_argnums=(0, 1, 2, 3, 4))
+    def fused_fn(params, opt_state, pose_params, pose_opt_state, ema, grid, rays, key, step, n_rays):
+        (_, aux), (g, pg) = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)(
+            params, pose_params, grid, rays, key, step, n_rays)
+        return (*apply_update(params, opt_state, pose_params, pose_opt_state, ema, g, pg), aux)
+
+    occ_cfg = ncfg.occupancy
+    n_cells = min(int(occ_cfg.n_cells), int(occ_cfg.resolution) ** 3)
+
+    @jax.jit
+    def occ_fn(params, grid, key):
+        dens = partial(model.apply, params, method=RadianceField.density)
+        return update_grid(grid, dens, key, n_cells, scene.render.step, float(occ_cfg.decay),
+                           float(occ_cfg.threshold), all_cells=n_cells >= int(occ_cfg.resolution) ** 3)
+
+    writer = _tb_writer(out_dir / "tb") if bool(tcfg.tensorboard) else None
+    fused = bool(tcfg.fused_step)
+    budget = scene.render.budget
+    lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
+    history: list[dict] = []
+    step0 = int(state["step"])
+    step, n_rays = step0, int(state["n_rays"])
+    p, o, pp, po, ema, grid = (state[k] for k in ("params", "opt_state", "pose_params", "pose_opt_state",
+                                                   "ema", "grid"))
+    total_samples, last = 0, {}
+    meta = {"fingerprint": fp, "config": shape_config(cfg)}
+    t0 = time.perf_counter()
+    bar = tqdm(total=max_steps, initial=step, desc="train", unit="step", disable=not bool(tcfg.progress),
+               mininterval=1.0)
+    while step < max_steps and time.perf_counter() - t0 < max_seconds:
+        if _occupancy_due(step, occ_cfg):
+            grid = occ_fn(p, grid, jax.random.fold_in(k_occ, step))
+        key = jax.random.fold_in(k_steps, step)
+        if fused:
+            p, o, pp, po, ema, aux = fused_fn(p, o, pp, po, ema, grid, rays_dev, key, step, n_rays=n_rays)
+            aux = jax.device_get(aux)
+            if not math.isfinite(float(aux["loss"])):
+                raise diagnose(step, p, None, aux)
+        else:
+            (_, aux), (g, pg) = grad_fn(p, pp, grid, rays_dev, key, step, n_rays=n_rays)
+            aux = jax.device_get(aux)
+            if not math.isfinite(float(aux["loss"])):
+                raise diagnose(step, p, g, aux)
+            p, o, pp, po, ema = update_fn(p, o, pp, po, ema, g, pg)
+        step += 1
+        n_valid = int(aux["n_valid"])
+        total_samples += min(n_valid, budget)
+        last = {k: float(v) for k, v in aux.items()}
+        last.update(step=step, n_rays=n_rays, psnr=-10.0 * math.log10(max(last["mse"], 1e-10)),
+                    samples_per_ray=n_valid / n_rays, lr=float(sched(step - 1)))
+        if bool(ncfg.sampler.adapt_rays):
+            n_rays = _adapt_rays(n_rays, n_valid, budget, lo, hi)
+        bar.update(1)
+        if step % int(tcfg.log_every) == 0 or step == max_steps:
+            last["occupancy_fraction"] = float(grid.fraction())
+            last["seconds"] = time.perf_counter() - t0
+            history.append(dict(last))
+            bar.set_postfix(loss=f"{last['loss']:.4f}", psnr=f"{last['psnr']:.2f}", rays=n_rays)
+            if writer is not None:
+                for k in ("loss", "loss_rgb", "loss_distortion", "loss_opacity", "psnr", "lr",
+                          "occupancy_fraction", "samples_per_ray", "n_rays"):
+                    if k in last:
+                        writer.add_scalar(f"train/{k}", last[k], step)
+        if writer is not None and int(tcfg.val_every) > 0 and step % int(tcfg.val_every) == 0:
+            _log_val_image(writer, model, _inference_params(p, ema, ema_decay), grid, scene,
+                           frames_val if frames_val is not None else frames, int(tcfg.val_downscale), step)
+        if int(tcfg.checkpoint_every) > 0 and step % int(tcfg.checkpoint_every) == 0:
+            save_checkpoint(out_dir, step, _state(p, o, pp, po, ema, grid, step, n_rays), meta)
+    bar.close()
+    seconds = time.perf_counter() - t0
+    save_checkpoint(out_dir, step, _state(p, o, pp, po, ema, grid, step, n_rays), meta)
+    if writer is not None:
+        writer.close()
+    sps = total_samples / seconds if seconds > 0 else 0.0
+    summary = {"steps": step, "steps_this_run": step - step0, "train_seconds": seconds,
+               "samples_per_second": sps, "final_loss": last.get("loss"), "final_psnr_batch": last.get("psnr"),
+               "n_rays": n_rays, "occupancy_fraction": float(grid.fraction()), "n_train_images": len(frames),
+               "image_size": [frames.cameras[0].width, frames.cameras[0].height], "fingerprint": fp,
+               "aabb": scene.aabb, "grid_box": scene.grid_box, "offset": frames_train.offset,
+               "frame": frames_train.frame, "epsg": frames_train.epsg, "T_E_frame": frames_train.T_E_frame,
+               "hash_max_resolution": scene.field.grid.max_resolution, "history": history}
+    write_json(out_dir / "train.json", summary)
+    return TrainResult(model, _inference_params(p, ema, ema_decay), grid, scene, pp, coupling, step, seconds, sps,
+                       float(last.get("loss", float("nan"))), float(last.get("psnr", float("nan"))), out_dir,
+                       history)
+
+
+def _inference_params(params, ema, ema_decay: float):
+    return ema if ema_decay > 0 else params
+
+
+def _state(p, o, pp, po, ema, grid, step, n_rays) -> dict:
+    return {"params": p, "opt_state": o, "pose_params": pp, "pose_opt_state": po, "ema": ema, "grid": grid,
+            "step": step, "n_rays": n_rays}
+
+
+def _tb_writer(path: Path):
+    from tensorboardX import SummaryWriter
+
+    return SummaryWriter(str(path))
+
+
+def _log_val_image(writer, model, params, grid, scene, frames: Frames, val_downscale: int, step: int) -> None:
+    from .data import downscale_camera
+    from .rays import pixel_directions
+
+    cam = downscale_camera(frames.cameras[0], max(val_downscale, 1))
+    T = frames.T_frame_cam[0]
+    out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], pixel_directions(cam), grid,
+                             scene.eval_render(scene.render.budget))
+    img = np.clip(out["rgb"].reshape(cam.height, cam.width, 3), 0, 1)
+    writer.add_image("val/rgb", img, step, dataformats="HWC")
+    depth = out["depth"].reshape(cam.height, cam.width)
+    writer.add_image("val/acc", out["acc"].reshape(cam.height, cam.width), step, dataformats="HW")
+    d = (depth - depth.min()) / max(float(np.ptp(depth)), 1e-6)
+    writer.add_image("val/depth", d, step, dataformats="HW")

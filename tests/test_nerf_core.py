@@ -1,0 +1,204 @@
+"""NeRF building blocks against independent references: scipy trilinear interpolation, the instant-ngp
+hash formula on Python integers, analytic volume rendering, quadrature on the sphere, brute force."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+from scipy.interpolate import RegularGridInterpolator
+
+from sapling_jax.io.cameras import CameraModel
+from sapling_jax.nerf.field import trunc_exp
+from sapling_jax.nerf.hash_encoding import HashGridSpec, encode, init_tables
+from sapling_jax.nerf.losses import distortion
+from sapling_jax.nerf.occupancy import init_grid, lookup, update_grid
+from sapling_jax.nerf.rays import _distort, pixel_directions, ray_box, undistort_normalized
+from sapling_jax.nerf.render import composite, render_weights
+from sapling_jax.nerf.sampling import march, scatter_to_rays
+from sapling_jax.nerf.sh import sh_encode
+
+SPEC = HashGridSpec(n_levels=4, n_features=2, log2_table=12, base_resolution=4, max_resolution=32)
+
+
+def _points(n, seed=0):
+    return np.random.default_rng(seed).uniform(0, 1, (n, 3)).astype(np.float32)
+
+
+def test_resolutions_follow_growth_factor():
+    b = np.exp((np.log(32) - np.log(4)) / 3)
+    assert SPEC.resolutions == tuple(int(np.floor(4 * b**i)) for i in range(4))
+    assert SPEC.dense_levels[0] and not SPEC.dense_levels[-1]  # 5³ ≤ 4096 < 33³
+
+
+@pytest.mark.parametrize("level", [0, 1])
+def test_dense_level_matches_scipy_trilinear(level):
+    """A one-to-one level is trilinear interpolation of the (N+1)³ vertex grid table[i + j(N+1) + k(N+1)²]."""
+    tables = init_tables(jax.random.PRNGKey(1), SPEC, scale=1.0)
+    n = SPEC.resolutions[level]
+    assert SPEC.dense_levels[level]
+    t = np.asarray(tables[level])
+    i, j, k = np.meshgrid(*(np.arange(n + 1),) * 3, indexing="ij")
+    vertex = t[i + j * (n + 1) + k * (n + 1) ** 2]  # (n+1, n+1, n+1, F)
+    ref = RegularGridInterpolator((np.linspace(0, 1, n + 1),) * 3, vertex)
+    x = np.concatenate([_points(500), [[0, 0, 0], [1, 1, 1], [1, 0, 0.5]]]).astype(np.float32)
+    got = np.asarray(encode(tables, x, SPEC))[:, 2 * level:2 * level + 2]
+    np.testing.assert_allclose(got, ref(x), atol=2e-5)
+
+
+def test_hashed_level_uses_instant_ngp_hash():
+    """A hashed level interpolates table[(i·1 ⊕ j·2654435761 ⊕ k·805459861) mod 2^32 mod T]."""
+    tables = init_tables(jax.random.PRNGKey(2), SPEC, scale=1.0)
+    level = SPEC.n_levels - 1
+    n, T = SPEC.resolutions[level], SPEC.table_size
+    t = np.asarray(tables[level])
+
+    def h(i, j, k):
+        return (((i * 1) ^ (j * 2654435761) ^ (k * 805459861)) % 2**32) % T
+
+    x = _points(200, seed=3)
+    got = np.asarray(encode(tables, x, SPEC))[:, 2 * level:]
+    for p, g in zip(x.astype(np.float64), got, strict=True):
+        q = p * n
+        b = np.minimum(np.floor(q).astype(int), n - 1)
+        f = q - b
+        want = np.zeros(2)
+        for c in np.ndindex(2, 2, 2):
+            w = np.prod([f[a] if c[a] else 1 - f[a] for a in range(3)])
+            want += w * t[h(b[0] + c[0], b[1] + c[1], b[2] + c[2])]
+        np.testing.assert_allclose(g, want, atol=2e-5)
+
+
+def test_encoding_gradients_match_finite_differences():
+    with jax.enable_x64(True):
+        tables = init_tables(jax.random.PRNGKey(0), SPEC, scale=1.0).astype(jnp.float64)
+        x = jnp.asarray(np.random.default_rng(4).uniform(0.05, 0.95, (6, 3)))
+        check_grads(lambda tb: encode(tb, x, SPEC), (tables,), order=1, modes=["rev"], atol=1e-6, rtol=1e-6)
+        check_grads(lambda xx: encode(tables, xx, SPEC), (x,), order=1, modes=["rev"], eps=1e-7, atol=1e-4,
+                    rtol=1e-4)
+
+
+def test_trunc_exp_value_and_clipped_gradient():
+    np.testing.assert_allclose(trunc_exp(jnp.float32(2.0)), np.exp(2.0), rtol=1e-6)
+    assert np.isclose(jax.grad(trunc_exp)(jnp.float32(3.0)), np.exp(3.0), rtol=1e-6)
+    assert np.isclose(jax.grad(trunc_exp)(jnp.float32(20.0)), np.exp(15.0), rtol=1e-5)
+
+
+def test_spherical_harmonics_are_orthonormal():
+    """∫ Y_i Y_j dω = δ_ij by Gauss–Legendre × uniform-φ quadrature (exact for these polynomials)."""
+    u, wu = np.polynomial.legendre.leggauss(12)
+    phi = np.arange(24) * 2 * np.pi / 24
+    cu, cp = np.meshgrid(u, phi, indexing="ij")
+    s = np.sqrt(1 - cu**2)
+    d = np.stack([s * np.cos(cp), s * np.sin(cp), cu], -1).reshape(-1, 3)
+    w = (wu[:, None] * np.full_like(cp, 2 * np.pi / 24)).reshape(-1)
+    Y = np.asarray(sh_encode(jnp.asarray(d), 4), np.float64)
+    gram = (Y * w[:, None]).T @ Y
+    np.testing.assert_allclose(gram, np.eye(16), atol=1e-5)
+
+
+def test_weights_match_analytic_constant_density():
+    """Constant σ on [a, b]: A = 1 − e^{−σ(b−a)} and E[t | hit] = a + 1/σ − L e^{−σL}/(1 − e^{−σL})."""
+    with jax.enable_x64(True):  # float64 so that only the quadrature differs from the integral
+        a, b, sigma, n = 1.0, 1.5, 4.0, 4000
+        delta = (b - a) / n
+        t = a + (np.arange(n) + 0.5) * delta
+        w, trans = render_weights(jnp.full((1, n), sigma), jnp.full((1, n), delta))
+        rgb = jnp.broadcast_to(jnp.array([0.2, 0.4, 0.6]), (1, n, 3))
+        color, depth, acc = composite(w, rgb, jnp.asarray(t)[None], jnp.ones((1, 3)))
+        L = b - a
+        assert float(acc[0]) == pytest.approx(1 - np.exp(-sigma * L), rel=1e-9)
+        want_depth = a + 1 / sigma - L * np.exp(-sigma * L) / (1 - np.exp(-sigma * L))
+        assert float(depth[0]) == pytest.approx(want_depth, abs=1e-6)
+        want_color = np.array([0.2, 0.4, 0.6]) * (1 - np.exp(-sigma * L)) + np.exp(-sigma * L)
+        np.testing.assert_allclose(np.asarray(color[0]), want_color, atol=1e-9)
+        assert float(trans[0, -1]) == pytest.approx(np.exp(-sigma * (L - delta)), rel=1e-9)
+
+
+def test_weights_sum_at_most_one_for_random_densities():
+    rng = np.random.default_rng(0)
+    sigma = jnp.asarray(rng.exponential(50.0, (64, 128)) * (rng.uniform(size=(64, 128)) < 0.3))
+    w, _ = render_weights(sigma, jnp.full_like(sigma, 0.01))
+    assert np.all(np.asarray(w) >= 0)
+    assert np.all(np.asarray(w.sum(-1)) <= 1 + 1e-6)
+
+
+def test_distortion_matches_pairwise_definition():
+    rng = np.random.default_rng(1)
+    w = rng.uniform(0, 0.1, (3, 20))
+    t = np.sort(rng.uniform(0, 2, (3, 20)), axis=1)
+    delta = 0.05
+    brute = (w[:, :, None] * w[:, None, :] * np.abs(t[:, :, None] - t[:, None, :])).sum((1, 2))
+    brute += (w**2).sum(1) * delta / 3
+    got = distortion(jnp.asarray(w), jnp.asarray(t), delta, jnp.ones(3, bool))
+    assert float(got) == pytest.approx(brute.mean(), rel=1e-5)
+
+
+def test_ray_box_slab_test():
+    o = jnp.array([[0.0, 0.0, -2.0], [0.0, 3.0, -2.0], [0.5, 0.5, 0.5]])
+    d = jnp.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    near, far = ray_box(o, d, jnp.array([[-1.0, -1, -1], [1.0, 1, 1]]))
+    np.testing.assert_allclose(np.asarray(near)[[0, 2]], [1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(far)[[0, 2]], [3.0, 0.5], atol=1e-6)
+    assert float(near[1]) >= float(far[1])  # missed
+
+
+def test_undistortion_inverts_opencv_model():
+    rng = np.random.default_rng(2)
+    x, y = rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.6, 0.6, 200)
+    for model, k in (("OPENCV", np.array([-0.1, 0.02, 0.003, -0.002])),
+                     ("OPENCV_FISHEYE", np.array([0.05, -0.01, 0.002, 0.0]))):
+        xd, yd = _distort(x, y, model, k)
+        ux, uy = undistort_normalized(xd, yd, model, k)
+        np.testing.assert_allclose(ux, x, atol=1e-7)
+        np.testing.assert_allclose(uy, y, atol=1e-7)
+
+
+def test_pixel_directions_pinhole():
+    cam = CameraModel(4, 2, 10.0, 20.0, 2.0, 1.0)
+    d = pixel_directions(cam)
+    np.testing.assert_allclose(d[0], [(0.5 - 2) / 10, (0.5 - 1) / 20, 1.0])
+    np.testing.assert_allclose(d[7], [(3.5 - 2) / 10, (1.5 - 1) / 20, 1.0])
+
+
+def test_compacted_march_equals_dense_samples():
+    """With a partly empty grid, compacted samples land exactly on the valid (ray, step) slots."""
+    grid = init_grid(8)
+    bits = np.zeros((8, 8, 8), bool)
+    bits[2:6, 2:6, 2:6] = True
+    grid = grid.replace(bitfield=jnp.asarray(bits))
+    r, s = 16, 64
+    rng = np.random.default_rng(3)
+    o = np.tile([0.5, 0.5, -1.0], (r, 1)) + rng.normal(0, 0.1, (r, 3)) * [1, 1, 0]
+    d = np.tile([0.0, 0.0, 1.0], (r, 1))
+    box = jnp.array([[0.0, 0, 0], [1.0, 1, 1]])
+    near, far = ray_box(jnp.asarray(o), jnp.asarray(d), box)
+    step = float(np.sqrt(3) / s)
+    full = march(None, jnp.asarray(o), jnp.asarray(d), near, far, grid, box, s, r * s, step)
+    t = np.asarray(full.t)
+    x = o[:, None] + t[..., None] * d[:, None]
+    want = (t < np.asarray(far)[:, None]) & np.asarray(lookup(grid, jnp.asarray(x)))
+    got = np.asarray(scatter_to_rays(jnp.ones(r * s), full, r, s)) > 0
+    np.testing.assert_array_equal(got, want)
+    assert np.asarray(full.ray_complete).all()
+    small = march(None, jnp.asarray(o), jnp.asarray(d), near, far, grid, box, s, int(want.sum()) // 2, step)
+    complete = np.asarray(small.ray_complete)
+    counts = want.sum(1)
+    np.testing.assert_array_equal(complete, np.cumsum(counts) <= int(want.sum()) // 2)
+
+
+def test_occupancy_update_marks_dense_region():
+    def density(x):  # a ball of radius 0.2 at the centre
+        return jnp.where(jnp.linalg.norm(x - 0.5, axis=-1) < 0.2, 100.0, 0.0)
+
+    grid = update_grid(init_grid(16), density, jax.random.PRNGKey(0), 16**3, 0.01, all_cells=True)
+    c = (np.stack(np.meshgrid(*(np.arange(16),) * 3, indexing="ij"), -1) + 0.5) / 16
+    r = np.linalg.norm(c - 0.5, axis=-1)
+    bits = np.asarray(grid.bitfield)
+    assert bits[r < 0.12].all()  # cells well inside the ball
+    assert not bits[r > 0.3].any()  # cells well outside
+    decayed = update_grid(grid, lambda x: jnp.zeros(x.shape[0]), jax.random.PRNGKey(1), 16**3, 0.01,
+                          all_cells=True)
+    np.testing.assert_allclose(np.asarray(decayed.density), 0.95 * np.asarray(grid.density), rtol=1e-6)
