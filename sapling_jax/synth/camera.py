@@ -1,6 +1,7 @@
 """The device's three cameras and the renderer (RGB, depth, part labels) by ray casting.
 
-Pixel rays follow the OpenCV model: a pixel ``(u, v)`` (centre of pixel (0, 0) at (0, 0)) is
+Pixel rays follow the OpenCV model with the COLMAP / nerfstudio pixel convention (the centre of pixel
+``(i, j)`` is at ``(u, v) = (i + 0.5, j + 0.5)``): a pixel is
 undistorted by fixed-point iteration of ``x_d = x·(1 + k1 r² + k2 r⁴) + tangential(p1, p2)`` and the
 ray is ``(x, y, 1)`` in the camera frame (x right, y down, z forward). Shading: sun (Lambert, cast
 shadows by a shadow ray, light through leaves from behind) + sky ambient, procedural albedo texture,
@@ -76,7 +77,7 @@ def distort(cam: CameraModel, xy: np.ndarray) -> np.ndarray:
 def pixel_rays(cam: CameraModel, uv: np.ndarray | None = None) -> np.ndarray:
     """Camera-frame ray directions ``(x, y, 1)`` of pixels ``uv`` (..., 2), default all (H, W)."""
     if uv is None:
-        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
+        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
         uv = np.stack([u, v], -1)
     xd = np.stack([(uv[..., 0] - cam.cx) / cam.fx, (uv[..., 1] - cam.cy) / cam.fy], -1)
     x = xd.copy()

@@ -33,8 +33,10 @@ from sapling_jax.geometry import interpolate_poses, se3_inverse
 from sapling_jax.io import (
     Cloud,
     Frames,
+    InputError,
     Trajectory,
     ns_to_image_name,
+    ns_to_seconds_text,
     scan_file_name,
     write_bytes,
     write_calibration,
@@ -68,7 +70,7 @@ def load_preset(preset: str | dict) -> dict:
     path = PRESET_DIR / f"{preset}.yaml"
     if not path.is_file():
         names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-        raise ValueError(f"unknown synth preset {preset!r} (have {names})")
+        raise InputError(path, f"unknown synth preset {preset!r} (have {names})")
     return OmegaConf.to_container(OmegaConf.load(path), resolve=True)
 
 
@@ -258,7 +260,7 @@ def synthesize(preset: str | dict, out: str | Path, seed: int = 0) -> dict:
                 )
                 if gt_all or walk.in_dome[i] >= 0:
                     rdir = gt / "renders" / name / cname
-                    stem = ns_to_image_name(t, "")
+                    stem = ns_to_seconds_text(t)
                     write_bytes(rdir / f"{stem}.depth.npy", _npy_bytes(r.depth))
                     write_image(rdir / f"{stem}.label.png", r.label)
                     write_image(rdir / f"{stem}.instance.png", r.instance)
