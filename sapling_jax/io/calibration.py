@@ -67,7 +67,10 @@ def read_calibration(path: str | Path) -> RigCalibration:
         model = str(c.get("model", "PINHOLE"))
         if model not in N_DIST:
             raise InputError(path, f"{where}.model {model!r} is not one of {sorted(N_DIST)}")
-        dist = np.asarray(c.get("distortion") or [], dtype=np.float64).reshape(-1)
+        try:
+            dist = np.asarray(c.get("distortion") or [], dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(path, f"{where}.distortion is not a list of numbers") from None
         if len(dist) not in N_DIST[model] or not np.all(np.isfinite(dist)):
             raise InputError(path, f"{where}.distortion has {len(dist)} values; {model} takes {N_DIST[model]}")
         fx, fy, cx, cy = _matrix(path, f"{where}.intrinsics", c["intrinsics"], (4,))

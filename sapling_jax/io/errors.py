@@ -15,7 +15,7 @@ class InputError(ValueError):
     def __init__(self, path: str | Path | None, problem: str, line: int | None = None):
         self.path = None if path is None else str(path)
         self.line = line
-        self.problem = problem
+        self.problem = " ".join(str(problem).splitlines())  # always one line
         where = self.path or "<input>"
         if line is not None:
             where = f"{where}:{line}"

@@ -80,11 +80,12 @@ def _camera(path, where: str, d: dict, image_path: Path | None) -> CameraModel:
 
 
 def _matrix(path, where: str, v, shape) -> np.ndarray:
+    """``v`` as a finite float array of ``shape`` (any of the shapes when given a list of them)."""
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError):
-        raise InputError(path, f"{where} is not a numeric array") from None
-    if a.shape != shape or not np.all(np.isfinite(a)):
+        raise InputError(path, f"{where} is not a numeric array of shape {shape}") from None
+    if a.shape not in (shape if isinstance(shape, list) else [shape]) or not np.all(np.isfinite(a)):
         raise InputError(path, f"{where} must be {shape} finite numbers, got shape {a.shape}")
     return a
 
@@ -109,10 +110,10 @@ def read_transforms_json(path: str | Path, check_images: bool = True) -> Frames:
         if not isinstance(fr, dict) or "file_path" not in fr or "transform_matrix" not in fr:
             raise InputError(path, f"{where} needs file_path and transform_matrix")
         img = root / str(fr["file_path"])
-        T = _matrix(path, f"{where}.transform_matrix", fr["transform_matrix"], np.shape(fr["transform_matrix"]))
+        T = _matrix(path, f"{where}.transform_matrix", fr["transform_matrix"], [(4, 4), (3, 4)])
         if T.shape == (3, 4):
             T = np.vstack([T, [0, 0, 0, 1]])
-        if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]):
+        if not np.allclose(T[3], [0, 0, 0, 1]):
             raise InputError(path, f"{where}.transform_matrix must be 4×4 (or 3×4) with last row 0 0 0 1")
         R = T[:3, :3]
         if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or np.linalg.det(R) < 0:

@@ -105,13 +105,15 @@ def read_pcd(path: str | Path) -> Cloud:
         n = int(hdr["POINTS"][0]) if "POINTS" in hdr else width * height
     except (ValueError, IndexError):
         raise InputError(path, "non-integer SIZE, COUNT, WIDTH, HEIGHT or POINTS") from None
+    if any(c < 1 or c > 1 << 16 for c in counts) or any(s not in (1, 2, 4, 8) for s in sizes) or n < 0:
+        raise InputError(path, f"bad COUNT {counts}, SIZE {sizes} or POINTS {n}")
     kinds = {"F": "f", "I": "i", "U": "u"}
     try:
         fmts = [f"<{kinds[t]}{s}" for t, s in zip(hdr["TYPE"], sizes, strict=True)]
         dtype = np.dtype([(nm if nm != "_" else f"_pad{i}", f, (c,) if c > 1 else ())
                           for i, (nm, f, c) in enumerate(zip(names, fmts, counts, strict=True))])
-    except (KeyError, TypeError):
-        raise InputError(path, f"unsupported TYPE/SIZE {hdr['TYPE']} {hdr['SIZE']}") from None
+    except (KeyError, TypeError, ValueError):
+        raise InputError(path, f"unsupported FIELDS/TYPE/SIZE {names} {hdr['TYPE']} {hdr['SIZE']}") from None
     mode = hdr["DATA"][0] if hdr["DATA"] else ""
     if mode == "ascii":
         rows = raw[body:].decode("ascii", errors="replace").splitlines()

@@ -59,6 +59,10 @@ def _parse_header(path: Path, raw: bytes):
             raise InputError(path, f"unknown PLY header keyword {tok[0]!r}", lineno)
     if fmt is None:
         raise InputError(path, "PLY header has no format line")
+    for name, _, props in elements:
+        names = [p[0] for p in props]
+        if len(set(names)) != len(names):
+            raise InputError(path, f"element {name!r} repeats a property name: {names}")
     return fmt, elements, body_start, len(header) + 1
 
 

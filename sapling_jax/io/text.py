@@ -8,6 +8,8 @@ from pathlib import Path
 
 from .errors import InputError
 
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+
 
 def read_text(path: str | Path) -> str:
     """The whole file as text; a missing, unreadable or non-UTF-8 file is an :class:`InputError`."""
@@ -54,7 +56,10 @@ def parse_int(token: str, path, lineno: int, what: str = "value") -> int:
     body = t[1:] if t[:1] in "+-" else t
     if not body.isdigit() or not body.isascii():
         raise InputError(path, f"{what} {token!r} is not an integer", lineno)
-    return int(t)
+    value = int(t)
+    if not INT64_MIN <= value <= INT64_MAX:
+        raise InputError(path, f"{what} {token!r} does not fit in 64 bits", lineno)
+    return value
 
 
 def expect_columns(tokens: list[str], n: int, path, lineno: int, what: str = "row") -> None:
