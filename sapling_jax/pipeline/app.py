@@ -35,7 +35,11 @@ def output_dir(cfg: DictConfig) -> Path:
 
 
 def stage_app(config_name: str) -> Callable[[Callable[[DictConfig, Path], Any]], Callable[[], None]]:
-    """Decorate ``fn(cfg, out_dir)`` into a Hydra ``main()`` with the stage contract."""
+    """Decorate ``fn(cfg, out_dir)`` into a Hydra ``main()`` with the stage contract.
+
+    The returned ``main`` keeps ``main.run = fn`` and ``main.config_name``, so ``run``/``demo``
+    chain exactly the stages a user runs by hand, each with its own composed config.
+    """
 
     def wrap(fn: Callable[[DictConfig, Path], Any]) -> Callable[[], None]:
         @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name=config_name)
@@ -49,6 +53,8 @@ def stage_app(config_name: str) -> Callable[[Callable[[DictConfig, Path], Any]],
                 print(f"sapling-jax {config_name}: error: {err}", file=sys.stderr)
                 sys.exit(2)
 
+        task.run = fn  # the undecorated stage, for orchestration: run(cfg, out_dir) -> summary
+        task.config_name = config_name
         return task
 
     return wrap
