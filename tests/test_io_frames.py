@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from sapling_jax.geometry import make_T, quat_xyzw_to_R, se3_exp, se3_inverse
+from sapling_jax.geometry import make_T, quat_wxyz_to_R, quat_xyzw_to_R, se3_exp, se3_inverse
 from sapling_jax.io import (
     CameraModel,
     Frames,
@@ -244,6 +244,24 @@ def test_colmap_model_through_pycolmap(tmp_path):
     _same_camera(frames.cameras[2], CameraModel(640, 480, 500, 510, 320, 240, "OPENCV", [0.01, -0.02, 0.001, 0.002]))
     np.testing.assert_allclose(np.sort(cloud.xyz, axis=0), np.sort(xyz, axis=0))
     np.testing.assert_allclose(cloud.rgb, np.tile([10, 20, 30], (5, 1)) / 255, atol=1e-7)
+
+
+def test_colmap_text_model_is_w_first(tmp_path):
+    pycolmap = pytest.importorskip("pycolmap")
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(model="PINHOLE", width=64, height=48, params=[50, 50, 32, 24],
+                                                    camera_id=1))
+    q_xyzw = np.array([0.0, 0.0, np.sin(np.pi / 8), np.cos(np.pi / 8)])  # 45° about z
+    rec.add_image_with_trivial_frame(pycolmap.Image(name="a.jpg", camera_id=1, image_id=1),
+                                     pycolmap.Rigid3d(pycolmap.Rotation3d(q_xyzw), np.array([1.0, 2.0, 3.0])))
+    rec.write_text(str(tmp_path))
+    row = [ln for ln in (tmp_path / "images.txt").read_text().splitlines() if ln and not ln.startswith("#")][0]
+    qw, qx, qy, qz = map(float, row.split()[1:5])  # images.txt: IMAGE_ID QW QX QY QZ TX TY TZ …
+    np.testing.assert_allclose([qx, qy, qz, qw], q_xyzw, atol=1e-12)
+    frames, _ = read_colmap_model(tmp_path, images_dir=tmp_path)
+    R_cw = frames.T_frame_cam[0, :3, :3].T
+    np.testing.assert_allclose(R_cw, quat_wxyz_to_R([qw, qx, qy, qz]), atol=1e-12)
+    np.testing.assert_allclose(-R_cw @ frames.T_frame_cam[0, :3, 3], [1, 2, 3], atol=1e-12)
 
 
 def test_colmap_missing_model(tmp_path):

@@ -16,6 +16,7 @@ from sapling_jax.io import (
     ns_to_image_name,
     read_calibration,
     read_image,
+    read_image_array,
     read_session,
     scan_file_name,
     scan_name_to_ns,
@@ -71,6 +72,17 @@ def test_image_round_trip_and_alpha(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"not a png")
     with pytest.raises(InputError, match="unreadable"):
         read_image(tmp_path / "bad.png")
+
+
+def test_label_and_16_bit_images_are_exact(tmp_path):
+    label = np.array([[0, 1, 2], [3, 255, 7]], np.uint8)
+    np.testing.assert_array_equal(read_image_array(write_image(tmp_path / "l.png", label)), label)
+    depth = np.array([[0, 1000, 65535]], np.uint16)
+    np.testing.assert_array_equal(read_image_array(write_image(tmp_path / "d.png", depth)), depth)
+    with pytest.raises(ValueError):
+        write_image(tmp_path / "i.png", np.array([[1, 2]], np.int64))  # ambiguous: labels or 0–1 values?
+    with pytest.raises(ValueError):
+        write_image(tmp_path / "d.jpg", depth)
 
 
 def _rig():

@@ -67,15 +67,34 @@ def read_image(path: str | Path, white_background: bool = False) -> np.ndarray:
     return np.ascontiguousarray(x)
 
 
-def write_image(path: str | Path, img: np.ndarray) -> Path:
-    """Write an (H, W, 3|4) or (H, W) array in [0, 1] (floats) or uint8 as 8-bit, atomically.
+def read_image_array(path: str | Path) -> np.ndarray:
+    """The pixels exactly as stored (e.g. a uint8 label map or a 16-bit PNG), no conversion."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "image file not found")
+    try:
+        return iio.imread(path)
+    except (OSError, ValueError, SyntaxError) as e:
+        raise InputError(path, f"unreadable image: {e}") from None
 
-    The format comes from the extension (``.png`` lossless, ``.jpg`` quality 95).
+
+def write_image(path: str | Path, img: np.ndarray) -> Path:
+    """Write an (H, W, 3|4) or (H, W) image atomically; the format comes from the extension.
+
+    Floats in [0, 1] (and bools) are written as 8-bit; uint8 as is; uint16 as is into a 16-bit PNG (label
+    and depth maps stay exact). ``.png`` is lossless, ``.jpg`` quality 95.
     """
     a = np.asarray(img)
-    if a.dtype != np.uint8:
+    suffix = Path(path).suffix.lower()
+    if a.dtype == np.bool_:
+        a = a.astype(np.uint8) * 255
+    elif a.dtype.kind == "f":
         a = np.clip(np.round(np.nan_to_num(a.astype(np.float64)) * 255), 0, 255).astype(np.uint8)
-    kwargs = {"quality": 95} if Path(path).suffix.lower() in (".jpg", ".jpeg") else {}
+    elif a.dtype == np.uint16 and suffix != ".png":
+        raise ValueError(f"16-bit images need .png, not {suffix!r}")
+    elif a.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"write_image takes floats in [0, 1], bool, uint8 or uint16, not {a.dtype}")
+    kwargs = {"quality": 95} if suffix in (".jpg", ".jpeg") else {}
     with atomic_path(path) as tmp:
         iio.imwrite(tmp, a, **kwargs)
     return Path(path)
