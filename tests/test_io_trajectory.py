@@ -155,3 +155,39 @@ def test_missing_file_and_unknown_format(tmp_path):
     (tmp_path / "x.txt").write_text("1 2 3 4 5\n")
     with pytest.raises(InputError, match="5 columns"):
         read_trajectory(tmp_path / "x.txt")
+
+
+# --- end to end: files read by us, ATE by sapling_jax.eval, against evo's numbers -----------------------------
+
+@pytest.mark.real
+def test_kitti_ate_equals_evos_stored_result(tmp_path):
+    import json
+    import zipfile
+
+    tm = pytest.importorskip("sapling_jax.eval.trajectory_metrics")
+    est = read_trajectory(real_path("evo_testdata", "KITTI_00_ORB.txt"))
+    ref = read_trajectory(real_path("evo_testdata", "KITTI_00_gt.txt"))
+    with zipfile.ZipFile(real_path("evo_testdata", "orb_ape.zip")) as z:  # evo_ape … --align, saved by evo
+        stats = json.loads(z.read("stats.json"))
+        assert "SE(3) Umeyama" in json.loads(z.read("info.json"))["title"]
+    res = tm.ate(est, ref, align="se3", max_dt_s=None)
+    for k in ("rmse", "mean", "median", "max", "min"):
+        assert res[f"{k}_m"] == pytest.approx(stats[k], abs=1e-6)
+
+
+@pytest.mark.real
+@pytest.mark.parametrize("est_name", ["freiburg1_xyz-rgbdslam.txt", "freiburg1_xyz-ORB_kf_mono.txt"])
+@pytest.mark.parametrize("align", ["se3", "sim3"])
+def test_tum_ate_equals_evo(est_name, align):
+    tm = pytest.importorskip("sapling_jax.eval.trajectory_metrics")
+    from evo.core import metrics, sync
+
+    est_path, ref_path = real_path("evo_testdata", est_name), real_path("evo_testdata", "freiburg1_xyz-groundtruth.txt")
+    ref_evo, est_evo = sync.associate_trajectories(evo_fi.read_tum_trajectory_file(str(ref_path)),
+                                                   evo_fi.read_tum_trajectory_file(str(est_path)), max_diff=0.01)
+    est_evo.align(ref_evo, correct_scale=align == "sim3")
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref_evo, est_evo))
+    res = tm.ate(read_trajectory(est_path), read_trajectory(ref_path), align=align, max_dt_s=0.01)
+    assert res["n_matched"] == ref_evo.num_poses
+    assert res["rmse_m"] == pytest.approx(ape.get_statistic(metrics.StatisticsType.rmse), abs=1e-6)
