@@ -7,11 +7,16 @@ colmap:
   sequential_overlap: 10
   spatial_max_neighbors: 20
   spatial_max_distance_m: 5.0
+  peak_threshold: 0.002      # SIFT contrast (COLMAP 0.0067): low-texture forest images need more features
   min_num_inliers: 15
+  init_min_num_inliers: 30   # COLMAP 100
+  init_min_tri_angle_deg: 6.0   # COLMAP 16
+  abs_pose_min_num_inliers: 12  # COLMAP 30
+  max_H_inlier_ratio: 0.99   # COLMAP 0.8; pairs mostly on the ground plane stay calibrated
   refine_intrinsics: false   # calibration.yaml intrinsics are trusted
   min_model_size: 3
   seed: 0
-max_gap_s: 0.25              # an image needs bracketing SLAM poses at most this far apart
+max_gap_s: 1.0              # an image needs bracketing SLAM poses at most this far apart (a SLAM outage otherwise)
 min_images: 5
 min_registered_frac: 0.5     # below: exit non-zero unless allow_partial
 allow_partial: false

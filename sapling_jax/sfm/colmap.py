@@ -31,6 +31,11 @@ MATCHERS = ("sequential", "exhaustive", "spatial")
 class ColmapOptions:
     """CPU-bounded COLMAP settings (the defaults suit a dome of ~50–150 images on 2 cores).
 
+    The defaults are more permissive than COLMAP's (SIFT ``peak_threshold`` 0.0067, initial pair
+    100 inliers / 16°, absolute pose 30 inliers, ``max_H_inlier_ratio`` 0.8): under a canopy the
+    texture is low and most matches lie on the ground, and a wrong registration is caught later by
+    the robust Sim(3) fit against SLAM.
+
     ``matchers`` run in order and add to the same match database (COLMAP skips pairs already
     matched); ``"spatial"`` needs position priors. ``refine_intrinsics=False`` keeps the calibrated
     intrinsics fixed in bundle adjustment.
@@ -39,11 +44,16 @@ class ColmapOptions:
     max_image_size: int = 640
     max_num_features: int = 2048
     num_threads: int = 2
-    matchers: tuple[str, ...] = ("sequential", "exhaustive")
+    matchers: tuple[str, ...] = ("sequential", "spatial")
     sequential_overlap: int = 10
     spatial_max_neighbors: int = 20
     spatial_max_distance_m: float = 5.0
+    peak_threshold: float = 0.002
     min_num_inliers: int = 15
+    init_min_num_inliers: int = 30
+    init_min_tri_angle_deg: float = 6.0
+    max_H_inlier_ratio: float = 0.99
+    abs_pose_min_num_inliers: int = 12
     refine_intrinsics: bool = False
     min_model_size: int = 3
     seed: int = 0
@@ -171,6 +181,7 @@ def run_colmap(
     extraction.num_threads = opts.num_threads
     extraction.use_gpu = False
     extraction.sift.max_num_features = opts.max_num_features
+    extraction.sift.peak_threshold = opts.peak_threshold
     for g in dict.fromkeys(groups):
         idx = [i for i in range(n) if groups[i] == g]
         reader = pycolmap.ImageReaderOptions()
@@ -192,6 +203,7 @@ def run_colmap(
     matching.use_gpu = False
     verification = pycolmap.TwoViewGeometryOptions()
     verification.min_num_inliers = opts.min_num_inliers
+    verification.max_H_inlier_ratio = opts.max_H_inlier_ratio
     verification.ransac.random_seed = opts.seed
     for matcher in opts.matchers:
         if matcher == "sequential":
@@ -218,6 +230,9 @@ def run_colmap(
     mapping.random_seed = opts.seed
     mapping.min_model_size = opts.min_model_size
     mapping.min_num_matches = opts.min_num_inliers
+    mapping.mapper.init_min_num_inliers = opts.init_min_num_inliers
+    mapping.mapper.init_min_tri_angle = opts.init_min_tri_angle_deg
+    mapping.mapper.abs_pose_min_num_inliers = opts.abs_pose_min_num_inliers
     fixed = cameras is not None and not opts.refine_intrinsics
     mapping.ba_refine_focal_length = not fixed
     mapping.ba_refine_extra_params = not fixed

@@ -45,7 +45,7 @@ class SfmConfig:
     """
 
     colmap: ColmapOptions = field(default_factory=ColmapOptions)
-    max_gap_s: float = 0.25
+    max_gap_s: float = 1.0
     min_images: int = 5
     min_registered_frac: float = 0.5
     allow_partial: bool = False
@@ -204,6 +204,18 @@ def _aligned_result(
     return SfmResult(frames, al.S_M_F, points, ref_centres[reg], inl_reg[reg], stats, model)
 
 
+def in_view(T_M_cam: np.ndarray, cameras: list[CameraModel], p_M: np.ndarray, min_depth: float = 0.1) -> np.ndarray:
+    """(N,) True where the point ``p_M`` projects inside the (pinhole) image of camera ``T_M_cam[i]``."""
+    T_cam_M = np.linalg.inv(T_M_cam)
+    pc = T_cam_M[:, :3, :3] @ np.asarray(p_M, dtype=np.float64) + T_cam_M[:, :3, 3]
+    ok = np.isfinite(pc).all(axis=1) & (pc[:, 2] > min_depth)
+    z = np.where(ok, pc[:, 2], 1.0)
+    u = np.array([c.fx for c in cameras]) * pc[:, 0] / z + np.array([c.cx for c in cameras])
+    v = np.array([c.fy for c in cameras]) * pc[:, 1] / z + np.array([c.cy for c in cameras])
+    w, h = np.array([c.width for c in cameras]), np.array([c.height for c in cameras])
+    return ok & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+
+
 def _flatten(images: dict[str, list[Path]], calibration: RigCalibration):
     """Per-image (path, camera name) in rig order, time-sorted within a camera (sequential matching)."""
     paths, groups, t_ns = [], [], []
@@ -229,6 +241,21 @@ def _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg):
     return T_M_cam, valid, warnings
 
 
+def _dome_images(images, calibration, trajectory, cfg: SfmConfig, centre_M):
+    paths, groups, t_ns = _flatten(images, calibration)
+    where = paths[0].parent if paths else "<dome>"
+    _check_count(len(paths), cfg, where)
+    T_M_cam, valid, warnings = _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg)
+    if centre_M is not None:
+        keep = ~valid | in_view(np.where(valid[:, None, None], T_M_cam, np.eye(4)),
+                                [calibration.cameras[g] for g in groups], centre_M)
+        log.info("%d/%d images see the dome centre", int(keep.sum()), len(keep))
+        paths, groups = [p for p, k in zip(paths, keep) if k], [g for g, k in zip(groups, keep) if k]
+        t_ns, T_M_cam, valid = t_ns[keep], T_M_cam[keep], valid[keep]
+        _check_count(len(paths), cfg, where)
+    return paths, groups, t_ns, T_M_cam, valid, warnings
+
+
 def run_dome(
     images: dict[str, list[Path]],
     calibration: RigCalibration,
@@ -238,18 +265,19 @@ def run_dome(
     T_E_M: np.ndarray | None = None,
     epsg: int | None = None,
     meta: dict | None = None,
+    centre_M: np.ndarray | None = None,
 ) -> SfmResult:
     """COLMAP on one dome and its Sim(3) into the SLAM map frame: poses ``Z^{M}`` in metres.
 
     ``images`` maps rig camera names to image paths named ``<sec>.<nsec>.jpg``; ``trajectory`` holds
     ``T_M_base`` (the session's or the merged map's); the SLAM camera centres also steer spatial
-    matching. Images without a SLAM pose are still reconstructed but not used for the fit.
+    matching. Images without a SLAM pose are still reconstructed but not used for the fit. With
+    ``centre_M`` (the sapling) only images whose SLAM camera sees it are kept (and those without a pose).
     """
     cfg = SfmConfig.from_dict(cfg)
-    paths, groups, t_ns = _flatten(images, calibration)
+    paths, groups, t_ns, T_M_cam_slam, valid, warnings = _dome_images(images, calibration, trajectory, cfg,
+                                                                      centre_M)
     where = paths[0].parent if paths else "<dome>"
-    _check_count(len(paths), cfg, where)
-    T_M_cam_slam, valid, warnings = _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg)
     if valid.sum() < 3:
         raise InputError(where, f"only {int(valid.sum())}/{len(paths)} images have a SLAM pose within "
                                 f"{cfg.max_gap_s} s of the trajectory ({len(trajectory)} poses); need 3")
@@ -309,13 +337,12 @@ def slam_frames(
     T_E_M: np.ndarray | None = None,
     epsg: int | None = None,
     meta: dict | None = None,
+    centre_M: np.ndarray | None = None,
 ) -> SfmResult:
     """No COLMAP: frames posed by ``T_M_base(t) · T_base_cam`` alone (images without a SLAM pose dropped)."""
     cfg = SfmConfig.from_dict(cfg)
-    paths, groups, t_ns = _flatten(images, calibration)
+    paths, groups, t_ns, T_M_cam, valid, warnings = _dome_images(images, calibration, trajectory, cfg, centre_M)
     where = paths[0].parent if paths else "<dome>"
-    _check_count(len(paths), cfg, where)
-    T_M_cam, valid, warnings = _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg)
     if valid.sum() < 1:
         raise InputError(where, f"none of the {len(paths)} images has a SLAM pose within {cfg.max_gap_s} s")
     idx = np.flatnonzero(valid)
