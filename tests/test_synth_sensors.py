@@ -141,7 +141,8 @@ def test_gnss_rate_noise_dropouts(tiny_world):
         e, n = to_utm.transform(fixes.lon_deg, fixes.lat_deg)
         err = np.hypot(e - (antenna[:, 0] + T_E_W[0, 3]), n - (antenna[:, 1] + T_E_W[1, 3]))
         assert 1.0 < np.median(err) < 6.0  # metre-level consumer GNSS under canopy
-        assert np.all(fixes.cov_enu[:, 0, 0] > 0.5)
+        reported = np.sqrt(fixes.cov_enu[:, 0, 0])
+        assert np.all((reported > 0.5) & (reported < 8.0))  # the receiver reports metre-level sigmas
 
 
 def test_slam_output_drifts_in_its_own_map_frame(tiny_world):
@@ -157,7 +158,7 @@ def test_slam_output_drifts_in_its_own_map_frame(tiny_world):
         err = np.linalg.norm(slam.positions - true_M[:, :3, 3], axis=1)
         length = np.linalg.norm(np.diff(gt.positions[idx], axis=0), axis=1).sum()
         assert err[0] < 0.03  # the map starts at the first pose (jitter only)
-        assert 0.0005 * length < err[-1] < 0.03 * length  # drift: 0.05–3 % of the distance walked
+        assert 0.001 * length < err.max() < 0.03 * length  # drift: 0.1–3 % of the distance walked
         jitter = np.diff(slam.positions - true_M[:, :3, 3], axis=0)
         assert 1e-3 < np.std(jitter) < 2e-2  # mm–cm pose noise
         assert abs(np.linalg.det(T_M_W[:3, :3]) - 1) < 1e-9 and abs(T_M_W[2, 0]) < 1e-12  # gravity aligned

@@ -18,7 +18,7 @@ from sapling_jax.io import CameraModel, RigCalibration
 
 from .mesh import GROUND, LEAF, OTHER, WOOD
 from .scene import Scene
-from .texture import fbm
+from .texture import fbm, value_noise
 
 SKY = 255  # label of pixels that hit nothing
 
@@ -126,10 +126,12 @@ def shade_albedo(scene: Scene, face: np.ndarray, p: np.ndarray) -> np.ndarray:
             q = p[m] * freq
             if lab == WOOD:
                 q = q * np.array([1.0, 1.0, 0.25])  # bark furrows run along the stem
-            n = fbm(q, 3, seed=lab) + (0.5 * fbm(p[m] * freq * 6, 2, seed=lab + 7) if lab == GROUND else 0.0)
+            n = fbm(q, 2 if lab == LEAF else 3, seed=lab)
+            if lab == GROUND:  # fine litter grain on top of the patches
+                n = n + 0.5 * (value_noise(p[m] * freq * 6, seed=lab + 7) - 0.5)
             tint = 1.0 + amp * n
             if lab == GROUND:  # moss and leaf-litter patches
-                moss = np.clip(fbm(p[m] * 0.6, 2, seed=11) * 4, -1, 1)[:, None]
+                moss = np.clip((value_noise(p[m] * 0.6, seed=11) - 0.5) * 4, -1, 1)[:, None]
                 out[m] = albedo[m] * tint[:, None] * (1 + 0.35 * moss * np.array([-0.4, 0.5, -0.6]))
             else:
                 out[m] = albedo[m] * tint[:, None]

@@ -40,7 +40,8 @@ def top_view(top: dict) -> np.ndarray:
     im = ax.imshow(t.z.T, origin="lower", extent=ext, cmap="terrain", alpha=0.45)
     fig.colorbar(im, ax=ax, shrink=0.6, label="ground height in W (m)")
     for tr in plot.trees:
-        ax.add_patch(plt.Circle(tr.position[:2], 0.8 + 8 * tr.stem_radius, color="saddlebrown", alpha=0.5))
+        ax.add_patch(plt.Circle(tr.position[:2], 4.0, color="darkgreen", alpha=0.12))
+        ax.add_patch(plt.Circle(tr.position[:2], max(tr.stem_radius, 0.3), color="saddlebrown"))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for c, (name, s) in zip(colours, top["sessions"].items()):
         p = s["walk"].T_W_base[:, :3, 3]
@@ -58,6 +59,6 @@ def top_view(top: dict) -> np.ndarray:
     ax.set_aspect("equal")
     ax.set_xlabel("x = east (m)")
     ax.set_ylabel("y = north (m)")
-    ax.set_title("synthetic plot: trajectories, GNSS fixes, saplings (*), trees (brown)")
+    ax.set_title("synthetic plot: trajectories, GNSS fixes, saplings (*), tree stems and crowns")
     ax.legend(fontsize=7, loc="upper right")
     return _figure_array(fig)

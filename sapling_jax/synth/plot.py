@@ -14,6 +14,8 @@ import numpy as np
 from .mesh import GROUND, LEAF, OTHER, WOOD, TriMesh, concat, frusta, icosphere
 from .texture import fbm
 
+BACKDROP = 255  # instance id of the distant forest wall: seen by cameras, casts no shadows
+
 
 @dataclass
 class Terrain:
@@ -189,7 +191,7 @@ def static_mesh(plot: Plot, season: str, rng: np.random.Generator) -> TriMesh:
     f = np.concatenate(
         [np.stack([idx, k + idx, 2 * k + idx], 1), np.stack([idx, 2 * k + idx, 3 * k + idx], 1)]
     )
-    parts.append(TriMesh(v, f, OTHER, 0, [0.12, 0.2, 0.09] if leafy else [0.24, 0.21, 0.18]))
+    parts.append(TriMesh(v, f, OTHER, BACKDROP, [0.12, 0.2, 0.09] if leafy else [0.24, 0.21, 0.18]))
     for kind, c, r in plot.clutter:
         if kind == "shrub":
             k = 5

@@ -26,14 +26,22 @@ class Hits:
 class Scene:
     """Ray casting against ``mesh``; rays are (origin, unit direction) in the mesh's frame."""
 
-    def __init__(self, mesh: TriMesh):
+    def __init__(self, mesh: TriMesh, no_shadow_instance: int | None = None):
+        """``no_shadow_instance``: faces of this instance are visible but ignored by :meth:`occluded`."""
         self.mesh = mesh
-        self._rc = o3d.t.geometry.RaycastingScene()
-        if len(mesh):
-            self._rc.add_triangles(
-                o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                o3d.core.Tensor(mesh.triangles.astype(np.uint32)),
+        self._rc = self._build(mesh.vertices, mesh.triangles)
+        self._shadow_rc = self._rc
+        if no_shadow_instance is not None and np.any(mesh.instance == no_shadow_instance):
+            self._shadow_rc = self._build(mesh.vertices, mesh.triangles[mesh.instance != no_shadow_instance])
+
+    @staticmethod
+    def _build(vertices: np.ndarray, triangles: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+        rc = o3d.t.geometry.RaycastingScene()
+        if len(triangles):
+            rc.add_triangles(
+                o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
             )
+        return rc
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray) -> Hits:
         shape = dirs.shape[:-1]
@@ -51,5 +59,5 @@ class Scene:
     def occluded(self, origins: np.ndarray, dirs: np.ndarray, t_max: float = np.inf) -> np.ndarray:
         """Whether each ray hits anything before ``t_max`` (shadow and sky-visibility rays)."""
         rays = np.concatenate([origins, dirs], -1).reshape(-1, 6).astype(np.float32)
-        t = self._rc.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        t = self._shadow_rc.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
         return (t < t_max).reshape(origins.shape[:-1])

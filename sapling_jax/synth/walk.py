@@ -71,20 +71,26 @@ def _dome_legs(
 
 
 def plan_walk(
-    plot: Plot, sapling_heights: np.ndarray, cfg: dict, t0_ns: int, rng: np.random.Generator
+    plot: Plot, sapling_heights: np.ndarray, cfg: dict, t0_ns: int, rng: np.random.Generator, variant: int = 0
 ) -> Walk:
     """The session's walk; ``cfg`` holds rate_hz, walk_speed, dome_speed, hold_height_m, dome_radii_m,
-    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``), row_margin_m."""
+    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``), row_margin_m.
+
+    ``variant`` (the session index) alternates the row order, so revisits start elsewhere; each session
+    also walks its rows up to ±0.4 m off the nominal lines.
+    """
     hold = float(cfg["hold_height_m"])
     half = plot.size / 2 - float(cfg.get("row_margin_m", 2.0))
     rows = list(plot.rows_y)
-    reverse_rows, flip = rng.random() < 0.5, rng.random() < 0.5
+    reverse_rows, flip = variant % 2 == 1, rng.random() < 0.5
+    shift = rng.uniform(-0.4, 0.4, len(rows))
     if reverse_rows:
         rows = rows[::-1]
     sapling_row = [int(np.argmin(np.abs(plot.rows_y - xy[1]))) for xy in plot.sapling_xy]
     legs: list[_Leg] = []
     for r_i, y in enumerate(rows):
         k_row = int(np.flatnonzero(plot.rows_y == y)[0])
+        y = y + shift[k_row]
         sign = -1.0 if (r_i % 2 == 1) ^ flip else 1.0
         x_a, x_b = -sign * half, sign * half
         stops = sorted(

@@ -55,7 +55,7 @@ from .gnss import canopy_cover, simulate_gnss
 from .lidar import spinning_scan, tls_scan
 from .mesh import concat, ply_bytes, sample_surface
 from .odometry import drift_trajectory, gravity_aligned_inverse
-from .plot import ground_z, make_plot, static_mesh
+from .plot import BACKDROP, ground_z, make_plot, static_mesh
 from .sapling import SaplingSpec, graph_in_W, grow_sapling, sapling_mesh, sapling_traits, season_variant
 from .scene import Scene
 from .walk import plan_walk
@@ -156,7 +156,7 @@ def synthesize(preset: str | dict, out: str | Path, seed: int = 0) -> dict:
         static = static_mesh(plot, season, _rng(seed, "static", season))
         full = concat([static, *meshes])
         write_bytes(gt / f"scene_{season}.ply", ply_bytes(full))
-        scenes[season] = Scene(full)
+        scenes[season] = Scene(full, no_shadow_instance=BACKDROP)
     clock["saplings_and_scene_s"] = time.perf_counter() - t_start
 
     rig = make_rig(cfg["camera"]["width"], cfg["camera"]["height"], cfg["camera"]["hfov_deg"])
@@ -172,7 +172,7 @@ def synthesize(preset: str | dict, out: str | Path, seed: int = 0) -> dict:
         sdir = out / "sessions" / name
         t0 = _utc_ns(sc["start_utc"])
         heights = np.array([season_traits[(s.id, season)]["height_m"] for s in saplings])
-        walk = plan_walk(plot, heights, cfg["walk"], t0, _rng(seed, "walk", name))
+        walk = plan_walk(plot, heights, cfg["walk"], t0, _rng(seed, "walk", name), variant=k_s)
         T_M_W = gravity_aligned_inverse(walk.T_W_base[0])
         rate = cfg["walk"]["rate_hz"]
         write_trajectory(
