@@ -6,6 +6,9 @@
 Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime.
 Synthetic (target: ≥ 90 % registered, centre error < 2 cm, rotation < 0.5°, scale error < 1 %, with the
 simulated SLAM noise and drift): the aligned poses ``Z^{M}`` against the true camera poses ``T_M_W · T_W_cam``.
+Printed beside them: the SLAM camera centres' own error against the same truth (the floor any alignment
+to SLAM inherits: drift accumulated before the dome) and the SfM shape error (best Sim(3) of the SfM
+centres onto the truth).
 """
 
 from __future__ import annotations
@@ -96,15 +99,19 @@ def synth(args) -> dict:
     err = np.linalg.norm(ours[:, :3, 3] - T_true[:, :3, 3], axis=1)
     rot = rotation_errors_deg(ours, T_true)
     # the scale COLMAP's frame really has: Umeyama of the unaligned SfM centres onto the true ones
-    reg = np.flatnonzero(res.model.registered)
-    T_F = res.model.T_F_cam[reg][mine]
-    _, _, s_true = umeyama(T_F[:, :3, 3], T_true[:, :3, 3])
+    in_model = {p: i for i, p in enumerate(res.model.image_paths)}
+    T_F = res.model.T_F_cam[[in_model[res.frames.image_paths[i]] for i in mine]]
+    R_t, t_t, s_true = umeyama(T_F[:, :3, 3], T_true[:, :3, 3])
+    shape = np.linalg.norm(s_true * T_F[:, :3, 3] @ R_t.T + t_t - T_true[:, :3, 3], axis=1)
+    slam = np.linalg.norm(res.centres_ref[mine] - T_true[:, :3, 3], axis=1)
     return {"truth_images": len(truth), "input_images": res.stats["n_images"],
-            "registered_of_truth": len(mine), "registration_rate_truth": len(mine) / len(truth),
-            "registration_rate": res.stats["registration_rate"],
+            "kept_of_truth": len(mine), "kept_rate_truth": len(mine) / len(truth),
+            "registration_rate": res.stats["registration_rate"], "n_dropped_outliers": res.stats["n_dropped_outliers"],
             "centre_rmse_m": float(np.sqrt(np.mean(err**2))), "centre_max_m": float(err.max()),
             "rot_median_deg": float(np.median(rot)), "rot_max_deg": float(rot.max()),
             "scale_error": float(res.stats["scale"] / s_true - 1), "align_rmse_m_vs_slam": res.stats["align_rmse_m"],
+            "slam_centre_rmse_m": float(np.sqrt(np.mean(slam**2))), "slam_centre_max_m": float(slam.max()),
+            "sfm_shape_rmse_m": float(np.sqrt(np.mean(shape**2))),
             "slam_drift_max_m": world["sessions"][dome["session"]]["drift"]["max_error_m"],
             "runtime_s": res.stats["runtime_s"], "wall_s": wall}
 

@@ -36,9 +36,11 @@ def _sim3(s, R, t):
     return S
 
 
-def test_align_recovers_sim3_and_rejects_outliers_like_evo():
+@pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (614_668.9, 5_737_131.1, 120.0)])  # local, UTM-sized map
+def test_align_recovers_sim3_and_rejects_outliers_like_evo(origin):
     rng = np.random.default_rng(0)
     T_M_cam = _dome_poses(40, rng)
+    T_M_cam[:, :3, 3] += origin
     s, R, t = 0.37, Rotation.from_rotvec([0.3, -1.1, 0.5]).as_matrix(), np.array([4.0, -2.0, 7.0])
     S_M_F = _sim3(s, R, t)
     S_F_M = np.linalg.inv(S_M_F)
@@ -55,7 +57,7 @@ def test_align_recovers_sim3_and_rejects_outliers_like_evo():
     assert al.n_inliers == 37 and not al.inliers[bad].any()
     good = np.setdiff1d(np.arange(40), bad)
     r_evo, t_evo, c_evo = umeyama_alignment(T_F_cam[good, :3, 3].T, noisy_M[good, :3, 3].T, with_scale=True)
-    np.testing.assert_allclose(al.S_M_F, _sim3(c_evo, r_evo, t_evo), atol=1e-9)
+    np.testing.assert_allclose(al.S_M_F, _sim3(c_evo, r_evo, t_evo), rtol=1e-9, atol=1e-6)
     assert abs(al.scale / s - 1) < 2e-3
     assert 0.002 < al.rmse_m < 0.008  # ≈ √3 · 3 mm of injected noise, minus the fitted dof
 

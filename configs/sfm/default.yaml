@@ -7,7 +7,7 @@ colmap:
   sequential_overlap: 10
   spatial_max_neighbors: 20
   spatial_max_distance_m: 5.0
-  peak_threshold: 0.002      # SIFT contrast (COLMAP 0.0067): low-texture forest images need more features
+  peak_threshold: 0.001      # SIFT contrast (COLMAP 0.0067): low-texture forest images need more features
   min_num_inliers: 15
   init_min_num_inliers: 30   # COLMAP 100
   init_min_tri_angle_deg: 6.0   # COLMAP 16
@@ -25,4 +25,5 @@ inlier_threshold_rel: 0.05
 ransac_iterations: 1000
 min_spread: 0.01             # camera centres flatter than this (2nd/1st singular value) count as collinear
 warn_rmse_m: 0.1
+drop_outliers: true          # registered images that are Umeyama outliers are left out of transforms.json
 aabb_margin_m: 0.05

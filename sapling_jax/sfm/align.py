@@ -77,8 +77,11 @@ def align_to_slam(
                 f"camera centres are (nearly) collinear: spread ratio {sv[1] / sv[0]:.2g} < {min_spread} "
                 f"over {len(c_M)} cameras; the rotation about their line is unobservable")
     thr = float(threshold_m) if threshold_m is not None else threshold_rel * scene_extent(c_M)
-    R, t, s, inliers = robust_umeyama(c_F, c_M, with_scale=True, threshold=thr, iterations=iterations, seed=seed)
-    S = sim3_matrix(s, R, t)
+    # fit on centred sets (map coordinates may be UTM-sized), then move the translation back
+    mu_F, mu_M = c_F.mean(0), c_M.mean(0)
+    R, t, s, inliers = robust_umeyama(c_F - mu_F, c_M - mu_M, with_scale=True, threshold=thr, iterations=iterations,
+                                      seed=seed)
+    S = sim3_matrix(s, R, t + mu_M - s * R @ mu_F)
     residuals = np.linalg.norm(sim3_transform_points(S, c_F) - c_M, axis=1)
     return Alignment(S, float(s), np.asarray(inliers, bool), residuals, thr)
 

@@ -48,7 +48,7 @@ class ColmapOptions:
     sequential_overlap: int = 10
     spatial_max_neighbors: int = 20
     spatial_max_distance_m: float = 5.0
-    peak_threshold: float = 0.002
+    peak_threshold: float = 0.001
     min_num_inliers: int = 15
     init_min_num_inliers: int = 30
     init_min_tri_angle_deg: float = 6.0

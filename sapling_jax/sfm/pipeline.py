@@ -41,7 +41,9 @@ class SfmConfig:
     ``min_registered_frac``: below it the stage fails unless ``allow_partial``.
     ``inlier_threshold_m``: Umeyama inlier distance in map metres (None: ``inlier_threshold_rel`` × the
     reference's scene size, for references of unknown scale). ``warn_rmse_m``: warn above this
-    aligned RMSE (the Oxford Spires recipe's 0.1 m).
+    aligned RMSE (the Oxford Spires recipe's 0.1 m). ``drop_outliers``: leave registered images whose
+    aligned centre misses their reference centre by more than the inlier threshold out of the frames
+    (a wrong registration or a bad SLAM stamp; either way the pose is not trustworthy).
     """
 
     colmap: ColmapOptions = field(default_factory=ColmapOptions)
@@ -54,6 +56,7 @@ class SfmConfig:
     ransac_iterations: int = 1000
     min_spread: float = 0.01
     warn_rmse_m: float = 0.1
+    drop_outliers: bool = True
     aabb_margin_m: float = 0.05
 
     @classmethod
@@ -154,7 +157,18 @@ def _aligned_result(
                                       cfg.min_spread)
     except DegenerateError as err:
         raise InputError(where, f"cannot align SfM to the reference poses: {err}") from None
-    T_M_cam = apply_to_poses(al.S_M_F, model.T_F_cam[reg])
+    inlier = np.zeros(len(reg), bool)
+    inlier[np.flatnonzero(pairs)[al.inliers]] = True
+    outlier = pairs & ~inlier  # registered, with a reference pose, but inconsistent with it
+    keep = reg & ~outlier if cfg.drop_outliers else reg
+    if outlier.any():
+        names = [model.image_paths[i].name for i in np.flatnonzero(outlier)]
+        warnings.append(f"{len(names)} registered images disagree with their reference pose by more than "
+                        f"{al.threshold_m:.3g}" + (" and were dropped" if cfg.drop_outliers else "")
+                        + f" (first: {', '.join(names[:3])})")
+        log.warning(warnings[-1])
+    idx = np.flatnonzero(keep)
+    T_M_cam = apply_to_poses(al.S_M_F, model.T_F_cam[idx])
     centres = T_M_cam[:, :3, 3]
     points = Cloud(np.zeros((0, 3)))
     if model.points is not None and len(model.points):
@@ -163,12 +177,9 @@ def _aligned_result(
     offset = centres.mean(0) if offset is None else np.asarray(offset, dtype=np.float64)
     T_local = T_M_cam.copy()
     T_local[:, :3, 3] -= offset
-    idx = np.flatnonzero(reg)
     frames = Frames([model.image_paths[i] for i in idx], [cameras[i] for i in idx], T_local, t_ns[idx], offset,
                     frame, object_aabb(points.xyz - offset, centres - offset, cfg.aabb_margin_m), **frames_kw)
-    inl_reg = np.zeros(len(reg), bool)
-    inl_reg[np.flatnonzero(pairs)[al.inliers]] = True
-    rot = rotation_errors_deg(T_M_cam[pairs[reg]], T_ref_cam[pairs])
+    rot = rotation_errors_deg(apply_to_poses(al.S_M_F, model.T_F_cam[inlier]), T_ref_cam[inlier])
     ref_centres = T_ref_cam[:, :3, 3]
     extent = scene_extent(ref_centres[pairs])
     if al.rmse_m > cfg.warn_rmse_m and cfg.inlier_threshold_m is not None:
@@ -189,8 +200,10 @@ def _aligned_result(
         "align_rmse_rel": al.rmse_m / extent if extent > 0 else float("nan"),
         "scene_extent_m": extent,
         "inlier_threshold": al.threshold_m,
-        "rot_median_deg": float(np.median(rot[al.inliers])),
-        "rot_max_deg": float(np.max(rot[al.inliers])),
+        "n_kept": len(idx),
+        "n_dropped_outliers": int((reg & ~keep).sum()),
+        "rot_median_deg": float(np.median(rot)),
+        "rot_max_deg": float(np.max(rot)),
         "n_models": len(model.model_sizes),
         "model_sizes": model.model_sizes,
         "n_points": len(points),
@@ -201,7 +214,7 @@ def _aligned_result(
     }
     log.info("SfM: %d/%d registered, scale %.4g, RMSE %.4g (%d inliers), rot median %.3g deg", model.n_registered,
              model.n_images, al.scale, al.rmse_m, al.n_inliers, stats["rot_median_deg"])
-    return SfmResult(frames, al.S_M_F, points, ref_centres[reg], inl_reg[reg], stats, model)
+    return SfmResult(frames, al.S_M_F, points, ref_centres[idx], inlier[idx], stats, model)
 
 
 def in_view(T_M_cam: np.ndarray, cameras: list[CameraModel], p_M: np.ndarray, min_depth: float = 0.1) -> np.ndarray:
