@@ -39,6 +39,16 @@ def test_ply_pcd_round_trip_is_lossless(tmp_path, ext):
         assert back.fields[k].dtype == v.dtype
 
 
+def test_ply_64_bit_integers(tmp_path):
+    small = Cloud(np.zeros((2, 3)), fields={"id": np.array([1, 2], np.int64)})
+    np.testing.assert_array_equal(read_cloud(write_cloud(tmp_path / "a.ply", small)).fields["id"], [1, 2])
+    stamps = Cloud(np.zeros((2, 3)), fields={"t_ns": np.array([1_700_000_000_000_000_001, 2], np.int64)})
+    with pytest.raises(ValueError, match="losslessly"):
+        write_cloud(tmp_path / "b.ply", stamps)
+    np.testing.assert_array_equal(read_cloud(write_cloud(tmp_path / "b.pcd", stamps)).fields["t_ns"],
+                                  stamps.fields["t_ns"])  # PCD has 8-byte integers
+
+
 def test_xyz_round_trip(tmp_path):
     c = _cloud()
     back = read_cloud(write_cloud(tmp_path / "c.xyz", c))

@@ -125,3 +125,50 @@ def test_random_bytes(name):
         _parse_or_input_error(name, data if isinstance(data, bytes) else data.encode())
 
     run()
+
+
+def _binary_clouds(tmp: Path) -> dict[str, bytes]:
+    """Small binary clouds of every format, written by us (so the test needs no real data)."""
+    import numpy as np
+
+    from sapling_jax.io import Cloud, write_cloud
+
+    rng = np.random.default_rng(0)
+    c = Cloud(rng.normal(size=(50, 3)) + 1000, rgb=rng.random((50, 3)), labels=rng.integers(0, 3, 50),
+              fields={"intensity": rng.random(50).astype(np.float32)})
+    out = {}
+    for ext in (".ply", ".pcd", ".las", ".laz"):
+        out[ext] = write_cloud(tmp / f"seed{ext}", c).read_bytes()
+    return out
+
+
+@pytest.mark.parametrize("ext", [".ply", ".pcd", ".las"])  # corrupt LAZ can take lazrs seconds per file
+def test_corrupted_binary_clouds(ext):
+    seed = _binary_clouds(Path(_DIR.name))[ext]
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(st.integers(0, len(seed)), st.lists(st.tuples(st.integers(0, len(seed) - 1), st.integers(0, 255)),
+                                               max_size=6))
+    def run(cut, flips):
+        data = bytearray(seed[:cut] if cut < len(seed) // 2 else seed)
+        for i, b in flips:
+            if i < len(data):
+                data[i] = b
+        p = Path(_DIR.name) / f"corrupt{ext}"
+        p.write_bytes(bytes(data))
+        try:
+            read_cloud(p)
+        except InputError as e:
+            assert e.path == str(p)
+
+    run()
+
+
+def test_truncated_laz():
+    seed = _binary_clouds(Path(_DIR.name))[".laz"]
+    p = Path(_DIR.name) / "cut.laz"
+    for cut in (0, 50, 200, len(seed) // 2, len(seed) - 10):
+        p.write_bytes(seed[:cut])
+        with pytest.raises(InputError) as e:
+            read_cloud(p)
+        assert e.value.path == str(p)

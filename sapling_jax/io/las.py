@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import laspy
+import lazrs
 import numpy as np
 
 from .atomic import atomic_path
@@ -29,10 +30,22 @@ def read_las(path: str | Path) -> Cloud:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "file not found")
+    # a corrupt length field makes laspy try to read terabytes: MemoryError means a broken file here
+    errors = (laspy.errors.LaspyException, lazrs.LazrsError, ValueError, OSError, EOFError, IndexError, MemoryError)
     try:
+        with laspy.open(path) as f:  # the header alone: is the point count possible for this file size?
+            h = f.header
+        need = h.offset_to_point_data + h.point_count * h.point_format.size
+        size = path.stat().st_size
+        if (need > size) if not h.are_points_compressed else (need > 50 * size):
+            raise InputError(path, f"header claims {h.point_count} points, more than the file holds")
         las = laspy.read(path)
-    except (laspy.errors.LaspyException, ValueError, OSError, EOFError) as e:
-        raise InputError(path, f"unreadable LAS/LAZ: {e}") from None
+    except errors as e:
+        raise InputError(path, f"unreadable LAS/LAZ ({type(e).__name__}): {' '.join(str(e).split())}") from None
+    except BaseException as e:  # lazrs turns a Rust panic on corrupt LAZ data into a BaseException
+        if type(e).__name__ != "PanicException":
+            raise
+        raise InputError(path, f"corrupt LAZ data (lazrs: {' '.join(str(e).split())})") from None
     xyz = np.stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)], axis=1).astype(np.float64)
     dims = list(las.point_format.dimension_names)
     rgb = None

@@ -149,6 +149,20 @@ def read_ply(path: str | Path) -> Cloud:
     return Cloud(xyz, rgb, labels, normals, fields)
 
 
+def _ply_storable(name: str, val: np.ndarray) -> np.ndarray:
+    """``val`` in a PLY scalar type without losing a value (PLY has no 64-bit integers)."""
+    if val.dtype.str[1:] in _NAMES:
+        return val
+    if val.dtype.kind == "b":
+        return val.astype(np.uint8)
+    if val.dtype.kind == "f":
+        return val.astype(np.float64)
+    for t in (np.int32, np.uint32):
+        if val.dtype.kind in "iu" and np.array_equal(val.astype(t), val):
+            return val.astype(t)
+    raise ValueError(f"field {name!r} ({val.dtype}) does not fit a PLY type losslessly; use .pcd or .las")
+
+
 def write_ply(path: str | Path, cloud: Cloud) -> Path:
     """Binary little-endian PLY: float64 ``x y z`` (lossless), uchar colour (8-bit), int ``label``."""
     cols: list[tuple[str, np.ndarray]] = [(c, cloud.xyz[:, k]) for k, c in enumerate("xyz")]
@@ -163,9 +177,7 @@ def write_ply(path: str | Path, cloud: Cloud) -> Path:
         val = np.asarray(val)
         if val.ndim != 1:
             raise ValueError(f"PLY stores scalar fields only; field {name!r} has shape {val.shape}")
-        if val.dtype.str[1:] not in _NAMES:
-            val = val.astype(np.float64 if val.dtype.kind == "f" else np.int32)
-        cols.append((name, val))
+        cols.append((name, _ply_storable(name, val)))
     dtype = np.dtype([(n, "<" + v.dtype.str[1:]) for n, v in cols])
     data = np.empty(len(cloud), dtype)
     for n, v in cols:
