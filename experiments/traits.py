@@ -24,16 +24,18 @@ log = logging.getLogger("sapling_jax.traits")
 
 
 def measure_file(path: Path, cfg: dict, name: str, progress: bool = False) -> tuple[Cloud, Traits]:
-    """Read ``path`` and measure its traits; InputError names the file."""
+    """Read ``path`` and measure its traits; returns its finite points (what the traits index) and the
+    traits. InputError names the file."""
     cloud = read_cloud(path)
     try:
-        return cloud, measure_traits(cloud, cfg, name=name, progress=progress)
+        traits = measure_traits(cloud, cfg, name=name, progress=progress)
     except InputError as err:
         raise InputError(path, err.problem) from None
+    return cloud.select(np.all(np.isfinite(cloud.xyz), axis=1)), traits
 
 
 def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = None) -> dict:
-    """All trait products of one cloud into ``out`` (atomic writes); returns the summary."""
+    """All trait products of one cloud (its finite points, as ``measure_file`` returns) into ``out``."""
     name, off = traits.name, traits.offset
     acc, lw = traits.accurate, traits.leaf_wood
     write_cloud(out / f"skeleton-{name}.pcd", Cloud(acc.tree.nodes + off))
@@ -43,9 +45,9 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
         if not o3d.io.write_line_set(str(tmp), lines, write_ascii=False):
             raise OSError(f"open3d could not write {tmp}")
     write_cloud(out / f"leaf-nodes-{name}.pcd", Cloud(lw.tips + off))
-    write_cloud(out / f"leaf-region-{name}.pcd", cloud.select(np.flatnonzero(_finite(cloud))[lw.leaf]))
-    write_cloud(out / f"rest-region-{name}.pcd", cloud.select(np.flatnonzero(_finite(cloud))[~lw.leaf]))
-    xyz = cloud.xyz[_finite(cloud)]
+    write_cloud(out / f"leaf-region-{name}.pcd", cloud.select(lw.leaf))
+    write_cloud(out / f"rest-region-{name}.pcd", cloud.select(~lw.leaf))
+    xyz = cloud.xyz
     for fname, fig in ((f"leaf-density-kde-{name}.png", kde_figure(traits.profile, name)),
                        (f"traits-{name}.png", three_panel_figure(xyz, acc.topology.nodes + off,
                                                                  acc.topology.edges, lw.leaf, name))):
@@ -55,10 +57,6 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     summary = {**traits.summary(), **(extra or {})}
     write_json(out / "traits.json", summary)
     return summary
-
-
-def _finite(cloud: Cloud) -> np.ndarray:
-    return np.all(np.isfinite(cloud.xyz), axis=1)
 
 
 @stage_app("traits")

@@ -26,7 +26,7 @@ from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collaps
 
 MIN_POINTS = 50
 # The paper's operating points (used where the config names none): accurate skeleton, over-skeleton.
-ACCURATE = {"down_sample": 0.008}
+ACCURATE = {"down_sample": 0.008, "prune_length_m": 0.03}
 SEGMENTATION = {"down_sample": 0.001}
 
 

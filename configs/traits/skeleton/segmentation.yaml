@@ -1,4 +1,4 @@
-# The paper's over-skeletonised graph (leaf segmentation): contraction on a 1 mm voxel grid (PC-Skeletor LBC defaults otherwise).
+# The paper's over-skeletonised graph for leaf segmentation: contraction on a 1 mm voxel grid.
 down_sample: 0.001
 init_contraction: 1.0
 init_attraction: 0.5
@@ -15,4 +15,4 @@ max_points: 200000         # the voxel grows until at most this many points are 
 fps_fraction: 0.1          # skeleton nodes: farthest-point samples of the contracted cloud
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
-prune_length_m: 0.0        # terminal twigs shorter than this are removed before counting bifurcations
+prune_length_m: 0.0        # the over-skeleton keeps every twig: its tips are the leaves

@@ -1,0 +1,20 @@
+# sapling-jax change before=CLOUD after=CLOUD out=DIR: register on stem + ground, distances, lost/new branches,
+#   trait deltas and the KDE Jensen-Shannon distance -> change.json, change-<name>.png (before red, after yellow).
+defaults:
+  - pipeline/stage@_here_
+  - traits: default
+  - _self_
+
+before: ???
+after: ???
+name: null            # file name tag (default: <before stem>-<after stem>)
+progress: false
+change:
+  stem_radius_m: 0.04       # stable part: points this close to the stem skeleton (order 0) ...
+  ground_band_m: 0.03       # ... or this close above the ground
+  icp_max_distance_m: 0.05
+  icp_iterations: 50
+  icp_min_gain: 0.1         # ICP is kept only where it lowers the stable-part RMSE of the identity by 10 %
+  match_tol_m: 0.03         # a skeleton node is matched when the other cloud has a point this close
+  missing_fraction: 0.6     # a branch is lost when more than this fraction of its nodes is unmatched
+  min_branch_m: 0.08        # shorter branches are not reported
