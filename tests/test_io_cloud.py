@@ -183,7 +183,11 @@ MALFORMED = {
     "ply truncated binary": ("a.ply", _ply(np.zeros(5, "<f4").tobytes()), "truncated", None),
     "ply no magic": ("b.ply", b"plx\nend_header\n", "not a PLY", 1),
     "ply ascii short row": ("c.ply", _ply(b"0 0 0\n1 1\n", fmt="ascii"), "2 values, expected 3", 9),
-    "ply ascii NaN": ("d.ply", _ply(b"0 0 0\nnan 1 1\n", fmt="ascii"), "non-finite", None),
+    "ply ascii NaN": ("d.ply", _ply(b"0 0 0\nnan 1 1\n", fmt="ascii"), "not finite", 9),
+    "ply ascii uchar range": ("q.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                              b"property float z\nproperty uchar red\nend_header\n0 0 0 300\n", "not a uint8", 9),
+    "pcd NaN label": ("r.pcd", b"FIELDS x y z label\nSIZE 4 4 4 4\nTYPE F F F U\nPOINTS 1\nDATA ascii\n1 2 3 nan\n",
+                      "not a uint32", 6),
     "ply unknown keyword": ("e.ply", b"ply\nformat ascii 1.0\nelemnt vertex 1\nend_header\n", "keyword", 3),
     "pcd truncated": ("f.pcd", b"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 3\nDATA binary\n" + bytes(20),
                       "truncated", None),

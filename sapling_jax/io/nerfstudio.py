@@ -169,7 +169,8 @@ def write_transforms_json(path: str | Path, frames: Frames) -> Path:
     path = Path(path)
     root = path.parent
     doc: dict = _camera_keys(frames.cameras[0]) if len(frames) else {}
-    doc.update({k: v for k, v in frames.meta.items() if k not in ("source", "frame_extras")})
+    reserved = {"source", "frame_extras", "frames", *_INTRINSIC_KEYS, *_OUR_KEYS}
+    doc.update({k: v for k, v in frames.meta.items() if k not in reserved})
     doc["frame"] = frames.frame
     doc["offset"] = frames.offset.tolist()
     if frames.aabb is not None:

@@ -16,6 +16,7 @@ from ..geometry import R_to_quat_wxyz, make_T, quat_wxyz_to_R
 from .atomic import atomic_path
 from .cloud import Cloud
 from .errors import InputError
+from .text import cast_column, parse_number_rows
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 _NORMALS = ("normal_x", "normal_y", "normal_z")
@@ -120,22 +121,17 @@ def read_pcd(path: str | Path) -> Cloud:
         rows = [(i, r) for i, r in enumerate(rows, start=header_lines + 1) if r.strip()]
         if len(rows) < n:
             raise InputError(path, f"file ends after {len(rows)} of {n} points", header_lines + len(rows) + 1)
-        flat = np.empty((n, sum(counts)), np.float64)
-        for j, (lineno, r) in enumerate(rows[:n]):
-            tok = r.split()
-            if len(tok) != flat.shape[1]:
-                raise InputError(path, f"point has {len(tok)} values, expected {flat.shape[1]}", lineno)
-            try:
-                flat[j] = [float(t) for t in tok]
-            except ValueError:
-                raise InputError(path, f"bad value in {r.strip()!r}", lineno) from None
+        linenos = [i for i, _ in rows[:n]]
+        flat = parse_number_rows(path, [r for _, r in rows[:n]], linenos, sum(counts), "point", allow_nan=True)
         data = np.empty(n, dtype)
         col = 0
         for nm, c in zip(dtype.names, counts, strict=True):
-            vals = flat[:, col:col + c]
-            if dtype[nm].base.kind in "ui" and nm not in ("rgb", "rgba"):
-                vals = np.round(vals)
-            data[nm] = (vals if c > 1 else vals[:, 0]).astype(dtype[nm].base)
+            base = dtype[nm].base
+            if base.kind in "ui":
+                vals = np.stack([cast_column(path, flat[:, col + j], base, linenos, nm) for j in range(c)], 1)
+            else:
+                vals = flat[:, col:col + c].astype(base)
+            data[nm] = vals if c > 1 else vals[:, 0]
             col += c
     elif mode == "binary":
         if len(raw) - body < n * dtype.itemsize:

@@ -15,6 +15,7 @@ import numpy as np
 from .atomic import atomic_path
 from .cloud import Cloud
 from .errors import InputError
+from .text import cast_column, parse_number_rows
 
 _TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -77,21 +78,14 @@ def _read_vertices(path: Path, fmt: str, elements, raw: bytes, body_start: int, 
                 continue
             if any(isinstance(p[1], tuple) for p in props):
                 raise InputError(path, "list properties in the vertex element are not supported")
-            dtype = np.dtype([(p, t) for p, t in props])
-            out = np.empty(count, dtype)
             if row + count > len(lines):
-                raise InputError(path, f"file ends after {len(lines) - row} of {count} vertices",
+                raise InputError(path, f"file ends after {max(0, len(lines) - row)} of {count} vertices",
                                  header_lines + len(lines) + 1)
-            for i in range(count):
-                lineno = header_lines + row + i + 1
-                tok = lines[row + i].split()
-                if len(tok) != len(props):
-                    raise InputError(path, f"vertex has {len(tok)} values, expected {len(props)}", lineno)
-                try:
-                    out[i] = tuple(float(v) if np.dtype(t).kind == "f" else int(v)
-                                   for v, (_, t) in zip(tok, props, strict=True))
-                except ValueError:
-                    raise InputError(path, f"bad vertex value in {lines[row + i]!r}", lineno) from None
+            first = header_lines + row + 1
+            vals = parse_number_rows(path, lines[row:row + count], first, len(props), "vertex")
+            out = np.empty(count, np.dtype([(p, t) for p, t in props]))
+            for k, (p, t) in enumerate(props):
+                out[p] = cast_column(path, vals[:, k], np.dtype(t), first, p)
             return out
         raise InputError(path, "PLY has no vertex element")
     order = "<" if fmt == "binary_little_endian" else ">"

@@ -6,6 +6,8 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
+
 from .errors import InputError
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
@@ -65,3 +67,44 @@ def parse_int(token: str, path, lineno: int, what: str = "value") -> int:
 def expect_columns(tokens: list[str], n: int, path, lineno: int, what: str = "row") -> None:
     if len(tokens) != n:
         raise InputError(path, f"{what} has {len(tokens)} columns, expected {n}", lineno)
+
+
+def parse_number_rows(path, lines: list[str], linenos, ncols: int, what: str = "row",
+                      allow_nan: bool = False) -> np.ndarray:
+    """(len(lines), ncols) float64 from whitespace-separated rows; errors name the line.
+
+    ``linenos`` is the first row's line number (rows consecutive) or one number per row. Values must be
+    finite (NaN allowed with ``allow_nan``: PCD marks invalid points so). One vectorised parse when every
+    row is clean; otherwise a row-by-row pass finds the bad line.
+    """
+    linenos = np.arange(linenos, linenos + len(lines)) if np.isscalar(linenos) else np.asarray(linenos)
+    counts = np.fromiter((len(line.split()) for line in lines), dtype=np.int64, count=len(lines))
+    bad = np.flatnonzero(counts != ncols)
+    if len(bad):
+        k = int(bad[0])
+        raise InputError(path, f"{what} has {counts[k]} values, expected {ncols}", int(linenos[k]))
+    try:
+        vals = np.array(" ".join(lines).split(), dtype=np.float64).reshape(len(lines), ncols)
+    except ValueError:
+        vals = None
+    if vals is not None and np.all(np.isfinite(vals) | (allow_nan & np.isnan(vals))):
+        return vals
+    for k, line in enumerate(lines):
+        for tok in line.split():
+            if not (allow_nan and tok.lower() == "nan"):
+                parse_float(tok, path, int(linenos[k]))
+    raise AssertionError("unreachable: a bad value was expected")  # pragma: no cover
+
+
+def cast_column(path, values: np.ndarray, dtype: np.dtype, linenos, what: str) -> np.ndarray:
+    """Float column → ``dtype``; integer types need integral values within their range."""
+    dtype = np.dtype(dtype)
+    if dtype.kind == "f":
+        return values.astype(dtype)
+    info = np.iinfo(dtype)
+    bad = np.flatnonzero((values != np.round(values)) | (values < info.min) | (values > info.max))
+    if len(bad):
+        k = int(bad[0])
+        line = linenos + k if np.isscalar(linenos) else int(linenos[k])
+        raise InputError(path, f"{what} value {values[k]:g} is not a {dtype} integer", line)
+    return values.astype(dtype)
