@@ -107,6 +107,22 @@ def test_we_read_what_open3d_writes(tmp_path, ext, kw):
     np.testing.assert_allclose(back.normals, c.normals, atol=atol)
 
 
+def test_big_endian_ply_with_16_bit_colour_and_alpha(tmp_path):
+    dt = np.dtype([("x", ">f8"), ("y", ">f8"), ("z", ">f8"), ("red", ">u2"), ("green", ">u2"), ("blue", ">u2"),
+                   ("alpha", "u1"), ("class", ">f4")])
+    v = np.array([(1.5, -2.0, 600000.25, 65535, 0, 32768, 7, 2.0), (0, 0, 0, 0, 65535, 0, 255, 1.0)], dt)
+    props = [("x", "double"), ("y", "double"), ("z", "double"), ("red", "ushort"), ("green", "ushort"),
+             ("blue", "ushort"), ("alpha", "uchar"), ("class", "float")]
+    header = ("ply\nformat binary_big_endian 1.0\nelement vertex 2\n" + "".join(f"property {t} {n}\n" for n, t in props)
+              + "element face 0\nproperty list uchar int vertex_indices\nend_header\n")
+    (tmp_path / "be.ply").write_bytes(header.encode() + v.tobytes())
+    c = read_cloud(tmp_path / "be.ply")
+    np.testing.assert_array_equal(c.xyz, [[1.5, -2.0, 600000.25], [0, 0, 0]])
+    np.testing.assert_allclose(c.rgb, [[1, 0, 32768 / 65535], [0, 1, 0]], rtol=1e-6)
+    np.testing.assert_array_equal(c.labels, [2, 1])
+    np.testing.assert_array_equal(c.fields["alpha"], [7, 255])
+
+
 def test_pcd_viewpoint_is_w_first(tmp_path):
     s = np.sqrt(0.5)
     p = tmp_path / "v.pcd"

@@ -1,6 +1,6 @@
 """PLY point clouds (ascii, binary little/big endian); written binary little endian.
 
-Vertex properties map to :class:`Cloud` as ``x y z`` (float64 written), ``red green blue`` (uchar, or
+Vertex properties map to :class:`Cloud` as ``x y z`` (float64 written), ``red green blue`` (uchar, ushort or
 float in [0, 1]), ``nx ny nz``, ``label``/``class``/``scalar_label`` → ``labels``; every other scalar
 property becomes ``fields[name]`` (CloudCompare's ``scalar_`` prefix is dropped). Other elements
 (faces, edges) are skipped.
@@ -121,8 +121,9 @@ def read_ply(path: str | Path) -> Cloud:
     rgb = None
     if all(c in names for c in ("red", "green", "blue")):
         cols = np.stack([v[c] for c in ("red", "green", "blue")], axis=1)
-        rgb = cols.astype(np.float32) / np.float32(255 if cols.dtype.kind in "ui" else 1)
-        used |= {"red", "green", "blue", "alpha"}
+        scale = np.iinfo(cols.dtype).max if cols.dtype.kind in "ui" else 1  # uchar 255, ushort 65535
+        rgb = cols.astype(np.float32) / np.float32(scale)
+        used |= {"red", "green", "blue"}
     normals = None
     if all(c in names for c in ("nx", "ny", "nz")):
         normals = np.stack([v[c].astype(np.float64) for c in ("nx", "ny", "nz")], axis=1)
@@ -130,8 +131,10 @@ def read_ply(path: str | Path) -> Cloud:
     labels = None
     for name in _LABEL_NAMES:
         if name in names:
-            labels = v[name].astype(np.int32)
-            used.add(name)
+            lab = v[name]
+            if lab.dtype.kind in "iu" or np.array_equal(lab, np.round(lab)):  # float labels only when integral
+                labels = lab.astype(np.int32)
+                used.add(name)
             break
     fields = {}
     for name in names:
