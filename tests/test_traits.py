@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import real_path
 from scipy.stats import gaussian_kde
 
-from sapling_jax.io import Cloud, InputError
+from sapling_jax.io import Cloud, InputError, read_cloud
 from sapling_jax.traits.bifurcations import count_bifurcations, pruning_curve
 from sapling_jax.traits.height import stem_height
 from sapling_jax.traits.measure import measure_traits, skeletonize
@@ -223,9 +224,6 @@ def test_vertical_plane_tree_is_measured():
 
 @pytest.mark.real
 def test_real_tree_skeleton_and_height():
-    from tests.conftest import real_path
-    from sapling_jax.io import read_cloud
-
     cloud = read_cloud(real_path("trees", "adtree_tree1.xyz"))
     h = stem_height(cloud.xyz)
     assert h.height_m == pytest.approx(np.ptp(cloud.xyz[:, 2]), abs=1e-9)  # segmented tree: no outliers

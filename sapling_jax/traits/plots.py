@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from sapling_jax.traits.profile import Profile  # noqa: E402
@@ -86,6 +87,7 @@ def three_panel_figure(xyz: np.ndarray, nodes: np.ndarray, edges: np.ndarray, le
 def change_figure(before: np.ndarray, after: np.ndarray, lost: np.ndarray, new: np.ndarray, title: str) -> Figure:
     """Before in red, after in yellow (the paper's overlay); lost branch locations circled."""
     u = side_axis(np.vstack([before, after]))
+    lost, new = np.asarray(lost, dtype=np.float64).reshape(-1, 3), np.asarray(new, dtype=np.float64).reshape(-1, 3)
     fig, ax = plt.subplots(figsize=(6, 7), dpi=120)
     b, a = before[_thin(len(before))], after[_thin(len(after), 1)]
     ax.scatter(b @ u, b[:, 2], s=0.4, c="red", lw=0, label="before")
@@ -99,7 +101,11 @@ def change_figure(before: np.ndarray, after: np.ndarray, lost: np.ndarray, new: 
     ax.set_aspect("equal")
     ax.set_xlabel("horizontal (m)")
     ax.set_ylabel("z (m)")
-    ax.legend(loc="upper right", markerscale=8, fontsize=8)
+    handles = [Line2D([], [], ls="", marker="o", ms=5, color=c, label=k) for c, k in (("red", "before"),
+                                                                                    ("gold", "after"))]
+    handles += [Line2D([], [], ls="", marker="o", ms=10, mfc="none", color=c, label=k)
+                for c, k, pts in (("black", "lost branch", lost), ("tab:blue", "new branch", new)) if len(pts)]
+    ax.legend(handles=handles, loc="upper right", fontsize=8)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return fig

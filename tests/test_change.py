@@ -1,0 +1,52 @@
+"""Change between two sessions of an analytic sapling: a removed branch is found where it was."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_traits import TREE, analytic_tree
+
+from sapling_jax.io import Cloud
+from sapling_jax.traits.change import ChangeParams, detect_change, kde_distance
+from sapling_jax.traits.measure import measure_traits
+
+CFG = {"accurate": {"prune_length_m": 0.03}, "segmentation": {"down_sample": 0.008}}
+
+
+def with_ground(cloud: Cloud, seed: int) -> Cloud:
+    """Add a ground disc (label 2, radius 0.3 m) at z = 0 so the registration is well posed."""
+    rng = np.random.default_rng(seed)
+    r, t = 0.3 * np.sqrt(rng.uniform(0, 1, 1500)), rng.uniform(0, 2 * np.pi, 1500)
+    ground = np.c_[r * np.cos(t), r * np.sin(t), np.zeros(1500)]
+    return Cloud(np.vstack([cloud.xyz, ground]), labels=np.r_[cloud.labels, np.full(1500, 2, np.int32)])
+
+
+@pytest.fixture(scope="module")
+def sessions():
+    before = with_ground(analytic_tree(spacing=0.006, seed=0), 0)
+    lost = TREE[2]  # the lateral from (0, 0, 0.55) to (-0.1, 0.27, 0.75)
+    after = with_ground(analytic_tree(spacing=0.006, seed=1, tree=[s for s in TREE if s is not lost]), 1)
+    shift = np.array([0.012, -0.008, 0.006])
+    after = Cloud(after.xyz + shift, labels=after.labels)
+    return before, after, lost, shift, measure_traits(before, CFG), measure_traits(after, CFG)
+
+
+def test_registration_recovers_shift_on_stable_parts(sessions):
+    before, after, _, shift, tb, ta = sessions
+    ch = detect_change(before.xyz, tb, after.xyz, ta, ChangeParams(), before.labels, after.labels)
+    np.testing.assert_allclose(ch.T_B_A[:3, 3], -shift, atol=0.003)
+    assert np.median(ch.d_after_to_before) < 0.005  # the unchanged parts coincide after registration
+
+
+def test_lost_branch_detected_and_located(sessions):
+    before, after, lost, _, tb, ta = sessions
+    ch = detect_change(before.xyz, tb, after.xyz, ta, ChangeParams(), before.labels, after.labels)
+    assert len(ch.lost) == 1 and len(ch.new) == 0
+    a, b = np.asarray(lost[0], float), np.asarray(lost[1], float)
+    found = ch.lost[0]
+    assert np.linalg.norm(found.base_xyz - a) < 0.05  # where the branch left the stem
+    assert np.linalg.norm(found.centroid_xyz - (a + b) / 2) < 0.06
+    assert found.length_m == pytest.approx(np.linalg.norm(b - a), rel=0.3)
+    assert ch.summary()["n_lost_branches"] == 1
+    assert kde_distance(tb, tb) == 0.0
+    assert 0.0 <= ch.kde_js <= 1.0
