@@ -1,7 +1,8 @@
 # Demo world: two saplings revisited in July and August (one branch broken), 192×144 images, ≥ 40 dome views each.
 name: demo
 earth: {lat: 51.7733, lon: -1.3380, alt: 120.0, epsg: 32630}   # Wytham Woods, UK
-plot: {size_m: 28.0, cell_m: 0.75, relief_m: 0.6, row_spacing_m: 10.0, n_trees: 10, n_clutter: 14, crown_clusters: 60}
+plot: {size_m: 28.0, row_margin_m: 3.0, cell_m: 0.75, relief_m: 0.6, row_spacing_m: 10.0,
+       n_trees: 10, n_clutter: 14, crown_clusters: 60}
 saplings:
   heights_m: [0.8, 1.4]
   species: [broadleaf]
@@ -16,7 +17,6 @@ walk:
   hold_height_m: 1.3
   dome_radii_m: [1.0, 1.2, 1.45]
   dome_heights_m: [-0.3, 0.15, 0.6]
-  row_margin_m: 3.0
   walk_pitch_deg: 12.0
 camera: {width: 192, height: 144, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 0.8, noise_sigma: 0.01, exposure_sigma: 0.08,
          exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}

@@ -1,7 +1,8 @@
 # CI world: one sapling, two sessions (summer, winter), a short walk with one small dome, 64×48 images.
 name: tiny
 earth: {lat: 51.7733, lon: -1.3380, alt: 120.0, epsg: 32630}   # Wytham Woods, UK
-plot: {size_m: 14.0, cell_m: 1.0, relief_m: 0.3, row_spacing_m: 8.0, n_trees: 3, n_clutter: 4, crown_clusters: 25}
+plot: {size_m: 14.0, row_margin_m: 3.0, cell_m: 1.0, relief_m: 0.3, row_spacing_m: 8.0,
+       n_trees: 3, n_clutter: 4, crown_clusters: 25}
 saplings:
   heights_m: [0.9]
   species: [broadleaf]
@@ -16,7 +17,6 @@ walk:
   hold_height_m: 1.3
   dome_radii_m: [1.0, 1.25]
   dome_heights_m: [-0.2, 0.35]
-  row_margin_m: 3.0
   walk_pitch_deg: 12.0
 camera: {width: 64, height: 48, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 1.0, noise_sigma: 0.01, exposure_sigma: 0.08,
          exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}

@@ -110,7 +110,7 @@ def tls_scan(
     ts = np.take_along_axis(t, order, 1)
     fs = np.take_along_axis(face, order, 1)
     # group sorted ranges: a new group starts after a gap > 5 cm
-    gap = np.diff(ts, axis=1) > 0.05
+    gap = np.diff(np.where(np.isfinite(ts), ts, 1e9), axis=1) > 0.05  # misses form the last group
     group = np.concatenate([np.zeros((n_beam, 1), np.int64), np.cumsum(gap, axis=1)], 1)
     finite = np.isfinite(ts)
     n_groups = k

@@ -46,6 +46,7 @@ class Plot:
     clutter: list[tuple[str, np.ndarray, float]]  # (kind, centre, radius)
     sapling_xy: np.ndarray  # (N, 2)
     rows_y: np.ndarray  # y of the walk rows
+    row_half_length: float  # rows run over |x| ≤ this; the walk turns along x = ±row_half_length
 
 
 def ground_z(t: Terrain, xy: np.ndarray) -> np.ndarray:
@@ -85,6 +86,7 @@ def make_plot(cfg: dict, rng: np.random.Generator) -> Plot:
     n_rows = max(1, int(np.floor(size * 0.8 / spacing)) + 1)
     rows_y = (np.arange(n_rows) - (n_rows - 1) / 2) * spacing
     half = 0.4 * size
+    row_half = size / 2 - float(cfg.get("row_margin_m", 3.0))
     saplings: list[np.ndarray] = []
     for k in range(int(cfg["n_saplings"])):
         for _ in range(1000):  # 2–3 m beside a row, spread along x
@@ -98,6 +100,7 @@ def make_plot(cfg: dict, rng: np.random.Generator) -> Plot:
     def free(p, clearance_row, clearance_sapling, placed, clearance_placed):
         return (
             np.min(np.abs(p[1] - rows_y)) >= clearance_row
+            and not (abs(abs(p[0]) - row_half) < clearance_row and abs(p[1]) <= rows_y.max() + clearance_row)
             and _far(p, saplings, clearance_sapling)
             and _far(p, placed, clearance_placed)
         )
@@ -136,7 +139,7 @@ def make_plot(cfg: dict, rng: np.random.Generator) -> Plot:
         clutter.append(
             (kind, np.array([p[0], p[1], float(ground_z(terrain, p))]), float(rng.uniform(0.2, 0.6)))
         )
-    return Plot(size, terrain, trees, clutter, np.array(saplings).reshape(-1, 2), rows_y)
+    return Plot(size, terrain, trees, clutter, np.array(saplings).reshape(-1, 2), rows_y, row_half)
 
 
 def terrain_mesh(t: Terrain, summer: bool) -> TriMesh:
@@ -202,7 +205,7 @@ def static_mesh(plot: Plot, season: str, rng: np.random.Generator) -> TriMesh:
         elif kind == "rock":
             parts.append(_blobs(c[None], np.array([r * 0.7]), OTHER, [0.45, 0.44, 0.42], rng, squash=0.6))
         else:  # a fallen log along a random direction
-            d = rng.normal(size=3) * [1, 1, 0]
+            d = np.array([1.0, rng.normal(0, 0.15), 0.0])  # along the rows, so it never blocks the walk
             d /= np.linalg.norm(d)
             a = c - d * 4 * r + [0, 0, 0.5 * r]
             v, f = frusta(a[None], (a + 8 * r * d)[None], np.array([0.5 * r]), np.array([0.45 * r]), 10)

@@ -74,13 +74,14 @@ def plan_walk(
     plot: Plot, sapling_heights: np.ndarray, cfg: dict, t0_ns: int, rng: np.random.Generator, variant: int = 0
 ) -> Walk:
     """The session's walk; ``cfg`` holds rate_hz, walk_speed, dome_speed, hold_height_m, dome_radii_m,
-    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``), row_margin_m.
+    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``); rows span
+    ``|x| ≤ plot.row_half_length``.
 
     ``variant`` (the session index) alternates the row order, so revisits start elsewhere; each session
     also walks its rows up to ±0.4 m off the nominal lines.
     """
     hold = float(cfg["hold_height_m"])
-    half = plot.size / 2 - float(cfg.get("row_margin_m", 2.0))
+    half = plot.row_half_length
     rows = list(plot.rows_y)
     reverse_rows, flip = variant % 2 == 1, rng.random() < 0.5
     shift = rng.uniform(-0.4, 0.4, len(rows))
