@@ -7,8 +7,9 @@ Real: registration rate, aligned camera-centre RMSE relative to the scene size, 
 Synthetic (target: ≥ 90 % registered, centre error < 2 cm, rotation < 0.5°, scale error < 1 %, with the
 simulated SLAM noise and drift): the aligned poses ``Z^{M}`` against the true camera poses ``T_M_W · T_W_cam``.
 Printed beside them: the SLAM camera centres' own error against the same truth (the floor any alignment
-to SLAM inherits: drift accumulated before the dome) and the SfM shape error (best Sim(3) of the SfM
-centres onto the truth).
+to SLAM inherits: drift accumulated before the dome), the SfM shape error (best Sim(3) of the SfM
+centres onto the truth) and the errors against the truth carried into the drifted SLAM frame at the dome
+(best Sim(3) truth → SLAM centres), i.e. with the SLAM's own drift removed.
 """
 
 from __future__ import annotations
@@ -104,6 +105,14 @@ def synth(args) -> dict:
     R_t, t_t, s_true = umeyama(T_F[:, :3, 3], T_true[:, :3, 3])
     shape = np.linalg.norm(s_true * T_F[:, :3, 3] @ R_t.T + t_t - T_true[:, :3, 3], axis=1)
     slam = np.linalg.norm(res.centres_ref[mine] - T_true[:, :3, 3], axis=1)
+    # the truth carried into the drifted SLAM frame around the dome (best Sim(3) truth → SLAM centres):
+    # what loose coupling can at best reproduce, since it aligns to SLAM by design
+    R_d, t_d, s_d = umeyama(T_true[:, :3, 3], res.centres_ref[mine])
+    T_true_slam = T_true.copy()
+    T_true_slam[:, :3, :3] = R_d @ T_true[:, :3, :3]
+    T_true_slam[:, :3, 3] = s_d * T_true[:, :3, 3] @ R_d.T + t_d
+    err_d = np.linalg.norm(ours[:, :3, 3] - T_true_slam[:, :3, 3], axis=1)
+    rot_d = rotation_errors_deg(ours, T_true_slam)
     return {"truth_images": len(truth), "input_images": res.stats["n_images"],
             "kept_of_truth": len(mine), "kept_rate_truth": len(mine) / len(truth),
             "registration_rate": res.stats["registration_rate"], "n_dropped_outliers": res.stats["n_dropped_outliers"],
@@ -112,6 +121,10 @@ def synth(args) -> dict:
             "scale_error": float(res.stats["scale"] / s_true - 1), "align_rmse_m_vs_slam": res.stats["align_rmse_m"],
             "slam_centre_rmse_m": float(np.sqrt(np.mean(slam**2))), "slam_centre_max_m": float(slam.max()),
             "sfm_shape_rmse_m": float(np.sqrt(np.mean(shape**2))),
+            "drift_removed_centre_rmse_m": float(np.sqrt(np.mean(err_d**2))),
+            "drift_removed_centre_max_m": float(err_d.max()),
+            "drift_removed_rot_median_deg": float(np.median(rot_d)), "drift_removed_rot_max_deg": float(rot_d.max()),
+            "slam_dome_scale_error": float(s_d - 1),
             "slam_drift_max_m": world["sessions"][dome["session"]]["drift"]["max_error_m"],
             "runtime_s": res.stats["runtime_s"], "wall_s": wall}
 

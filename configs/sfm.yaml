@@ -16,7 +16,8 @@ session: null         # session id (with domes) or session folder (with t_start_
 t_start_ns: null
 t_end_ns: null
 cams: null            # rig cameras to use (e.g. [cam0]); default all
-centre: null          # [x, y, z] in the map frame: keep images whose SLAM camera sees it (default: the dome's centre_M)
+centre: auto          # [x, y, z] in the map frame: keep images whose SLAM camera sees it; auto: the dome's centre_M
+                      # if domes.json has one, else where the SLAM cameras' optical axes meet; null: keep all
 trajectory: null      # T_M_base trajectory to align to (e.g. the merged map M1); default the session's SLAM poses
 georef: null          # optional JSON with T_E_M (4x4) and epsg, recorded in transforms.json
 images: null          # reference mode: folder of images

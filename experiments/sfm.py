@@ -99,8 +99,11 @@ def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
         raise InputError(session_dir / "images", f"no images between {t0} and {t1} ns")
     T_E_M, epsg = _georef(cfg)
     meta = {"sapling_id": d.get("sapling_id"), "session": session.name, "t_start_ns": t0, "t_end_ns": t1}
-    centre = cfg.centre if cfg.centre is not None else d.get("centre_M")
-    centre = None if centre is None else np.asarray(list(centre), dtype=np.float64).reshape(3)
+    centre = cfg.centre
+    if centre == "auto" and d.get("centre_M") is not None:
+        centre = d["centre_M"]
+    if centre not in (None, "auto"):
+        centre = np.asarray(list(centre), dtype=np.float64).reshape(3)
     if cfg.mode == "slam":
         return slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
     return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre)

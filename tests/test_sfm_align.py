@@ -11,9 +11,10 @@ from evo.core.geometry import umeyama_alignment
 from scipy.spatial.transform import Rotation
 
 from sapling_jax.geometry import DegenerateError, make_T
+from sapling_jax.io.cameras import CameraModel
 from sapling_jax.io.trajectory import Trajectory
 from sapling_jax.sfm import align_to_slam, apply_to_poses, rotation_errors_deg, scene_extent, slam_camera_poses
-from sapling_jax.sfm.pipeline import object_aabb
+from sapling_jax.sfm.pipeline import dome_centre, in_view, object_aabb
 
 
 def _dome_poses(n: int, rng: np.random.Generator, radius: float = 1.5) -> np.ndarray:
@@ -114,3 +115,17 @@ def test_object_aabb_holds_the_object_inside_the_ring():
     box = object_aabb(np.r_[sapling, far], centres, margin=0.05)
     assert np.all(box[0] < [-0.15, -0.15, 0.05]) and np.all(box[1] > [0.15, 0.15, 0.95])
     assert np.all(box[0] > [-0.3, -0.3, -0.1]) and np.all(box[1] < [0.3, 0.3, 1.1])
+
+
+def test_dome_centre_and_view_filter_with_side_cameras():
+    """Front cameras look at the sapling, side cameras along the ring: the centre is the front rays' meet."""
+    rng = np.random.default_rng(5)
+    front = _dome_poses(24, rng)
+    front[:, :3, 3] += [10.0, 20.0, 0.5]  # sapling centre at (10, 20, 0.5)
+    yaw90 = make_T(Rotation.from_rotvec([0, np.pi / 2, 0]).as_matrix(), np.zeros(3))  # about the camera y axis
+    side = np.concatenate([front @ yaw90, front @ np.linalg.inv(yaw90)])
+    centre = dome_centre(np.concatenate([front, side]))
+    np.testing.assert_allclose(centre, [10.0, 20.0, 0.5], atol=0.02)
+    cam = CameraModel(64, 48, 32.0, 32.0, 31.5, 23.5)
+    sees = in_view(np.concatenate([front, side]), [cam] * 72, centre)
+    assert sees[:24].all() and not sees[24:].any()

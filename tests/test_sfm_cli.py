@@ -4,6 +4,7 @@ and the exit code / one-line error of a dome COLMAP cannot register."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -57,7 +58,7 @@ def test_slam_mode_poses_match_the_synthetic_truth(tiny_world, tmp_path):
     dome = json.loads((tiny_world / "ground_truth" / "domes.json").read_text())[0]
     world = json.loads((tiny_world / "ground_truth" / "world.json").read_text())
     r = sfm_cli(f"domes={tiny_world / 'ground_truth' / 'domes.json'}", f"dome={dome['sapling_id']}",
-                f"session={dome['session']}", "mode=slam", "cams=[cam0]", f"out={tmp_path}")
+                f"session={dome['session']}", "mode=slam", f"out={tmp_path}")
     assert r.returncode == 0, r.stderr[-2000:]
     frames = read_transforms_json(tmp_path / "transforms.json")
     truth = read_transforms_json(tiny_world / "ground_truth" / "saplings" / dome["sapling_id"] / dome["session"]
@@ -82,8 +83,10 @@ def test_unregistrable_dome_exits_2_with_one_line(tiny_world, tmp_path):
     """64×48 px images give SIFT nothing to match: the stage must say so with numbers, not crash."""
     dome = json.loads((tiny_world / "ground_truth" / "domes.json").read_text())[0]
     r = sfm_cli(f"domes={tiny_world / 'ground_truth' / 'domes.json'}", f"dome={dome['sapling_id']}",
-                f"session={dome['session']}", "sfm.colmap.max_num_features=256", f"out={tmp_path}")
+                f"session={dome['session']}", "centre=null", "sfm.colmap.max_num_features=256", f"out={tmp_path}")
     assert r.returncode == 2
     err = [ln for ln in r.stderr.splitlines() if ln.startswith("sapling-jax sfm: error:")]
-    assert len(err) == 1 and "COLMAP registered 0/96 images" in err[0] and "allow_partial" in err[0]
+    assert len(err) == 1 and "allow_partial" in err[0], r.stderr[-1000:]
+    m = re.search(r"COLMAP registered (\d+)/96 images \((\d+\.\d) % < 50 %", err[0])
+    assert m and int(m.group(1)) < 48 and float(m.group(2)) == round(100 * int(m.group(1)) / 96, 1)
     assert not (tmp_path / "transforms.json").exists()

@@ -229,6 +229,27 @@ def in_view(T_M_cam: np.ndarray, cameras: list[CameraModel], p_M: np.ndarray, mi
     return ok & (u >= 0) & (u < w) & (v >= 0) & (v < h)
 
 
+def dome_centre(T_M_cam: np.ndarray, scale_m: float = 0.2, iterations: int = 20) -> np.ndarray:
+    """The point the cameras look at: robust least-squares intersection of the optical axes.
+
+    Minimises ``Σ ρ(‖(I − d_i d_iᵀ)(p − c_i)‖)`` with Cauchy ``ρ`` of scale ``scale_m`` by IRLS from the
+    centroid, so the rays of cameras that look past the object (side cameras of a rig) lose weight.
+    """
+    c = T_M_cam[:, :3, 3]
+    d = T_M_cam[:, :3, 2]  # OpenCV optical axis (+z) in the map
+    P = np.eye(3) - d[:, :, None] * d[:, None, :]
+    p = c.mean(0)
+    for _ in range(iterations):
+        r = np.linalg.norm(np.einsum("nij,nj->ni", P, p - c), axis=1)
+        w = 1.0 / (1.0 + (r / scale_m) ** 2)
+        A = np.einsum("n,nij->ij", w, P)
+        b = np.einsum("n,nij,nj->i", w, P, c)
+        if np.linalg.cond(A) > 1e8:  # parallel rays: no intersection
+            break
+        p = np.linalg.solve(A, b)
+    return p
+
+
 def _flatten(images: dict[str, list[Path]], calibration: RigCalibration):
     """Per-image (path, camera name) in rig order, time-sorted within a camera (sequential matching)."""
     paths, groups, t_ns = [], [], []
@@ -259,6 +280,11 @@ def _dome_images(images, calibration, trajectory, cfg: SfmConfig, centre_M):
     where = paths[0].parent if paths else "<dome>"
     _check_count(len(paths), cfg, where)
     T_M_cam, valid, warnings = _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg)
+    if isinstance(centre_M, str):
+        if centre_M != "auto":
+            raise ValueError(f"centre_M must be a point, 'auto' or None, got {centre_M!r}")
+        centre_M = dome_centre(T_M_cam[valid]) if valid.sum() >= 3 else None
+        log.info("dome centre from the SLAM optical axes: %s", None if centre_M is None else np.round(centre_M, 3))
     if centre_M is not None:
         keep = ~valid | in_view(np.where(valid[:, None, None], T_M_cam, np.eye(4)),
                                 [calibration.cameras[g] for g in groups], centre_M)
@@ -278,14 +304,15 @@ def run_dome(
     T_E_M: np.ndarray | None = None,
     epsg: int | None = None,
     meta: dict | None = None,
-    centre_M: np.ndarray | None = None,
+    centre_M: np.ndarray | str | None = None,
 ) -> SfmResult:
     """COLMAP on one dome and its Sim(3) into the SLAM map frame: poses ``Z^{M}`` in metres.
 
     ``images`` maps rig camera names to image paths named ``<sec>.<nsec>.jpg``; ``trajectory`` holds
     ``T_M_base`` (the session's or the merged map's); the SLAM camera centres also steer spatial
     matching. Images without a SLAM pose are still reconstructed but not used for the fit. With
-    ``centre_M`` (the sapling) only images whose SLAM camera sees it are kept (and those without a pose).
+    ``centre_M`` (the sapling; ``"auto"``: :func:`dome_centre` of the SLAM cameras) only images whose
+    SLAM camera sees it are kept (and those without a pose).
     """
     cfg = SfmConfig.from_dict(cfg)
     paths, groups, t_ns, T_M_cam_slam, valid, warnings = _dome_images(images, calibration, trajectory, cfg,
@@ -350,7 +377,7 @@ def slam_frames(
     T_E_M: np.ndarray | None = None,
     epsg: int | None = None,
     meta: dict | None = None,
-    centre_M: np.ndarray | None = None,
+    centre_M: np.ndarray | str | None = None,
 ) -> SfmResult:
     """No COLMAP: frames posed by ``T_M_base(t) · T_base_cam`` alone (images without a SLAM pose dropped)."""
     cfg = SfmConfig.from_dict(cfg)
