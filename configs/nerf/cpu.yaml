@@ -13,10 +13,11 @@ model:
 sampler:
   n_steps: 192
   sample_budget: 32768
-  n_rays: 512
-  min_rays: 256
+  n_rays: 2048
+  min_rays: 2048
   max_rays: 8192
   eval_chunk: 4096
+  eval_budget: 131072
 occupancy:
   resolution: 64
   start_step: 16

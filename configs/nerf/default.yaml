@@ -27,6 +27,7 @@ sampler:
   near_min: 0.05
   grid_margin: 0.0        # cube around the box: extra margin (fraction)
   eval_chunk: 4096
+  eval_budget: 262144      # samples per chunk of eval_chunk rays at inference
 occupancy:
   resolution: 128
   start_step: 0

@@ -118,11 +118,27 @@ def build_rays(frames: Frames, images: list[np.ndarray]) -> RayData:
     return RayData(np.concatenate(dirs), np.concatenate(rgbs), np.concatenate(idx), shapes)
 
 
+def frustum_box(frames: Frames, bounds: np.ndarray) -> np.ndarray:
+    """Box of all cameras' view frusta between their ``bounds (N, 2)`` near/far depths (LLFF scenes)."""
+    pts = []
+    for cam, T, (near, far) in zip(frames.cameras, frames.T_frame_cam, np.asarray(bounds), strict=True):
+        u = np.array([0.0, cam.width, 0.0, cam.width])
+        v = np.array([0.0, 0.0, cam.height, cam.height])
+        d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(4)], -1)
+        for z in (0.9 * near, far):
+            pts.append((d * z) @ T[:3, :3].T + T[:3, 3])
+    pts = np.concatenate(pts)
+    return np.stack([pts.min(0), pts.max(0)])
+
+
 def scene_box(frames: Frames, box_scale: float = 0.5) -> np.ndarray:
-    """``frames.aabb`` or a cube centred on the least-squares point nearest all optical axes, with half
-    side ``box_scale ×`` the median camera distance to it (object-centric captures)."""
+    """``frames.aabb``; else the frusta box when the frames carry per-image depth ``bounds`` (LLFF); else
+    a cube centred on the least-squares point nearest all optical axes, with half side ``box_scale ×``
+    the median camera distance to it (object-centric captures)."""
     if frames.aabb is not None:
         return frames.aabb.copy()
+    if "bounds" in frames.meta and len(frames.meta["bounds"]) == len(frames):
+        return frustum_box(frames, frames.meta["bounds"])
     c = frames.T_frame_cam[:, :3, 3]
     z = frames.T_frame_cam[:, :3, 2]
     P = np.eye(3)[None] - z[:, :, None] * z[:, None, :]

@@ -21,10 +21,12 @@ class SceneSetup:
     render: RenderSpec
     aabb: np.ndarray
     grid_box: np.ndarray
+    eval_budget: int = 262144
 
-    def eval_render(self, budget: int) -> RenderSpec:
+    def eval_render(self, budget: int | None = None) -> RenderSpec:
+        """The render spec for inference (no gradients): a larger sample budget per chunk of rays."""
         r = self.render
-        return RenderSpec(r.aabb, r.grid_box, r.n_steps, budget, r.background, r.near_min)
+        return RenderSpec(r.aabb, r.grid_box, r.n_steps, int(budget or self.eval_budget), r.background, r.near_min)
 
 
 def scene_setup(nerf_cfg, aabb: np.ndarray, n_images: int) -> SceneSetup:
@@ -42,7 +44,7 @@ def scene_setup(nerf_cfg, aabb: np.ndarray, n_images: int) -> SceneSetup:
     s = nerf_cfg.sampler
     render = RenderSpec(tuple(map(tuple, aabb.tolist())), tuple(map(tuple, gbox.tolist())), int(s.n_steps),
                         int(s.sample_budget), str(nerf_cfg.model.background), float(s.near_min))
-    return SceneSetup(field, render, aabb, gbox)
+    return SceneSetup(field, render, aabb, gbox, int(s.eval_budget))
 
 
 def shape_config(cfg) -> dict:

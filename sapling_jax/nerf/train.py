@@ -304,7 +304,7 @@ def _log_val_image(writer, model, params, grid, scene, frames: Frames, val_downs
     cam = downscale_camera(frames.cameras[0], max(val_downscale, 1))
     T = frames.T_frame_cam[0]
     out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], pixel_directions(cam), grid,
-                             scene.eval_render(scene.render.budget))
+                             scene.eval_render())
     img = np.clip(out["rgb"].reshape(cam.height, cam.width, 3), 0, 1)
     writer.add_image("val/rgb", img, step, dataformats="HWC")
     depth = out["depth"].reshape(cam.height, cam.width)

@@ -1,0 +1,18 @@
+# sapling-jax export run=DIR out=DIR: the trained field as a metric point cloud (cloud.ply + export.json)
+defaults:
+  - pipeline/stage@_here_
+  - _self_
+run: ???
+data: null                # frames for depth back-projection; null = the run's data.path
+method: density           # density | depth | both
+voxel: 0.004              # density sampling step (m)
+jitter: false
+opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
+acc_threshold: 0.98       # depth back-projection: keep pixels with accumulation above this
+depth_stride: 2
+outliers:
+  k: 20
+  std_ratio: 2.0          # <= 0 disables statistical outlier removal
+earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
+normals: true
+seed: 0

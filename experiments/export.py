@@ -1,0 +1,83 @@
+"""``sapling-jax export run=DIR out=DIR``: the trained field as a metric point cloud ``S_ij``.
+
+Writes ``cloud.ply`` in the run's map frame (re-centring offset added back; ``method`` = density
+sampling in the sapling box, depth back-projection from the training views, or both), optionally
+``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig
+
+from sapling_jax.io import Cloud, InputError, write_cloud, write_json
+from sapling_jax.nerf.data import scaled_frames
+from sapling_jax.nerf.export import density_cloud, depth_cloud, remove_outliers, to_frame
+from sapling_jax.nerf.trained import TrainedField, load_trained
+
+
+def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
+    """The cloud in local coordinates by ``cfg.method``, outliers removed."""
+    parts = []
+    if cfg.method in ("density", "both"):
+        parts.append(density_cloud(tf.model, tf.params, tf.grid, tf.scene, float(cfg.voxel),
+                                   float(cfg.opacity_threshold), bool(cfg.jitter), int(cfg.seed)))
+    if cfg.method in ("depth", "both"):
+        if frames_train is None:
+            raise InputError(None, "method=depth needs the training frames (data=)")
+        c = depth_cloud(tf.model, tf.params, tf.grid, tf.scene, frames_train, float(cfg.acc_threshold),
+                        int(cfg.depth_stride))
+        parts.append(c)
+    if not parts:
+        raise InputError(None, f"unknown export method {cfg.method!r} (density | depth | both)")
+    xyz = np.concatenate([p.xyz for p in parts])
+    rgb = np.concatenate([p.rgb for p in parts])
+    with_normals = bool(cfg.normals) and all(p.normals is not None for p in parts)
+    cloud = Cloud(xyz, rgb, normals=np.concatenate([p.normals for p in parts]) if with_normals else None)
+    if float(cfg.outliers.std_ratio) > 0:
+        cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
+    return cloud
+
+
+def _app():
+    from experiments.train import load_frames, split_frames
+    from sapling_jax.pipeline.app import stage_app
+
+    @stage_app("export")
+    def run(cfg: DictConfig, out: Path) -> None:
+        tf = load_trained(cfg.run)
+        s = tf.summary
+        frames_train = None
+        if cfg.method in ("depth", "both"):
+            frames = load_frames(cfg.data if cfg.data is not None else tf.cfg.data.path)
+            frames_train = scaled_frames(split_frames(frames, int(tf.cfg.data.holdout_every))[0],
+                                         int(tf.cfg.data.downscale))
+        local = export_cloud(tf, cfg, frames_train)
+        if len(local) == 0:
+            raise InputError(cfg.run, "export found no points above the threshold (undertrained run?)")
+        cloud = to_frame(local, np.asarray(s["offset"]))
+        write_cloud(out / "cloud.ply", cloud)
+        summary = {"n_points": len(cloud), "bbox": [cloud.xyz.min(0), cloud.xyz.max(0)], "frame": s["frame"],
+                   "epsg": None, "method": str(cfg.method), "voxel": float(cfg.voxel), "offset": s["offset"],
+                   "run": str(cfg.run)}
+        if bool(cfg.earth):
+            if s.get("T_E_frame") is None:
+                raise InputError(cfg.run, "earth=true but the run's frames have no T_E_frame")
+            earth = to_frame(local, np.asarray(s["offset"]), np.asarray(s["T_E_frame"]))
+            write_cloud(out / "cloud_earth.ply", earth)
+            summary.update(epsg=s["epsg"], earth_cloud="cloud_earth.ply",
+                           earth_bbox=[earth.xyz.min(0), earth.xyz.max(0)])
+        write_json(out / "export.json", summary)
+        print(f"exported {len(cloud)} points in frame {s['frame'] or '?'} -> {out / 'cloud.ply'}")
+
+    return run
+
+
+def main() -> None:
+    _app()()
+
+
+if __name__ == "__main__":
+    main()

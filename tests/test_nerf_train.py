@@ -1,0 +1,171 @@
+"""Training, rendering, export and the train CLI on an analytic scene: a sphere of radius 0.3 whose
+colour is ``½ + ½ p/r`` at surface point ``p``, in front of a white background, rendered exactly by
+ray–sphere intersection. Held-out views and back-projected depths are checked against that truth."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from sapling_jax.io import CameraModel, Frames, InputError, write_image, write_transforms_json
+from sapling_jax.nerf.data import holdout_split
+from sapling_jax.nerf.export import density_cloud, depth_cloud, to_frame
+from sapling_jax.nerf.rays import pixel_directions
+from sapling_jax.nerf.renderer import render_camera_rays
+from sapling_jax.nerf.train import TrainingDiverged, train
+
+REPO = Path(__file__).resolve().parents[1]
+RADIUS = 0.3
+TINY = ["nerf=cpu", "nerf.model.grid.n_levels=6", "nerf.model.grid.log2_table=12", "nerf.model.grid.finest_cell=0",
+        "nerf.model.grid.max_resolution=64", "nerf.model.density_hidden=16", "nerf.model.color_hidden=16",
+        "nerf.model.appearance_dim=0", "nerf.model.background=white", "nerf.sampler.n_steps=64",
+        "nerf.sampler.sample_budget=8192", "nerf.sampler.n_rays=1024", "nerf.sampler.min_rays=1024",
+        "nerf.sampler.max_rays=2048", "nerf.sampler.eval_budget=32768", "nerf.occupancy.resolution=32",
+        "nerf.occupancy.n_cells=8192", "nerf.occupancy.start_step=8", "nerf.occupancy.warmup_steps=16",
+        "nerf.occupancy.update_every=8", "nerf.optim.schedule=constant", "train.tensorboard=false",
+        "train.progress=false", "train.checkpoint_every=0", "data.path=unused"]
+
+
+def config(out: Path, *overrides: str):
+    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+        return compose("train", overrides=[*TINY, f"out={out}", *overrides])
+
+
+def look_at(c: np.ndarray) -> np.ndarray:
+    z = -c / np.linalg.norm(c)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+    T[:3, 3] = c
+    return T
+
+
+def sphere_view(cam: CameraModel, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact image and depth (inf on a miss) of the sphere seen by ``cam`` at ``T``."""
+    d = pixel_directions(cam) @ T[:3, :3].T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = T[:3, 3]
+    b = d @ o
+    disc = b * b - (o @ o - RADIUS**2)
+    hit = disc > 0
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    p = o + t[:, None] * d
+    rgb = np.where(hit[:, None], 0.5 + 0.5 * p / RADIUS, 1.0)
+    return rgb.reshape(cam.height, cam.width, 3).astype(np.float32), np.where(hit, t, np.inf)
+
+
+def sphere_frames(root: Path, n: int = 18, size: int = 32) -> Frames:
+    cam = CameraModel(size, size, 1.1 * size, 1.1 * size, size / 2, size / 2)
+    poses, paths = [], []
+    for i in range(n):
+        a, el = 2 * np.pi * i / n, 0.2 + 0.5 * (i % 3) / 2
+        T = look_at(1.6 * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)]))
+        poses.append(T)
+        paths.append(root / "images" / f"{i:03d}.png")
+        write_image(paths[-1], sphere_view(cam, T)[0])
+    frames = Frames(paths, [cam] * n, np.stack(poses), offset=np.array([500000.0, 5700000.0, 100.0]), frame="M1",
+                    aabb=np.array([[-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]]))
+    write_transforms_json(root / "transforms.json", frames)
+    return frames
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sphere")
+    frames = sphere_frames(root)
+    tr, te = holdout_split(len(frames), 6)
+    res = train(frames.subset(tr), config(root / "run", "train.max_steps=150"), root / "run")
+    return frames, frames.subset(te), res, root
+
+
+def test_held_out_views_match_the_analytic_sphere(scene):
+    _, test, res, _ = scene
+    psnrs = []
+    for cam, T in zip(test.cameras, test.T_frame_cam, strict=True):
+        out = render_camera_rays(res.model, res.params, T[:3, :3], T[:3, 3], pixel_directions(cam), res.grid,
+                                 res.scene.eval_render())
+        gt = sphere_view(cam, T)[0].reshape(-1, 3)
+        psnrs.append(-10 * np.log10(np.mean((np.clip(out["rgb"], 0, 1) - gt) ** 2)))
+    assert np.mean(psnrs) > 20.0, psnrs  # 150 steps of a tiny model: ~22 dB
+    summary = (res.run_dir / "train.json").read_text()
+    assert '"samples_per_second"' in summary and (res.run_dir / "config.yaml").exists()
+
+
+def test_depth_backprojection_lies_on_the_sphere_and_offset_is_added(scene):
+    frames, test, res, _ = scene
+    cloud = depth_cloud(res.model, res.params, res.grid, res.scene, test, acc_threshold=0.9)
+    r = np.linalg.norm(cloud.xyz, axis=1)
+    assert len(cloud) > 200
+    assert np.median(np.abs(r - RADIUS)) < 0.05  # a pixel spans ~3.7 cm at the sphere; 150 steps
+    dense = density_cloud(res.model, res.params, res.grid, res.scene, voxel=0.02, opacity_threshold=0.5)
+    assert len(dense) > 100 and np.percentile(np.linalg.norm(dense.xyz, axis=1), 95) < RADIUS + 0.05
+    mapped = to_frame(cloud, frames.offset)
+    np.testing.assert_allclose(mapped.xyz - frames.offset, cloud.xyz, atol=1e-6)
+
+
+def test_resume_reproduces_an_uninterrupted_run(tmp_path, scene):
+    frames = scene[0]
+    full = train(frames, config(tmp_path / "a", "train.max_steps=12"), tmp_path / "a")
+    train(frames, config(tmp_path / "b", "train.max_steps=6"), tmp_path / "b")
+    resumed = train(frames, config(tmp_path / "b", "train.max_steps=12", "resume=true"), tmp_path / "b")
+    assert resumed.steps == 12
+    for a, b in zip(jax.tree_util.tree_leaves(full.params), jax.tree_util.tree_leaves(resumed.params), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
+    with pytest.raises(InputError, match="another config"):
+        train(frames, config(tmp_path / "b", "train.max_steps=14", "resume=true",
+                             "nerf.model.grid.log2_table=11"), tmp_path / "b")
+
+
+def test_nan_in_training_stops_with_step_and_cause(tmp_path, scene):
+    frames = scene[0]
+    images = [np.full((32, 32, 3), np.nan, np.float32) for _ in range(len(frames))]
+    with pytest.raises(TrainingDiverged, match="step 0: non-finite") as err:
+        train(frames, config(tmp_path, "train.max_steps=5"), tmp_path, images=images)
+    assert err.value.step == 0
+
+
+def test_bad_frames_give_clear_errors(tmp_path, scene):
+    frames = scene[0]
+    cfg = config(tmp_path, "train.max_steps=1")
+    missing = frames.subset(np.arange(4))
+    missing.image_paths[2] = tmp_path / "nope.png"
+    with pytest.raises(InputError, match="nope.png"):
+        train(missing, cfg, tmp_path)
+    nan_pose = frames.subset(np.arange(4))
+    nan_pose.T_frame_cam[1, 0, 3] = np.nan
+    with pytest.raises(InputError, match="frame 1 .* not finite"):
+        train(nan_pose, cfg, tmp_path)
+    skew = frames.subset(np.arange(4))
+    skew.T_frame_cam[3, :3, :3] *= 1.1
+    with pytest.raises(InputError, match="frame 3 .* not orthonormal"):
+        train(skew, cfg, tmp_path)
+    empty = frames.subset(np.arange(4))
+    empty.aabb = np.array([[0.0, 0, 0], [0.0, 1, 1]])
+    with pytest.raises(InputError, match="empty or invalid aabb"):
+        train(empty, cfg, tmp_path)
+
+
+def test_train_cli_data_override(tmp_path, scene):
+    from experiments.train import rewrite_data_override
+
+    root = scene[3]
+    argv = rewrite_data_override([f"data={root / 'transforms.json'}", "data.downscale=2", "out=x"])
+    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=argv)
+    assert cfg.data.path == str(root / "transforms.json") and cfg.data.downscale == 2
+    bad = tmp_path / "transforms.json"
+    shutil.copy(root / "transforms.json", bad)
+    text = bad.read_text().replace("images/003.png", "images/missing.png")
+    bad.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "sapling_jax.cli", "train", f"data={bad}", f"out={tmp_path / 'o'}",
+                           "data.downscale=2"], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 2
+    assert "missing.png" in proc.stderr.strip().splitlines()[-1]
