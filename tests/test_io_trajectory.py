@@ -9,6 +9,8 @@ from sapling_jax.geometry import R_to_quat_wxyz, se3_exp
 from sapling_jax.io import (
     InputError,
     Trajectory,
+    read_kitti,
+    read_stamps,
     read_trajectory,
     seconds_text_to_ns,
     session_pose_id,
@@ -108,6 +110,18 @@ def test_kitti_matches_evo(name):
     assert ours.meta["format"] == "kitti" and len(ours) == ref.num_poses
     np.testing.assert_allclose(ours.T, np.asarray(ref.poses_se3), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(ours.t_ns, np.arange(len(ours)))
+
+
+@pytest.mark.real
+def test_real_kitti_with_times_file():
+    root = real_path("lidar_seq_hku_mb")
+    t_ns = read_stamps(root / "times.txt")
+    first = (root / "times.txt").read_text().split()[0]  # "19.299742094999999": more digits than 1 ns
+    assert t_ns[0] == 19_299_742_095 and first.startswith("19.299742094")
+    traj = read_kitti(root / "odom_poses.txt", t_ns=t_ns)
+    assert len(traj) == len(list((root / "Scans").glob("*.pcd"))) == 457
+    ref = evo_fi.read_kitti_poses_file(str(root / "optimized_poses.txt"))
+    np.testing.assert_allclose(read_kitti(root / "optimized_poses.txt", t_ns=t_ns).T, ref.poses_se3, atol=1e-12)
 
 
 @pytest.mark.real

@@ -24,6 +24,7 @@ from .stamps import ns_to_seconds_text, seconds_text_to_ns
 from .trajectory import (
     Trajectory,
     read_kitti,
+    read_stamps,
     read_trajectory,
     read_tum,
     read_vilens_csv,
@@ -33,12 +34,12 @@ from .trajectory import (
 )
 
 __all__ = [
-    "CameraModel", "Cloud", "Frames", "GnssFixes", "InputError", "PoseGraph", "PoseGraphEdge", "RigCalibration",
-    "Session", "Trajectory", "atomic_dir", "atomic_path", "image_name_to_ns", "info_Rt_to_tR", "info_tR_to_Rt",
-    "jsonable", "ns_to_image_name", "ns_to_seconds_text", "opengl_to_opencv", "read_calibration", "read_cloud",
-    "read_colmap_cameras_bin", "read_colmap_model", "read_colmap_points3D_bin", "read_gnss", "read_gnss_csv",
-    "read_image", "read_image_array", "read_kitti", "read_llff", "read_nmea", "read_pose_graph", "read_session",
-    "read_trajectory",
+    "CameraModel", "Cloud", "Frames", "GnssFixes", "InputError", "PoseGraph", "PoseGraphEdge",
+    "RigCalibration", "Session", "Trajectory", "atomic_dir", "atomic_path", "image_name_to_ns",
+    "info_Rt_to_tR", "info_tR_to_Rt", "jsonable", "ns_to_image_name", "ns_to_seconds_text",
+    "opengl_to_opencv", "read_calibration", "read_cloud", "read_colmap_cameras_bin", "read_colmap_model",
+    "read_colmap_points3D_bin", "read_gnss", "read_gnss_csv", "read_image", "read_image_array", "read_kitti",
+    "read_llff", "read_nmea", "read_pose_graph", "read_session", "read_stamps", "read_trajectory",
     "read_transforms_json", "read_tum", "read_vilens_csv", "scan_file_name", "scan_name_to_ns",
     "seconds_text_to_ns", "session_pose_id", "split_pose_id", "to_json", "write_bytes", "write_calibration",
     "write_cloud", "write_gnss_csv", "write_image", "write_json", "write_pose_graph", "write_text",

@@ -170,6 +170,22 @@ def read_kitti(path: str | Path, frame: str = "", t_ns: np.ndarray | None = None
     return Trajectory(t_ns, np.asarray(T).reshape(-1, 4, 4), None, frame, {"source": str(path), "format": "kitti"})
 
 
+def read_stamps(path: str | Path) -> np.ndarray:
+    """One decimal-seconds stamp per row (KITTI ``times.txt``) → (N,) int64 ns, parsed exactly."""
+    t_ns, linenos = [], []
+    for lineno, line in data_lines(path):
+        tok = split_row(line)
+        expect_columns(tok, 1, path, lineno)
+        try:
+            t_ns.append(seconds_text_to_ns(tok[0]))
+        except ValueError as e:
+            raise InputError(path, f"timestamp: {e}", lineno) from None
+        linenos.append(lineno)
+    t = np.asarray(t_ns, dtype=np.int64)
+    _check_increasing(t, linenos, path)
+    return t
+
+
 def infer_trajectory_format(path: str | Path) -> str:
     """``vilens`` (10 comma-separated columns), ``tum`` (8 columns) or ``kitti`` (12 columns)."""
     for lineno, line in data_lines(path):
