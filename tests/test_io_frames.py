@@ -87,9 +87,10 @@ def test_nerf_synthetic_camera_angle_without_size(tmp_path):
     write_image(tmp_path / "r_0.png", np.zeros((20, 30, 4)))
     T_gl = np.eye(4)
     T_gl[:3, 3] = [0, 0, 4]  # OpenGL camera at z = 4 looking along −z, i.e. at the origin
-    frame = {"file_path": "r_0.png", "transform_matrix": T_gl.tolist()}
+    frame = {"file_path": "./r_0", "transform_matrix": T_gl.tolist()}  # Blender files omit ".png"
     (tmp_path / "transforms.json").write_text(json.dumps({"camera_angle_x": 0.6911112070083618, "frames": [frame]}))
     f = read_transforms_json(tmp_path / "transforms.json")
+    assert f.image_paths[0] == tmp_path / "r_0.png"
     cam = f.cameras[0]
     assert (cam.width, cam.height, cam.cx, cam.cy, cam.model) == (30, 20, 15, 10, "PINHOLE")
     assert cam.fx == pytest.approx(0.5 * 30 / np.tan(0.5 * 0.6911112070083618)) and cam.fy == cam.fx

@@ -90,6 +90,14 @@ def _matrix(path, where: str, v, shape) -> np.ndarray:
     return a
 
 
+def _image_path(root: Path, file_path: str) -> Path:
+    """``root / file_path``; NeRF-synthetic files omit the extension (``./train/r_0``), so try ``.png``."""
+    p = root / file_path
+    if not p.suffix and not p.exists() and p.with_suffix(".png").is_file():
+        return p.with_suffix(".png")
+    return p
+
+
 def read_transforms_json(path: str | Path, check_images: bool = True) -> Frames:
     """Read a nerfstudio ``transforms.json``; image paths are resolved against its folder.
 
@@ -109,7 +117,7 @@ def read_transforms_json(path: str | Path, check_images: bool = True) -> Frames:
         where = f"frames[{n}]"
         if not isinstance(fr, dict) or "file_path" not in fr or "transform_matrix" not in fr:
             raise InputError(path, f"{where} needs file_path and transform_matrix")
-        img = root / str(fr["file_path"])
+        img = _image_path(root, str(fr["file_path"]))
         T = _matrix(path, f"{where}.transform_matrix", fr["transform_matrix"], [(4, 4), (3, 4)])
         if T.shape == (3, 4):
             T = np.vstack([T, [0, 0, 0, 1]])
