@@ -9,6 +9,7 @@ suffix (Android's ``NMEA,$GPGGA,…*63,<unix ms>``). Other sentence types are ch
 
 from __future__ import annotations
 
+import bisect
 import calendar
 import re
 from pathlib import Path
@@ -109,11 +110,13 @@ def read_nmea(path: str | Path) -> GnssFixes:
     if not dates:
         raise InputError(path, "no RMC sentence gives the date of the GGA fixes")
     t_ns = []
+    seen_at = [d[0] for d in dates]  # non-decreasing: dates were appended in file order
     for k, (_, tod, *_rest) in enumerate(gga):
-        # the RMC of the same epoch (just after or before this GGA), else the latest RMC before it
-        same = [d for d in dates if d[1] == tod and abs(d[0] - k) <= 1]
-        before = [d for d in dates if d[0] <= k]
-        _, rmc_tod, midnight = same[0] if same else (before[-1] if before else dates[0])
+        # the RMC of the same epoch (just before or after this GGA), else the latest RMC before it
+        lo, hi = bisect.bisect_left(seen_at, k), bisect.bisect_right(seen_at, k + 1)
+        same = [d for d in dates[lo:hi] if d[1] == tod]
+        before = bisect.bisect_right(seen_at, k) - 1
+        _, rmc_tod, midnight = same[0] if same else dates[max(before, 0)]
         if not same and tod < rmc_tod - DAY_NS // 2:
             midnight += DAY_NS  # this GGA is past midnight of the RMC's date
         elif not same and tod > rmc_tod + DAY_NS // 2:
