@@ -1,7 +1,7 @@
 """SfM + loose-coupling figures beside the issue's targets (2 CPU cores).
 
     python benchmarks/sfm.py real               # COLMAP on all 81 fruit_nerf images vs its transforms.json
-    python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 256×192 world if no D)
+    python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 192×144 world, the demo size, if no D)
 
 Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime.
 Synthetic (target: ≥ 90 % registered, centre error < 2 cm, rotation < 0.5°, scale error < 1 %, with the
@@ -135,8 +135,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=81, help="real: number of images")
     ap.add_argument("--max-image-size", type=int, default=500)
     ap.add_argument("--world", help="synth: an existing synthetic world folder")
-    ap.add_argument("--width", type=int, default=256)
-    ap.add_argument("--height", type=int, default=192)
+    ap.add_argument("--width", type=int, default=192)
+    ap.add_argument("--height", type=int, default=144)
     ap.add_argument("--dome", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cfg", default="{}", help='synth: SfmConfig overrides as JSON, e.g. \'{"colmap": {...}}\'')
