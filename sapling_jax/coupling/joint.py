@@ -55,8 +55,8 @@ class CouplingConfig:
     slam_sigma_r_deg: float = 0.3
     delta_sigma_t_m: float = 0.01
     delta_sigma_r_deg: float = 0.5
-    lr_sim3: float = 1e-3
-    lr_sim3_final: float = 1e-5
+    lr_sim3: float = 3e-3
+    lr_sim3_final: float = 1e-4
     lr_delta: float = 1e-3
     lr_delta_final: float = 1e-5
     delay_frac: float = 0.0

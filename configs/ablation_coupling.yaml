@@ -1,0 +1,64 @@
+# sapling-jax ablation -m coupling=loose,joint,slam_only noise=exact,realistic seed=0,1 out=DIR
+# Loose vs joint coupling on the synthetic world; each job writes out/<n>/ablation.json, the multirun's end
+# writes out/ablation.{csv,md,tex} (mean ± std over seeds). `collect=DIR` only rebuilds the table of DIR.
+defaults:
+  - pipeline/stage@_here_
+  - coupling: joint
+  - nerf: cpu
+  - _self_
+world: null              # a synth output folder; null = synthesize `preset` into ${out}/world once
+preset: tiny
+world_seed: 0
+sapling: null            # sapling id; null = the first with a dome
+session: null            # session name; null = the first dome's
+seed: 0                  # noise draw (shared by all couplings) and training seed
+noise: realistic         # a key of noise_levels
+noise_levels:
+  exact: {slam_t_m: 0.0, slam_r_deg: 0.0, slam_drift_m: 0.0, sfm_t_m: 0.0, sfm_r_deg: 0.0,
+          sim3_scale: 0.0, sim3_rot_deg: 0.0}
+  # LiDAR-SLAM-like camera noise, a locally accurate SfM, and a deliberately wrong loose Sim(3) (3 %, 1°)
+  realistic: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.003, sfm_r_deg: 0.2,
+              sim3_scale: 0.03, sim3_rot_deg: 1.0}
+  # as realistic with a poor SfM (1 cm, 1° per frame): what the per-frame corrections are for
+  noisy_sfm: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.01, sfm_r_deg: 1.0,
+              sim3_scale: 0.03, sim3_rot_deg: 1.0}
+collect: null
+data:
+  downscale: 1
+  holdout_every: 8
+  white_background: false
+  aabb: null             # null = the transforms' sapling box
+  box_scale: 0.5
+nerf:                    # nerf=cpu, made smaller still: the ablation runs many cases on 2 shared cores
+  sampler:
+    sample_budget: 16384
+    max_rays: 2048
+train:
+  max_steps: 250
+  max_seconds: null
+  seed: ${seed}
+  fused_step: false
+  log_every: 100
+  checkpoint_every: 0
+  val_every: 0
+  val_downscale: 1
+  tensorboard: false
+  progress: true
+resume: false
+eval:
+  refine_steps: 100      # test-pose refinement with the field frozen (same for every coupling)
+  refine_lr: 3.0e-4
+  refine_lr_final: 3.0e-5
+  refine_rays: 512
+  seed: 0
+  lpips_net: alex
+  voxel: 0.01            # density export of the cloud
+  opacity_threshold: 0.3
+  outlier_k: 20
+  outlier_std: 2.0
+  crop_margin: 0.05      # exported points kept within the true sapling's bbox + this margin
+  thresholds: [0.01, 0.02, 0.05]
+hydra:
+  callbacks:
+    ablation_table:
+      _target_: experiments.ablation_coupling.AblationTable
