@@ -172,3 +172,15 @@ def test_truncated_laz():
         with pytest.raises(InputError) as e:
             read_cloud(p)
         assert e.value.path == str(p)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.integers(-(2**63), 2**63 - 1))
+def test_stamp_text_round_trip(t_ns):
+    from sapling_jax.io import image_name_to_ns, ns_to_image_name, ns_to_seconds_text, seconds_text_to_ns
+
+    text = ns_to_seconds_text(t_ns)
+    assert seconds_text_to_ns(text) == t_ns
+    assert seconds_text_to_ns(f"{text}e0") == t_ns  # the Decimal path agrees with the digit path
+    if t_ns >= 0:
+        assert image_name_to_ns(ns_to_image_name(t_ns, ".png")) == t_ns

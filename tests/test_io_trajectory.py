@@ -82,13 +82,15 @@ def test_session_ids():
 
 # --- real files: poses equal to evo's own readers ----------------------------------------------------------
 
-evo_fi = pytest.importorskip("evo.tools.file_interface", reason="evo is the test oracle (dev extra)")
+@pytest.fixture
+def evo_fi():
+    return pytest.importorskip("evo.tools.file_interface", reason="evo is the test oracle (dev extra)")
 
 
 @pytest.mark.real
 @pytest.mark.parametrize("name", ["freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt",
                                   "freiburg1_xyz-ORB_kf_mono.txt", "georeferenced.tum"])
-def test_tum_matches_evo(name):
+def test_tum_matches_evo(evo_fi, name):
     path = real_path("evo_testdata", name)
     ours = read_trajectory(path)
     ref = evo_fi.read_tum_trajectory_file(str(path))
@@ -103,7 +105,7 @@ def test_tum_matches_evo(name):
 
 @pytest.mark.real
 @pytest.mark.parametrize("name", ["KITTI_00_gt.txt", "KITTI_00_ORB.txt"])
-def test_kitti_matches_evo(name):
+def test_kitti_matches_evo(evo_fi, name):
     path = real_path("evo_testdata", name)
     ours = read_trajectory(path)
     ref = evo_fi.read_kitti_poses_file(str(path))
@@ -113,7 +115,7 @@ def test_kitti_matches_evo(name):
 
 
 @pytest.mark.real
-def test_real_kitti_with_times_file():
+def test_real_kitti_with_times_file(evo_fi):
     root = real_path("lidar_seq_hku_mb")
     t_ns = read_stamps(root / "times.txt")
     first = (root / "times.txt").read_text().split()[0]  # "19.299742094999999": more digits than 1 ns
@@ -125,7 +127,7 @@ def test_real_kitti_with_times_file():
 
 
 @pytest.mark.real
-def test_real_tum_round_trip_keeps_evo_poses(tmp_path):
+def test_real_tum_round_trip_keeps_evo_poses(evo_fi, tmp_path):
     path = real_path("evo_testdata", "georeferenced.tum")
     ours = read_trajectory(path)
     write_trajectory(tmp_path / "g.tum", ours, "tum")
@@ -192,7 +194,7 @@ def test_kitti_ate_equals_evos_stored_result(tmp_path):
 @pytest.mark.real
 @pytest.mark.parametrize("est_name", ["freiburg1_xyz-rgbdslam.txt", "freiburg1_xyz-ORB_kf_mono.txt"])
 @pytest.mark.parametrize("align", ["se3", "sim3"])
-def test_tum_ate_equals_evo(est_name, align):
+def test_tum_ate_equals_evo(evo_fi, est_name, align):
     tm = pytest.importorskip("sapling_jax.eval.trajectory_metrics")
     from evo.core import metrics, sync
 
