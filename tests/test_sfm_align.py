@@ -14,7 +14,7 @@ from sapling_jax.geometry import DegenerateError, make_T
 from sapling_jax.io.cameras import CameraModel
 from sapling_jax.io.trajectory import Trajectory
 from sapling_jax.sfm import align_to_slam, apply_to_poses, rotation_errors_deg, scene_extent, slam_camera_poses
-from sapling_jax.sfm.pipeline import dome_centre, in_view, object_aabb
+from sapling_jax.sfm.dome import dome_centre, in_view, object_aabb
 
 
 def _dome_poses(n: int, rng: np.random.Generator, radius: float = 1.5) -> np.ndarray:
