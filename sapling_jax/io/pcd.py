@@ -41,9 +41,13 @@ def _lzf_decompress(src: bytes, out_len: int) -> bytes:
             i += 1
             if ref < 0:
                 raise ValueError("LZF back reference before start of output")
-            for _ in range(length + 2):
-                out.append(out[ref])
-                ref += 1
+            n_copy = length + 2
+            if ref + n_copy <= len(out):  # no overlap: one slice copy
+                out += out[ref:ref + n_copy]
+            else:  # overlapping run (repeats a short pattern): byte by byte
+                for _ in range(n_copy):
+                    out.append(out[ref])
+                    ref += 1
     if len(out) != out_len:
         raise ValueError(f"LZF output is {len(out)} bytes, header says {out_len}")
     return bytes(out)
