@@ -1,0 +1,13 @@
+# sapling-jax demo out=DIR — synthesise the `demo` world (2 sessions x 2 saplings) into out/world and run every
+# level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
+defaults:
+  - config
+  - _self_
+
+out: demo_out
+plot: ${out}/world
+preset: demo
+seed: 0
+sfm_mode: colmap
+stage_overrides:
+  train: [train.max_seconds=75, train.max_steps=3000, train.val_every=0, train.checkpoint_every=500]
