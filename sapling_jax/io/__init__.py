@@ -2,20 +2,16 @@
 
 Every reader raises :class:`InputError` naming the file (and line) on bad input; every writer is atomic.
 
-========================================  ===============================================  =====================
-file                                      functions                                        quaternion on disk
-========================================  ===============================================  =====================
-VILENS ``slam_poses.csv``, TUM, KITTI     :func:`read_trajectory` / :func:`write_trajectory`  ``qx qy qz qw``
-VILENS ``slam_pose_graph.g2o``            :func:`read_pose_graph` / :func:`write_pose_graph`  ``qx qy qz qw``
-``.ply .pcd .xyz .las .laz``              :func:`read_cloud` / :func:`write_cloud`            PCD ``VIEWPOINT`` w first
-nerfstudio ``transforms.json``            :func:`read_transforms_json` / write (OpenGL on disk)
-LLFF ``poses_bounds.npy``                 :func:`read_llff` ([down, right, back] → OpenCV)
-COLMAP model (pycolmap)                   :func:`read_colmap_model`                          ``Rotation3d.quat`` xyzw
-``gnss.csv``, NMEA GGA/RMC                :func:`read_gnss` / :func:`write_gnss_csv`
-``calibration.yaml``                      :func:`read_calibration` / :func:`write_calibration`
-images ``<sec>.<nsec:09d>.jpg``           :func:`image_name_to_ns`, :func:`read_image`, :func:`write_image`
-a session folder (lab layout)             :func:`read_session`
-========================================  ===============================================  =====================
+- trajectories — VILENS ``slam_poses.csv``, TUM (both ``qx qy qz qw``), KITTI: :func:`read_trajectory`,
+  :func:`write_trajectory`; KITTI ``times.txt``: :func:`read_stamps`
+- pose graphs — VILENS ``slam_pose_graph.g2o`` (``qx qy qz qw``, (t, R) information): :func:`read_pose_graph`
+- clouds — ``.ply .pcd .xyz .las .laz`` (PCD ``VIEWPOINT`` is ``w`` first): :func:`read_cloud`, :func:`write_cloud`
+- posed images — nerfstudio ``transforms.json`` (OpenGL on disk, OpenCV in memory), LLFF ``poses_bounds.npy``
+  ([down, right, back] columns), COLMAP models via pycolmap (``Rotation3d.quat`` is ``x y z w``)
+- GNSS — ``gnss.csv`` and NMEA GGA/RMC (altitude above MSL): :func:`read_gnss`, :func:`write_gnss_csv`
+- rig — ``calibration.yaml``: :func:`read_calibration`, :func:`write_calibration`
+- images — ``<sec>.<nsec:09d>.jpg`` names ↔ ns, float RGB arrays: :func:`read_image`, :func:`write_image`
+- a whole session folder in the lab layout: :func:`read_session`
 """
 
 from .atomic import atomic_dir, atomic_path, jsonable, to_json, write_bytes, write_json, write_text
