@@ -1,0 +1,176 @@
+"""Geo-referencing against analytic answers and a synthetic walk with known ``T_E_M``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pyproj import Geod
+
+from sapling_jax.georef import GeorefConfig, fit_T_E_M, make_projection, utm_epsg
+from sapling_jax.georef.planar_fit import fit_planar, ransac_planar, rot2
+from sapling_jax.io import GnssFixes, InputError, Trajectory
+
+WYTHAM = (51.7735, -1.3380)
+
+
+@pytest.mark.parametrize("lat,lon,epsg", [
+    (51.7735, -1.3380, 32630),   # Wytham Woods, UK
+    (60.17, 24.94, 32635),       # Helsinki
+    (60.39, 5.32, 32632),        # Bergen: the 32V exception (would be 31 by longitude)
+    (78.22, 15.65, 32633),       # Longyearbyen: Svalbard 33X
+    (-33.87, 151.21, 32756),     # Sydney: southern hemisphere
+    (37.72, -122.47, 32610),     # San Francisco
+])
+def test_utm_zone(lat, lon, epsg):
+    assert utm_epsg(lat, lon) == epsg
+
+
+def test_enu_projection_matches_geodesic_distances():
+    """100 m due north / 50 m due east of the ENU origin land at (0, 100) / (50, 0) (pyproj.Geod as reference)."""
+    lat0, lon0 = WYTHAM
+    proj = make_projection(np.array([lat0]), np.array([lon0]), np.array([120.0]), "enu")
+    geod = Geod(ellps="WGS84")
+    lon_n, lat_n, _ = geod.fwd(lon0, lat0, 0.0, 100.0)
+    lon_e, lat_e, _ = geod.fwd(lon0, lat0, 90.0, 50.0)
+    xyz = proj.forward([lat_n, lat_e, lat0], [lon_n, lon_e, lon0], [120.0, 120.0, 121.0])
+    np.testing.assert_allclose(xyz[0, :2], [0.0, 100.0], atol=2e-3)
+    np.testing.assert_allclose(xyz[1, :2], [50.0, 0.0], atol=2e-3)
+    np.testing.assert_allclose(xyz[2], [0.0, 0.0, 1.0], atol=1e-6)
+    assert proj.epsg == 4979 and proj.describe()["kind"] == "enu"
+    lat, lon, alt = proj.inverse(xyz)
+    np.testing.assert_allclose(lat, [lat_n, lat_e, lat0], atol=1e-10)
+
+
+def test_utm_projection_scale_agrees_with_geodesic():
+    lat0, lon0 = WYTHAM
+    geod = Geod(ellps="WGS84")
+    lon1, lat1, _ = geod.fwd(lon0, lat0, 37.0, 500.0)
+    proj = make_projection(np.array([lat0]), np.array([lon0]))
+    p = proj.forward([lat0, lat1], [lon0, lon1], [0.0, 0.0])
+    # grid distance = geodesic distance × point scale factor (≈ 0.9996–1.0004 in a UTM zone)
+    assert abs(np.linalg.norm(p[1, :2] - p[0, :2]) / 500.0 - 1.0) < 1e-3
+    assert proj.epsg == 32630
+
+
+def test_planar_fit_exact_and_ransac_rejects_outliers():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-30, 30, (200, 2))
+    R, t = rot2(np.radians(-71.0)), np.array([620_500.0, 5_737_200.0])
+    g = x @ R.T + t
+    R_fit, t_fit = fit_planar(x, g)
+    np.testing.assert_allclose(R_fit, R, atol=1e-12)
+    np.testing.assert_allclose(t_fit, t, atol=1e-6)
+    bad = rng.random(200) < 0.3
+    g_noisy = g + rng.normal(0, 0.5, g.shape)
+    g_noisy[bad] += rng.uniform(15, 40, (bad.sum(), 2)) * rng.choice([-1, 1], (bad.sum(), 2))
+    inl = ransac_planar(x, g_noisy, threshold_m=3.0, iterations=300)
+    assert not (inl & bad).any() and inl[~bad].mean() > 0.95
+
+
+def walk(seed=0, noise_m=2.5, outlier_frac=0.05, n_loops=3):
+    """A 60 × 40 m lawnmower walk at 1 m/s in W, 10 Hz poses, 2 Hz GNSS with noise + outliers.
+
+    Returns the map trajectory ``T_M_base``, the fixes, and the true ``T_E_M``.
+    """
+    rng = np.random.default_rng(seed)
+    legs = []
+    for k in range(2 * n_loops):
+        y = 40.0 * k / (2 * n_loops - 1)
+        xs = np.linspace(0, 60, 600) if k % 2 == 0 else np.linspace(60, 0, 600)
+        legs.append(np.c_[xs, np.full(600, y), 0.1 * np.sin(xs / 7)])
+    p_W = np.concatenate(legs)
+    t_ns = np.int64(1_700_000_000 * 10**9) + np.arange(len(p_W), dtype=np.int64) * 100_000_000
+    proj = make_projection(np.array([WYTHAM[0]]), np.array([WYTHAM[1]]))
+    e0 = proj.forward([WYTHAM[0]], [WYTHAM[1]], [110.0])[0]
+    T_E_W = np.eye(4)
+    T_E_W[:2, :2] = rot2(np.radians(23.0))
+    T_E_W[:3, 3] = e0
+    T_M_W = np.eye(4)
+    T_M_W[:2, :2] = rot2(np.radians(rng.uniform(-180, 180)))
+    T_M_W[:3, 3] = rng.uniform(-100, 100, 3)
+    T_E_M = T_E_W @ np.linalg.inv(T_M_W)
+    T = np.tile(np.eye(4), (len(p_W), 1, 1))
+    T[:, :3, 3] = p_W @ T_M_W[:3, :3].T + T_M_W[:3, 3]
+    traj = Trajectory(t_ns, T, frame="M")
+    t_fix = t_ns[::5] + 13_000_000  # 2 Hz, not on the pose stamps
+    p_fix_W = np.interp(t_fix, t_ns, p_W[:, 0]), np.interp(t_fix, t_ns, p_W[:, 1]), np.interp(t_fix, t_ns, p_W[:, 2])
+    g = np.c_[p_fix_W] @ T_E_W[:3, :3].T + T_E_W[:3, 3]
+    g[:, :2] += rng.normal(0, noise_m / np.sqrt(2), (len(g), 2))  # noise_m is the horizontal RMS
+    bad = rng.random(len(g)) < outlier_frac
+    g[bad, :2] += rng.uniform(20, 50, (bad.sum(), 2)) * rng.choice([-1, 1], (bad.sum(), 2))
+    lat, lon, alt = proj.inverse(g)
+    return traj, GnssFixes(t_fix, lat, lon, alt), T_E_M
+
+
+def pose_error(res, traj, T_E_M_true):
+    d = traj.positions @ (res.T_E_M[:3, :3] - T_E_M_true[:3, :3]).T + res.T_E_M[:3, 3] - T_E_M_true[:3, 3]
+    return float(np.linalg.norm(d[:, :2], axis=1).max())
+
+
+@pytest.mark.parametrize("noise_m", [2.0, 3.0])
+def test_T_E_M_within_a_metre_with_2_to_3_m_noise_and_outliers(noise_m):
+    traj, fixes, T_E_M = walk(seed=int(noise_m), noise_m=noise_m)
+    res = fit_T_E_M(traj, fixes, GeorefConfig())
+    err = pose_error(res, traj, T_E_M)
+    yaw_true = np.degrees(np.arctan2(T_E_M[1, 0], T_E_M[0, 0]))
+    assert err < 1.0, err
+    assert abs(res.yaw_deg - yaw_true) < 1.0
+    assert res.epsg == 32630 and res.n_inliers < res.n_fixes  # the outliers were found
+    # plain least squares (the paper) is pulled by the outliers
+    plain = fit_T_E_M(traj, fixes, GeorefConfig(robust=False))
+    assert pose_error(plain, traj, T_E_M) > err
+    print(f"noise {noise_m} m: T_E_M max position error {err:.3f} m (robust) vs {pose_error(plain, traj, T_E_M):.3f} m "
+          f"(plain), yaw error {res.yaw_deg - yaw_true:+.3f}°, rmse {res.rmse_m:.2f} m")
+
+
+def test_paper_first_u_nearest_association():
+    traj, fixes, T_E_M = walk(seed=5, noise_m=2.0, outlier_frac=0.0)
+    res = fit_T_E_M(traj, fixes, GeorefConfig(association="nearest", max_gap_s=0.05, first_u=200, robust=False))
+    assert res.n_fixes == 200 and pose_error(res, traj, T_E_M) < 1.5
+
+
+def test_lever_arm_is_applied_in_the_base_frame():
+    traj, fixes, T_E_M = walk(seed=2, noise_m=0.0, outlier_frac=0.0)
+    # bodies face along the walk (yaw flips on alternate legs), antenna 1.5 m to the body's right
+    v = np.gradient(traj.positions[:, :2], axis=0)
+    yaw = np.arctan2(v[:, 1], v[:, 0])
+    lever = np.array([0.0, -1.5, 0.3])
+    T = traj.T.copy()
+    T[:, :2, :2] = np.stack([rot2(a) for a in yaw])
+    T[:, :3, 3] -= np.einsum("nij,j->ni", T[:, :3, :3], lever)  # base origin = antenna − R·lever
+    shifted = Trajectory(traj.t_ns, T, frame="M")
+    res = fit_T_E_M(shifted, fixes, GeorefConfig(lever_arm_base=tuple(lever)))
+    assert res.rmse_m < 0.05 and pose_error(res, traj, T_E_M) < 0.05
+    without = fit_T_E_M(shifted, fixes, GeorefConfig())
+    assert without.rmse_m > 1.0  # ±1.5 m on alternate legs cannot be absorbed by one rigid transform
+
+
+def _fixes_like(fixes, t_ns):
+    return GnssFixes(t_ns, fixes.lat_deg[: len(t_ns)], fixes.lon_deg[: len(t_ns)], fixes.alt_m[: len(t_ns)])
+
+
+def test_bad_inputs_raise_one_clear_error():
+    traj, fixes, _ = walk(seed=3)
+    late = _fixes_like(fixes, fixes.t_ns + np.int64(3600 * 10**9))
+    with pytest.raises(InputError, match="do not overlap the trajectory"):
+        fit_T_E_M(traj, late, source="gnss.csv")
+    with pytest.raises(InputError, match=r"yaw unobservable: only 6 GNSS fixes"):
+        fit_T_E_M(traj, fixes.subset(np.arange(6)))
+    with pytest.raises(InputError, match=r"yaw unobservable: the associated poses span only"):
+        fit_T_E_M(traj, fixes.subset(np.arange(10)))  # 4.5 s at 1 m/s: 4.5 m of baseline
+    t = fixes.t_ns.copy()
+    t[[10, 11]] = t[[11, 10]]
+    with pytest.raises(InputError, match="unsorted timestamps at rows 10 and 11"):
+        fit_T_E_M(traj, _fixes_like(fixes, t))
+    t = fixes.t_ns.copy()
+    t[21] = t[20]
+    with pytest.raises(InputError, match="duplicate timestamps at rows 20 and 21"):
+        fit_T_E_M(traj, _fixes_like(fixes, t))
+    T = traj.T.copy()
+    T[7, 0, 3] = np.nan
+    with pytest.raises(InputError, match="pose 7 .* not finite"):
+        fit_T_E_M(Trajectory(traj.t_ns, T), fixes)
+    t = traj.t_ns.copy()
+    t[5] = t[4]
+    with pytest.raises(InputError, match="trajectory: duplicate timestamps at rows 4 and 5"):
+        fit_T_E_M(Trajectory(t, traj.T), fixes)
