@@ -184,3 +184,44 @@ def test_stamp_text_round_trip(t_ns):
     assert seconds_text_to_ns(f"{text}e0") == t_ns  # the Decimal path agrees with the digit path
     if t_ns >= 0:
         assert image_name_to_ns(ns_to_image_name(t_ns, ".png")) == t_ns
+
+
+@st.composite
+def clouds(draw):
+    import numpy as np
+
+    from sapling_jax.io import Cloud
+
+    n = draw(st.integers(0, 30))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    xyz = rng.normal(size=(n, 3)) * 10.0 ** draw(st.integers(-3, 7))
+    rgb = rng.integers(0, 256, (n, 3)) / 255 if draw(st.booleans()) else None
+    labels = rng.integers(-5, 300, n) if draw(st.booleans()) else None
+    normals = rng.normal(size=(n, 3)) if draw(st.booleans()) else None
+    dtypes = draw(st.lists(st.sampled_from(["u1", "i2", "u2", "i4", "u4", "f4", "f8"]), max_size=3))
+    fields = {f"f{k}_{dt}": (rng.normal(size=n) * 100).astype(dt) for k, dt in enumerate(dtypes)}
+    return Cloud(xyz, rgb, labels, normals, fields)
+
+
+@pytest.mark.parametrize("ext", [".ply", ".pcd"])
+def test_binary_cloud_round_trip_property(ext):
+    import numpy as np
+
+    from sapling_jax.io import write_cloud
+
+    @settings(max_examples=25, deadline=None, derandomize=True)
+    @given(clouds())
+    def run(c):
+        back = read_cloud(write_cloud(Path(_DIR.name) / f"prop{ext}", c))
+        np.testing.assert_array_equal(back.xyz, c.xyz)
+        for k in ("rgb", "labels", "normals"):
+            a, b = getattr(back, k), getattr(c, k)
+            assert (a is None) == (b is None)
+            if b is not None:
+                np.testing.assert_array_equal(a, b)
+        assert set(back.fields) == set(c.fields)
+        for k, v in c.fields.items():
+            assert back.fields[k].dtype == v.dtype
+            np.testing.assert_array_equal(back.fields[k], v)
+
+    run()
