@@ -19,6 +19,7 @@ from sapling_jax.io import (
     read_cloud,
     read_gnss,
     read_image,
+    read_pose_graph,
     read_session,
     read_trajectory,
     read_transforms_json,
@@ -150,6 +151,9 @@ def test_slam_output_drifts_in_its_own_map_frame(tiny_world):
     starts = []
     for name, meta in w["sessions"].items():
         slam = read_trajectory(tiny_world / "sessions" / name / "slam_poses.csv")
+        graph = read_pose_graph(tiny_world / "sessions" / name / "slam_pose_graph.g2o")
+        assert np.array_equal(graph.t_ns, slam.t_ns) and np.allclose(graph.T, slam.T, atol=1e-12)
+        assert len(graph.edges) == len(slam) - 1
         gt = read_trajectory(tiny_world / "ground_truth" / "trajectories" / f"{name}.tum")
         idx = np.searchsorted(gt.t_ns, slam.t_ns)
         assert np.array_equal(gt.t_ns[idx], slam.t_ns)

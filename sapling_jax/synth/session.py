@@ -20,6 +20,8 @@ from sapling_jax.geometry import interpolate_poses, se3_inverse
 from sapling_jax.io import (
     Cloud,
     Frames,
+    PoseGraph,
+    PoseGraphEdge,
     RigCalibration,
     Trajectory,
     ns_to_image_name,
@@ -30,6 +32,7 @@ from sapling_jax.io import (
     write_cloud,
     write_gnss_csv,
     write_image,
+    write_pose_graph,
     write_trajectory,
     write_transforms_json,
 )
@@ -84,6 +87,19 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _odometry_graph(traj: Trajectory, cfg: dict) -> PoseGraph:
+    """The VILENS pose graph of the SLAM output: its poses and odometry edges ``T_ij = T_i⁻¹ T_j`` with the
+    random-walk information ``diag(1/σ_t², …, 1/σ_r², …)`` of each step (no loop closures)."""
+    T = traj.T
+    rel = se3_inverse(T[:-1]) @ T[1:]
+    d = np.maximum(np.linalg.norm(rel[:, :3, 3], axis=1), 0.05)
+    s_t = np.maximum(cfg["rw_sigma_t_m"] * np.sqrt(d), 1e-3)
+    s_r = np.maximum(np.deg2rad(cfg["rw_sigma_r_deg"]) * np.sqrt(d), 1e-4)
+    info = np.concatenate([np.repeat(s_t[:, None] ** -2, 3, 1), np.repeat(s_r[:, None] ** -2, 3, 1)], 1)
+    edges = [PoseGraphEdge(i, i + 1, rel[i], np.diag(info[i])) for i in range(len(rel))]
+    return PoseGraph(traj.ids, traj.t_ns, T, edges)
+
+
 def _slam_output(w: World, name: str, k_s: int, walk: Walk, T_M_W: np.ndarray) -> tuple[np.ndarray, dict]:
     """Drifted poses at the SLAM rate, written as ``slam_poses.csv``; returns (indices into walk, drift)."""
     rate = w.cfg["walk"]["rate_hz"]
@@ -92,6 +108,7 @@ def _slam_output(w: World, name: str, k_s: int, walk: Walk, T_M_W: np.ndarray) -
     T_M_base = T_M_W @ T_drift
     traj = Trajectory(walk.t_ns[idx], T_M_base, frame=f"M{k_s + 1}")
     write_trajectory(w.out / "sessions" / name / "slam_poses.csv", traj, "vilens")
+    write_pose_graph(w.out / "sessions" / name / "slam_pose_graph.g2o", _odometry_graph(traj, w.cfg["slam"]))
     err = np.linalg.norm((T_M_W @ walk.T_W_base[idx])[:, :3, 3] - T_M_base[:, :3, 3], axis=1)
     drift.update(
         {
