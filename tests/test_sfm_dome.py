@@ -13,6 +13,7 @@ import pytest
 
 from sapling_jax.geometry import make_T, so3_exp
 from sapling_jax.io import (
+    CameraModel,
     InputError,
     RigCalibration,
     Trajectory,
@@ -87,3 +88,16 @@ def test_collinear_dome_is_an_input_error():
     with pytest.raises(InputError, match="cannot align SfM to the reference poses: camera centres are"
                                          r" \(nearly\) collinear"):
         _aligned_result(model, T.copy(), [None] * n, np.zeros(n, np.int64), SfmConfig(), "dome", "M1")
+
+
+def test_images_outside_the_trajectory_are_an_input_error(tmp_path):
+    """SLAM poses from another time (wrong session, clock offset): no image can be associated."""
+    cam = tmp_path / "cam0"
+    cam.mkdir()
+    paths = [cam / ns_to_image_name(T0_NS + DT_NS * k) for k in range(8)]
+    for p in paths:
+        p.write_bytes(b"")
+    traj = Trajectory(T0_NS + 3_600 * 10**9 + DT_NS * np.arange(20), np.tile(np.eye(4), (20, 1, 1)), frame="M1")
+    cal = RigCalibration({"cam0": CameraModel(64, 48, 32.0, 32.0, 32.0, 24.0)}, {"cam0": np.eye(4)})
+    with pytest.raises(InputError, match=r"only 0/8 images have a SLAM pose within 1.0 s of the trajectory"):
+        run_dome({"cam0": paths}, cal, traj, SfmConfig(), tmp_path / "work")
