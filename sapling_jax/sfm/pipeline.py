@@ -98,6 +98,11 @@ class SfmResult:
     stats: dict
     model: SfmModel | None = None
 
+    @property
+    def sim3(self) -> np.ndarray:
+        """``S_M_F`` under the name ``sfm.json`` uses."""
+        return self.S_M_F
+
 
 def _check_count(n: int, cfg: SfmConfig, where: Path | str) -> None:
     if n < cfg.min_images:
