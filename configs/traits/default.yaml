@@ -6,7 +6,7 @@ defaults:
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base
 height:
-  spacing_factor: 5.0        # outlier graph radius = factor x median nearest-neighbour spacing
+  spacing_factor: 10.0       # outlier graph radius = factor x median nearest-neighbour spacing
   min_cluster: 10            # clusters smaller than this are outliers
 pruning_curve_m: [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12]
 leaf:

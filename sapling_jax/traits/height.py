@@ -1,8 +1,9 @@
 """Stem height: the highest point above a local ground estimate, robust to isolated outliers.
 
-Outliers (NeRF floaters, stray returns) are points in small clusters: the radius graph with radius
-``r = k_r · median nearest-neighbour spacing`` is split into connected components and components of
-fewer than ``min_cluster`` points are dropped. Height is then ``max z − z_ground`` over the rest, with
+Outliers (NeRF floaters, stray returns) are points in small clusters: the graph joining points closer
+than ``r = k_r · median nearest-neighbour spacing`` is split into connected components and components
+of fewer than ``min_cluster`` points are dropped. ``k_r`` is large (10) because sparsely sampled leaves
+and twig tips sit several spacings from the rest of the sapling. Height is then ``max z − z_ground`` over the rest, with
 ``z_ground`` given (plot map) or the lowest remaining point (the cloud's base). A percentile would
 bias the height low (−1.7 cm at the 99th percentile on a 1 m sapling), so none is used.
 """
@@ -47,7 +48,7 @@ def cluster_inliers(xyz: np.ndarray, radius: float, min_cluster: int, k: int = 1
     return size[label] >= min_cluster
 
 
-def stem_height(xyz: np.ndarray, ground_z: float | None = None, spacing_factor: float = 5.0,
+def stem_height(xyz: np.ndarray, ground_z: float | None = None, spacing_factor: float = 10.0,
                 min_cluster: int = 10) -> Height:
     """Height of the cloud ``xyz`` (N, 3) above ``ground_z`` (or above its own base)."""
     xyz = np.asarray(xyz, dtype=np.float64)

@@ -1,0 +1,136 @@
+"""Traits benchmark: speed/memory per 10⁵ and 10⁶ points, and accuracy against synthetic ground truth.
+
+    python benchmarks/traits.py speed [--sizes 100000 1000000]
+    python benchmarks/traits.py truth [--seeds 0 1] [--density 30000]
+
+``speed``: a synthetic 1 m sapling (``sapling_jax.synth``) sampled to N points; each stage runs in a fresh
+process so its peak RSS is its own: the accurate skeleton (contraction at 8 mm, tree, pruning), the
+over-skeleton contraction (1 mm, capped at ``max_points``), and the segmentation step (tip distances and
+the radius sweep). Peers: PC-Skeletor ≈ 1.1–1.7 ms per point on 2 cores (REFERENCES.md); goal ≥ 10×
+faster, segmentation ≤ 10 s per 10⁶ points. Wall and CPU seconds are both printed (a shared machine
+inflates wall time).
+
+``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
+height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
+branch found and located, winter LWR ≈ 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import resource
+import time
+
+import numpy as np
+
+from sapling_jax.io import Cloud
+from sapling_jax.synth.mesh import sample_surface
+from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, sapling_traits, season_variant
+from sapling_jax.traits.change import detect_change
+from sapling_jax.traits.measure import measure_traits, skeletonize
+from sapling_jax.traits.segmentation import radius_sweep, segment_leaves, wood_scores
+
+PC_SKELETOR_MS_PER_POINT = (1.1, 1.7)
+
+
+def sapling_cloud(n_points: int | None, seed: int = 0, season: str = "summer", density: float | None = None):
+    s0 = grow_sapling("s", SaplingSpec(height_m=1.0), np.zeros(3), np.random.default_rng(seed))
+    s = season_variant(s0, season)
+    mesh = sapling_mesh(s, 1, np.random.default_rng(seed + 1))
+    if density is None:
+        density = n_points / mesh.face_areas().sum()
+    xyz, _, face = sample_surface(mesh, density, np.random.default_rng(seed + 2))
+    return s0, s, xyz, mesh.labels[face], sapling_traits(s, mesh, mesh.labels[face])
+
+
+def _stage(args) -> dict:
+    stage, n = args
+    _, _, xyz, _, _ = sapling_cloud(n)
+    t0, c0 = time.perf_counter(), time.process_time()
+    if stage == "accurate skeleton":
+        sk = skeletonize(xyz, {"down_sample": 0.008, "prune_length_m": 0.03})
+        contracted = len(sk.contraction.points)
+    elif stage == "over-skeleton":
+        sk = skeletonize(xyz, {"down_sample": 0.001})
+        contracted = len(sk.contraction.points)
+    else:  # segmentation step on a given over-skeleton (built outside the timing)
+        t_sk = skeletonize(xyz, {"down_sample": 0.004}).tree
+        t0, c0 = time.perf_counter(), time.process_time()
+        lw = segment_leaves(xyz, t_sk, 0.012)
+        radius_sweep(lw, [0.004, 0.008, 0.012, 0.02, 0.04, 0.08])
+        contracted = 0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"stage": stage, "n": len(xyz), "contracted": contracted, "wall_s": wall, "cpu_s": cpu,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def speed(sizes: list[int]) -> None:
+    print(f"{'stage':<18} {'points':>8} {'contracted':>10} {'wall s':>8} {'cpu s':>8} {'ms/pt in':>9} "
+          f"{'ms/pt contr':>11} {'peak MB':>8}   peer / limit")
+    ctx = mp.get_context("spawn")
+    for n in sizes:
+        for stage in ("accurate skeleton", "over-skeleton", "segmentation"):
+            with ctx.Pool(1) as pool:
+                r = pool.map(_stage, [(stage, n)])[0]
+            per_in = 1e3 * r["cpu_s"] / r["n"]
+            per_c = 1e3 * r["cpu_s"] / r["contracted"] if r["contracted"] else float("nan")
+            peer = (f"PC-Skeletor {PC_SKELETOR_MS_PER_POINT[0]}-{PC_SKELETOR_MS_PER_POINT[1]} ms/pt "
+                    f"(x{PC_SKELETOR_MS_PER_POINT[0] / per_c:.1f}-{PC_SKELETOR_MS_PER_POINT[1] / per_c:.1f} per "
+                    f"contracted pt)" if r["contracted"] else
+                    f"limit 10 s per 1e6 pts -> {r['wall_s'] * 1e6 / r['n']:.2f} s per 1e6")
+            print(f"{stage:<18} {r['n']:>8} {r['contracted']:>10} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
+                  f"{per_in:>9.4f} {per_c:>11.4f} {r['peak_rss_mb']:>8.0f}   {peer}", flush=True)
+
+
+def truth(seeds: list[int], density: float) -> None:
+    cfg = {"ground_z": 0.0, "leaf": {"radius_m": 0.012}}
+    for seed in seeds:
+        results = {}
+        for season in ("summer", "late_summer", "winter"):
+            s0, s, xyz, labels, gt = sapling_cloud(None, seed, season, density)
+            t0 = time.perf_counter()
+            tr = measure_traits(Cloud(xyz, labels=labels), cfg)
+            dt = time.perf_counter() - t0
+            results[season] = (s0, s, xyz, labels, gt, tr)
+            sc = wood_scores(tr.leaf_wood.leaf, labels)
+            data_r = segment_leaves(xyz, tr.segmentation.tree, None)
+            sweep = radius_sweep(tr.leaf_wood, [0.012, 0.02, 0.04, 0.06, 0.08, 0.12], labels)
+            best = max(sweep, key=lambda r: r["wood_f1"])
+            b = tr.accurate.bifurcations.deg3
+            print(f"seed {seed} {season:<11} n={len(xyz):>6} {dt:6.1f} s | height {tr.height.height_m:.4f} "
+                  f"truth {gt['height_m']:.4f} err {100 * (tr.height.height_m - gt['height_m']):+.2f} cm | "
+                  f"bif deg3 {b} truth {gt['bifurcations_deg3']} "
+                  f"({100 * (b - gt['bifurcations_deg3']) / max(gt['bifurcations_deg3'], 1):+.0f} %) | "
+                  f"LWR {tr.leaf_wood.lwr:.2f} truth {gt['lwr']:.2f}, wood F1 {sc['wood_f1']:.2f} (r 1.2 cm); "
+                  f"data r {data_r.radius_m * 100:.1f} cm: F1 "
+                  f"{wood_scores(data_r.leaf, labels)['wood_f1']:.2f} LWR {data_r.lwr:.2f}; best of sweep "
+                  f"r {best['radius_m'] * 100:.0f} cm F1 {best['wood_f1']:.2f} LWR {best['lwr']:.2f}", flush=True)
+        s0, _, xb, lb, _, tb = results["summer"]
+        _, s_late, xa, la, _, ta = results["late_summer"]
+        ch = detect_change(xb, tb, xa, ta)
+        g, R = s0.graph, s0.T_W_local[:3, :3]
+        axis = g.axis == s_late.broken_axis
+        true_centroid = R @ g.xyz[axis].mean(axis=0)
+        near = [np.linalg.norm(b.centroid_xyz - true_centroid) for b in ch.lost]
+        print(f"seed {seed} summer->late_summer: {len(ch.lost)} lost branches; nearest to the broken one: "
+              f"{100 * min(near, default=np.inf):.1f} cm from its centroid (length found "
+              f"{ch.lost[int(np.argmin(near))].length_m if near else float('nan'):.2f} m); "
+              f"KDE JS {ch.kde_js:.3f}, dLWR {ch.deltas['delta_lwr']:+.2f}", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=["speed", "truth"])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--density", type=float, default=30_000.0)
+    a = ap.parse_args()
+    if a.what == "speed":
+        speed(a.sizes)
+    else:
+        truth(a.seeds, a.density)
+
+
+if __name__ == "__main__":
+    main()
