@@ -42,7 +42,7 @@ def test_height_bifurcations_lwr_recomputed_from_files(tiny_world):
         assert traits["bifurcations_sum"] == int((deg == 1).sum()) - 2
         cloud = read_cloud(d / "cloud.ply")
         n_leaf, n_wood = int((cloud.labels == LEAF).sum()), int((cloud.labels == WOOD).sum())
-        assert (traits["n_leaf"], traits["n_wood"]) == (n_leaf, n_wood)
+        assert (traits["n_leaf"], traits["n_wood"], traits["n_points"]) == (n_leaf, n_wood, len(cloud))
         assert traits["lwr"] == pytest.approx(n_leaf / n_wood)
         seen += 1
     assert seen >= 2

@@ -394,6 +394,7 @@ def sapling_traits(s: Sapling, mesh: TriMesh, cloud_labels: np.ndarray) -> dict:
         "lwr": n_leaf / max(n_wood, 1),
         "n_leaf": n_leaf,
         "n_wood": n_wood,
+        "n_points": int(len(cloud_labels)),
         "n_tips": int(((deg == 1) & (s.graph.parent >= 0)).sum()),
         "n_leaves": len(s.leaves),
         "stem_base_radius_m": float(s.graph.radius[0]),
