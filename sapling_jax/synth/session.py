@@ -143,8 +143,24 @@ def _gnss(w: World, name: str, scene: Scene, walk: Walk) -> tuple:
     return fixes, truth
 
 
+def _sees(cam, T_W_cam: np.ndarray, p_W: np.ndarray) -> bool:
+    """Whether the point ``p_W`` is in front of the camera and projects inside its image (pinhole)."""
+    pc = se3_inverse(T_W_cam) @ np.r_[p_W, 1.0]
+    if pc[2] <= 0.1:
+        return False
+    u, v = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
+    return bool(0 <= u < cam.width and 0 <= v < cam.height)
+
+
+def _sapling_box(mesh: TriMesh) -> tuple[np.ndarray, np.ndarray]:
+    return mesh.vertices.min(0), mesh.vertices.max(0)
+
+
 def _cameras(w: World, name: str, sc: dict, scene: Scene, walk: Walk, sheet: list) -> tuple[dict, int]:
-    """Render and write every capture; returns per camera [(t_ns, path, T_W_cam, dome index)]."""
+    """Render and write every capture; returns per camera [(t_ns, path, T_W_cam, dome index)].
+
+    Depth / label / instance renders are kept for the frames of a dome that see its sapling (all frames
+    with ``gt_renders: all``)."""
     cam_cfg, rig = w.cfg["camera"], w.rig
     sdir = w.out / "sessions" / name
     write_calibration(sdir / "calibration.yaml", rig)
@@ -161,6 +177,7 @@ def _cameras(w: World, name: str, sc: dict, scene: Scene, walk: Walk, sheet: lis
     half_exp = int(cam_cfg["exposure_time_s"] * 0.5e9)
     n_blur = int(cam_cfg["blur_samples"])
     gt_all = cam_cfg.get("gt_renders", "dome") == "all"
+    centres = [np.mean(_sapling_box(m), axis=0) for m in w.sapling_meshes[sc["season"]]]
     images: dict[str, list] = {c: [] for c in rig.cameras}
     rays = {c: pixel_rays(cam) for c, cam in rig.cameras.items()}
     for j, i in enumerate(tqdm(cap_idx, desc=f"{name} cameras", leave=False)):
@@ -183,8 +200,10 @@ def _cameras(w: World, name: str, sc: dict, scene: Scene, walk: Walk, sheet: lis
             )
             path = sdir / "images" / cname / ns_to_image_name(t, ".jpg")
             write_image(path, r.rgb)
-            images[cname].append((t, path, walk.T_W_base[i] @ rig.T_base_cam[cname], int(walk.in_dome[i])))
-            if gt_all or walk.in_dome[i] >= 0:
+            T_W_cam = walk.T_W_base[i] @ rig.T_base_cam[cname]
+            k = int(walk.in_dome[i])
+            images[cname].append((t, path, T_W_cam, k))
+            if gt_all or (k >= 0 and _sees(cam, T_W_cam, centres[k])):
                 rdir = w.gt / "renders" / name / cname
                 stem = ns_to_seconds_text(t)
                 write_bytes(rdir / f"{stem}.depth.npy", _npy_bytes(r.depth))
@@ -202,17 +221,13 @@ def _domes(w: World, name: str, season: str, walk: Walk, images: dict) -> list[d
     for k, t_a, t_b in walk.domes:
         s = w.saplings[k]
         mesh = w.sapling_meshes[season][k]
-        lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+        lo, hi = _sapling_box(mesh)
         pad = 0.1 * (hi - lo).max() + 0.05
         centre = 0.5 * (lo + hi)
         paths, cams, poses, stamps = [], [], [], []
         for cname, cam in w.rig.cameras.items():
             for t, path, T_W_cam, dk in images[cname]:
-                pc = se3_inverse(T_W_cam) @ np.r_[centre, 1.0]
-                if dk != k or pc[2] <= 0.1:
-                    continue
-                u, v = cam.fx * pc[0] / pc[2] + cam.cx, cam.fy * pc[1] / pc[2] + cam.cy
-                if 0 <= u < cam.width and 0 <= v < cam.height:
+                if dk == k and _sees(cam, T_W_cam, centre):
                     paths.append(path)
                     cams.append(cam)
                     poses.append(T_W_cam)
