@@ -103,7 +103,7 @@ def render_views(result, T_local: np.ndarray, cameras) -> list[np.ndarray]:
     from sapling_jax.nerf.rays import pixel_directions
     from sapling_jax.nerf.renderer import render_camera_rays
 
-    spec = result.scene.eval_render(result.scene.render.budget)
+    spec = result.scene.eval_render()
     out = []
     for T, cam in zip(T_local, cameras, strict=True):
         r = render_camera_rays(result.model, result.params, T[:3, :3], T[:3, 3], pixel_directions(cam),
