@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 # Series to θ⁸ have a remainder < 1e-17 here; the closed forms above it lose at most ~eps/θ² ≈ 1e-5
 # (float32) relative in the 1/θ³-type ratios, which multiply (phi^)² ~ θ², so ~1e-7 absolute.
@@ -131,7 +132,11 @@ def se3_log(T):
 
 
 def _moments(sigma, kmax):
-    """``m_k(σ) = ∫₀¹ u^k e^{σu} du``: power series for |σ| < 2, the recurrence ``(e^σ − k m_{k−1})/σ`` above."""
+    """``m_k(σ) = ∫₀¹ u^k e^{σu} du``: power series for |σ| < 2, the recurrence ``(e^σ − k m_{k−1})/σ`` above.
+
+    The series ``m_k = Σ_j σ^j/(j!(k+j+1))`` for all k at once is one product of the powers ``σ^j/j!``
+    with the constant matrix ``1/(k+j+1)`` (few ops, so the traced graph and its derivatives stay small).
+    """
     small = jnp.abs(sigma) < 2.0
     s_safe = jnp.where(small, 2.0 * jnp.ones_like(sigma), sigma)
     es = jnp.exp(s_safe)
@@ -139,24 +144,23 @@ def _moments(sigma, kmax):
     for k in range(1, kmax + 1):
         rec.append((es - k * rec[-1]) / s_safe)
     s_in = jnp.where(small, sigma, jnp.zeros_like(sigma))
-    out = []
-    for k in range(kmax + 1):
-        term, series = jnp.ones_like(sigma), jnp.zeros_like(sigma)
-        for j in range(26):  # 2^26/26! < 2e-19
-            series = series + term / (k + j + 1)
-            term = term * s_in / (j + 1)
-        out.append(jnp.where(small, series, rec[k]))
-    return out
+    n_terms = 26  # 2^26/26! < 2e-19
+    powers = [jnp.ones_like(s_in)]
+    for j in range(1, n_terms):
+        powers.append(powers[-1] * s_in / j)
+    j, k = np.arange(n_terms)[:, None], np.arange(kmax + 1)[None, :]
+    series = jnp.stack(powers, axis=-1) @ jnp.asarray(1.0 / (k + j + 1), dtype=s_in.dtype)
+    return [jnp.where(small, series[..., k], rec[k]) for k in range(kmax + 1)]
 
 
-def sim3_W(phi, sigma):
-    """``W = a I + b phi^ + c (phi^)²``, the ``∫₀¹ e^{σu} exp(u phi^) du`` of ``numpy sim3``."""
-    theta2 = jnp.sum(phi * phi, axis=-1)
+def _sim3_W_coeffs(theta2, sigma):
+    """``(a, b, c)`` of ``W = a I + b phi^ + c (phi^)²`` (θ-series for θ² < 1e-2, closed form above)."""
     m = _moments(sigma, 10)
     small, t2, t = _safe(theta2)
     es = jnp.exp(sigma)
     den = sigma**2 + t2  # ≥ 1e-2 outside the small branch
-    int_sin = (es * (sigma * jnp.sin(t) - t * jnp.cos(t)) + t) / den
+    # e^σ(σ sin θ − θ cos θ) + θ regrouped so nothing cancels at small σ, θ (float32 at θ ≈ 0.1)
+    int_sin = (t * (2 * jnp.sin(t / 2) ** 2 - jnp.expm1(sigma) * jnp.cos(t)) + sigma * es * jnp.sin(t)) / den
     int_cos = (es * (sigma * jnp.cos(t) + t * jnp.sin(t)) - sigma) / den
     a = m[0]
     # sin(θu)/θ = Σ (−θ²)^k u^{2k+1}/(2k+1)!, (1 − cos θu)/θ² = Σ (−θ²)^k u^{2k+2}/(2k+2)!, k ≤ 4
@@ -164,9 +168,34 @@ def sim3_W(phi, sigma):
     c_ser = sum((-theta2) ** k * m[2 * k + 2] / math.factorial(2 * k + 2) for k in range(5))
     b = jnp.where(small, b_ser, int_sin / t)
     c = jnp.where(small, c_ser, (a - int_cos) / t2)
-    K = hat(phi)
-    eye = jnp.eye(3, dtype=phi.dtype)
-    return a[..., None, None] * eye + b[..., None, None] * K + c[..., None, None] * (K @ K)
+    return a, b, c
+
+
+def _poly_K(x, y, z, K):
+    """``x I + y K + z K²`` with (…) coefficients."""
+    eye = jnp.eye(3, dtype=K.dtype)
+    return x[..., None, None] * eye + y[..., None, None] * K + z[..., None, None] * (K @ K)
+
+
+def sim3_W(phi, sigma):
+    """``W = ∫₀¹ e^{σu} exp(u phi^) du``, the ``rho`` → translation map of ``sim3_exp``."""
+    a, b, c = _sim3_W_coeffs(jnp.sum(phi * phi, axis=-1), sigma)
+    return _poly_K(a, b, c, hat(phi))
+
+
+def sim3_W_inv(phi, sigma):
+    """``W⁻¹`` in closed form: with ``K³ = −θ² K``, ``(aI + bK + cK²)⁻¹ = (I − (ab/Δ) K + ((b² − ac + θ²c²)/Δ) K²)/a``
+    and ``Δ = (a − θ²c)² + θ²b² > 0`` — no linear solve, so its derivatives stay cheap and exact."""
+    theta2 = jnp.sum(phi * phi, axis=-1)
+    a, b, c = _sim3_W_coeffs(theta2, sigma)
+    delta = (a - theta2 * c) ** 2 + theta2 * b**2
+    return _poly_K(1 / a, -b / delta, (b**2 - a * c + theta2 * c**2) / (a * delta), hat(phi))
+
+
+def _det3(M):
+    return (M[..., 0, 0] * (M[..., 1, 1] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 1])
+            - M[..., 0, 1] * (M[..., 1, 0] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 0])
+            + M[..., 0, 2] * (M[..., 1, 0] * M[..., 2, 1] - M[..., 1, 1] * M[..., 2, 0]))
 
 
 def sim3_exp(xi):
@@ -180,8 +209,7 @@ def sim3_log(S):
     """(…,4,4) → (…,7) ``(W⁻¹ t, log R, log s)`` with ``s = det(sR)^{1/3}``."""
     S = jnp.asarray(S)
     sR = S[..., :3, :3]
-    s = jnp.cbrt(jnp.linalg.det(sR))
+    s = jnp.cbrt(_det3(sR))
     phi = so3_log(sR / s[..., None, None])
     sigma = jnp.log(s)
-    rho = jnp.linalg.solve(sim3_W(phi, sigma), S[..., :3, 3:])[..., 0]
-    return jnp.concatenate([rho, phi, sigma[..., None]], axis=-1)
+    return jnp.concatenate([_mv(sim3_W_inv(phi, sigma), S[..., :3, 3]), phi, sigma[..., None]], axis=-1)

@@ -49,7 +49,8 @@ def _W_coeffs(sigma: np.ndarray, theta2: np.ndarray) -> tuple[np.ndarray, np.nda
     a = m[0]
     es = np.exp(sigma)
     den = sigma**2 + t2
-    int_sin = (es * (sigma * np.sin(t) - t * np.cos(t)) + t) / den
+    # e^σ(σ sin θ − θ cos θ) + θ regrouped so nothing cancels at small σ, θ (float32 at θ ≈ 0.1)
+    int_sin = (t * (2 * np.sin(t / 2) ** 2 - np.expm1(sigma) * np.cos(t)) + sigma * es * np.sin(t)) / den
     int_cos = (es * (sigma * np.cos(t) + t * np.sin(t)) - sigma) / den
     b = np.where(small, m[1] - theta2 * m[3] / 6 + theta2**2 * m[5] / 120, int_sin / t)
     c = np.where(small, m[2] / 2 - theta2 * m[4] / 24 + theta2**2 * m[6] / 720, (a - int_cos) / t2)
