@@ -94,7 +94,8 @@ def truth(seeds: list[int], density: float) -> None:
             dt = time.perf_counter() - t0
             results[season] = (s0, s, xyz, labels, gt, tr)
             sc = wood_scores(tr.leaf_wood.leaf, labels)
-            data_r = segment_leaves(xyz, tr.segmentation.tree, None)
+            c = tr.segmentation.contraction
+            data_r = segment_leaves(xyz, tr.segmentation.tree, None, (c.points, c.contracted))
             sweep = radius_sweep(tr.leaf_wood, [0.012, 0.02, 0.04, 0.06, 0.08, 0.12], labels)
             best = max(sweep, key=lambda r: r["wood_f1"])
             b = tr.accurate.bifurcations.deg3

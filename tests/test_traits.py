@@ -192,8 +192,8 @@ def test_bad_inputs_empty_nan_plane_collinear():
 
 
 def test_nan_points_dropped_and_utm_offset_gives_same_traits():
-    cloud = analytic_tree(spacing=0.005)
-    cfg = {"accurate": {"prune_length_m": 0.03}, "segmentation": {"down_sample": 0.008}}
+    cloud = analytic_tree(spacing=0.006)
+    cfg = {"accurate": {"prune_length_m": 0.03}, "segmentation": {"down_sample": 0.012}}
     local = measure_traits(cloud, cfg)
     utm = np.array([612_345.0, 5_734_567.0, 123.0])
     xyz = np.vstack([cloud.xyz + utm, np.full((7, 3), np.nan)])
@@ -227,7 +227,7 @@ def test_real_tree_skeleton_and_height():
     cloud = read_cloud(real_path("trees", "adtree_tree1.xyz"))
     h = stem_height(cloud.xyz)
     assert h.height_m == pytest.approx(np.ptp(cloud.xyz[:, 2]), abs=1e-9)  # segmented tree: no outliers
-    sk = skeletonize(cloud.xyz, {"down_sample": 0.03, "prune_length_m": 0.1})
+    sk = skeletonize(cloud.xyz, {"down_sample": 0.05, "prune_length_m": 0.1})
     tree = sk.tree
     assert isinstance(tree, TreeGraph) and (tree.parent < 0).sum() == 1
     assert tree.nodes[tree.root, 2] < cloud.xyz[:, 2].min() + 0.2  # rooted at the stem base

@@ -168,7 +168,8 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
     lcfg = dict(cfg.get("leaf", {}))
     radius = lcfg.get("radius_m", 0.012)
     leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
-                               float(lcfg.get("twig_fraction", 1.0)))
+                               (over.contraction.points, over.contraction.contracted),
+                               float(lcfg.get("extent_quantile", 0.9)))
     labels = cloud.labels
     sweep = radius_sweep(leaf_wood, lcfg.get("sweep_m", [0.004, 0.008, 0.012, 0.02, 0.04, 0.08]), labels)
     seconds["segmentation"] = time.perf_counter() - t

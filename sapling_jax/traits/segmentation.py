@@ -49,32 +49,43 @@ def tip_distance(xyz: np.ndarray, tips: np.ndarray) -> np.ndarray:
     return d
 
 
-def twig_radius(tree: TreeGraph, fraction: float = 1.0) -> float:
-    """Data-derived radius: ``fraction`` × the median length of the terminal twigs (tip → first branch
-    point) of the over-skeletonised tree, i.e. the size of the structures the tips stand for."""
-    deg = tree.degree
-    length = tree.edge_length
-    twigs = []
-    for t in tree.tips():
-        total, u = 0.0, int(t)
-        while u != tree.root and deg[u] <= 2:
-            total += length[u]
-            u = int(tree.parent[u])
-        twigs.append(total)
-    return float(fraction * np.median(twigs)) if twigs else 0.0
+def tip_extent_radius(tree: TreeGraph, points: np.ndarray, contracted: np.ndarray, quantile: float = 0.9) -> float:
+    """Data-derived radius: the size of what a tip stands for.
+
+    Each sampled point ``points[i]`` contracts to ``contracted[i]``; it belongs to the tree node nearest to
+    its contracted position. For every tip, the ``quantile`` of the distances from the tip to the original
+    positions of its points measures the structure that collapsed into it (a leaf blade: centimetres; a
+    bare twig: millimetres); the radius is the median over tips.
+    """
+    tips = tree.tips()
+    if len(tips) == 0:
+        return 0.0
+    _, node = cKDTree(tree.nodes).query(contracted, k=1, workers=-1)
+    is_tip = np.zeros(len(tree.nodes), dtype=bool)
+    is_tip[tips] = True
+    own = np.flatnonzero(is_tip[node])
+    if len(own) == 0:
+        return 0.0
+    d = np.linalg.norm(points[own] - tree.nodes[node[own]], axis=1)
+    order = np.argsort(node[own], kind="stable")
+    groups = np.split(d[order], np.flatnonzero(np.diff(node[own][order])) + 1)
+    return float(np.median([np.quantile(g, quantile) for g in groups]))
 
 
 def segment_leaves(xyz: np.ndarray, tree: TreeGraph, radius_m: float | None = 0.012,
-                   twig_fraction: float = 1.0) -> LeafWood:
+                   contraction: tuple[np.ndarray, np.ndarray] | None = None, quantile: float = 0.9) -> LeafWood:
     """Tip-radius leaf/wood split of ``xyz`` (N, 3) with the tips of ``tree``.
 
-    ``radius_m`` None takes the data-derived :func:`twig_radius`.
+    ``radius_m`` None takes the data-derived :func:`tip_extent_radius` of ``contraction`` =
+    (sampled points, their contracted positions).
     """
     tips = tree.nodes[tree.tips()]
     d = tip_distance(xyz, tips)
     if radius_m is None:
-        r = twig_radius(tree, twig_fraction)
-        method = f"data: {twig_fraction:g} x median terminal-twig length of the over-skeleton"
+        if contraction is None:
+            raise ValueError("the data-derived radius needs the contraction (points, contracted)")
+        r = tip_extent_radius(tree, *contraction, quantile=quantile)
+        method = f"data: median over tips of the {quantile:g}-quantile extent of the points contracted into each"
     else:
         r, method = float(radius_m), "given"
     return LeafWood(d <= r, r, method, tips, d)
