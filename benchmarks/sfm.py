@@ -1,9 +1,10 @@
 """SfM + loose-coupling figures beside the issue's targets (2 CPU cores).
 
     python benchmarks/sfm.py real               # COLMAP on all 81 fruit_nerf images vs its transforms.json
-    python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 192×144 world, the demo size, if no D)
+    python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 192×144 world if no D)
 
-Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime.
+Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime (wall and process
+CPU seconds: on a shared machine the wall time says little, CPU / 2 bounds the idle 2-core wall time).
 Synthetic (target: ≥ 90 % registered, centre error < 2 cm, rotation < 0.5°, scale error < 1 %, with the
 simulated SLAM noise and drift): the aligned poses ``Z^{M}`` against the true camera poses ``T_M_W · T_W_cam``.
 Printed beside them: the SLAM camera centres' own error against the same truth (the floor any alignment
@@ -38,10 +39,10 @@ def real(args) -> dict:
     images = sorted((root / "newfruit_small").glob("*.jpg"))[: args.n]
     cfg = SfmConfig.from_dict({"colmap": {"max_image_size": args.max_image_size, "max_num_features": 2048,
                                           "matchers": ["sequential", "exhaustive"]}, "inlier_threshold_m": None})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as work:
         res = run_reference(images, reference, cfg, Path(work))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     by_name = {p.name: i for i, p in enumerate(reference.image_paths)}
     ref = reference.T_frame_cam[[by_name[p.name] for p in res.frames.image_paths]].copy()
     ref[:, :3, 3] += reference.offset
@@ -54,7 +55,7 @@ def real(args) -> dict:
             "centre_rmse_rel_all": float(np.sqrt(np.mean(err**2)) / scene_extent(ref[:, :3, 3])),
             "centre_rmse_rel_inliers": res.stats["align_rmse_rel"], "n_inliers": res.stats["n_inliers"],
             "rot_median_deg": float(np.median(rot)), "rot_p90_deg": float(np.percentile(rot, 90)),
-            "runtime_s": res.stats["runtime_s"], "wall_s": wall, "max_image_size": args.max_image_size}
+            "runtime_s": res.stats["runtime_s"], "wall_s": wall, "cpu_s": cpu, "max_image_size": args.max_image_size}
 
 
 def synth_world(args) -> Path:
@@ -84,11 +85,11 @@ def synth(args) -> dict:
     session = read_session(world_dir / "sessions" / dome["session"])
     images = {c: [p for t, p in zip(*v) if dome["t_start_ns"] <= t <= dome["t_end_ns"]]
               for c, v in session.images.items()}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as work:
         res = run_dome(images, session.calibration, session.trajectory, SfmConfig.from_dict(json.loads(args.cfg)),
                        Path(work), centre_M=centre_M)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     truth = read_transforms_json(gt / "saplings" / dome["sapling_id"] / dome["session"] / "transforms.json")
     key = {(p.parent.name, p.name): i for i, p in enumerate(truth.image_paths)}
     mine = [i for i, p in enumerate(res.frames.image_paths) if (p.parent.name, p.name) in key]
@@ -126,7 +127,7 @@ def synth(args) -> dict:
             "drift_removed_rot_median_deg": float(np.median(rot_d)), "drift_removed_rot_max_deg": float(rot_d.max()),
             "slam_dome_scale_error": float(s_d - 1),
             "slam_drift_max_m": world["sessions"][dome["session"]]["drift"]["max_error_m"],
-            "runtime_s": res.stats["runtime_s"], "wall_s": wall}
+            "runtime_s": res.stats["runtime_s"], "wall_s": wall, "cpu_s": cpu}
 
 
 def main() -> None:

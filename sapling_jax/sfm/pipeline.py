@@ -314,7 +314,10 @@ def run_reference(
     matchers = tuple(m if m != "spatial" else "exhaustive" for m in cfg.colmap.matchers)
     colmap_opts = ColmapOptions(**{**vars(cfg.colmap), "matchers": tuple(dict.fromkeys(matchers))})
     t0 = time.perf_counter()
-    model = run_colmap(image_paths, workdir, cameras, None, colmap_opts)
+    # one COLMAP camera per distinct intrinsics of the reference
+    keys = [(c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.model, tuple(c.dist)) for c in cameras]
+    groups = [f"cam{list(dict.fromkeys(keys)).index(k)}" for k in keys]
+    model = run_colmap(image_paths, workdir, cameras, groups, colmap_opts)
     warnings = []
     if np.any(idx < 0):
         warnings.append(f"{int((idx < 0).sum())}/{len(idx)} images have no reference pose")
