@@ -162,12 +162,29 @@ def test_slam_output_drifts_in_its_own_map_frame(tiny_world):
         err = np.linalg.norm(slam.positions - true_M[:, :3, 3], axis=1)
         length = np.linalg.norm(np.diff(gt.positions[idx], axis=0), axis=1).sum()
         assert err[0] < 0.03  # the map starts at the first pose (jitter only)
-        assert 0.001 * length < err.max() < 0.03 * length  # drift: 0.1–3 % of the distance walked
+        assert 0.01 < err.max() < 0.03 * length  # drift beyond the jitter, below 3 % of the distance walked
         jitter = np.diff(slam.positions - true_M[:, :3, 3], axis=0)
         assert 1e-3 < np.std(jitter) < 2e-2  # mm–cm pose noise
         assert abs(np.linalg.det(T_M_W[:3, :3]) - 1) < 1e-9 and abs(T_M_W[2, 0]) < 1e-12  # gravity aligned
         starts.append(np.linalg.inv(T_M_W))
     assert np.linalg.norm(starts[0][:3, 3] - starts[1][:3, 3]) > 0.1 or not np.allclose(starts[0], starts[1])
+
+
+def test_drift_magnitude_on_a_long_walk():
+    """The demo/plot drift parameters on a 300 m lawnmower: end error ~0.3–1.5 % of the distance."""
+    from sapling_jax.synth.odometry import drift_trajectory
+    from sapling_jax.synth.world import load_preset
+
+    t = np.arange(0, 300.0, 0.5)  # 1 m/s, 2 Hz, rows of 30 m alternating direction, 5 m apart
+    x = np.abs((t % 60.0) - 30.0)
+    y = 5.0 * (t // 30.0)
+    T = np.tile(np.eye(4), (len(t), 1, 1))
+    T[:, 0, 3], T[:, 1, 3] = x, y
+    ends = []
+    for seed in range(8):
+        drifted, _ = drift_trajectory(T, load_preset("plot")["slam"], np.random.default_rng(seed))
+        ends.append(np.linalg.norm(drifted[-1, :3, 3] - T[-1, :3, 3]) / 300.0)
+    assert 0.003 < np.median(ends) < 0.015
 
 
 def test_domes_look_at_their_sapling(tiny_world):

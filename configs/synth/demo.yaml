@@ -20,7 +20,7 @@ walk:
   walk_pitch_deg: 12.0
 camera: {width: 192, height: 144, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 0.8, noise_sigma: 0.01, exposure_sigma: 0.08,
          exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}
-slam: {rate_hz: 2.0, cloud_every: 6, scale_error: 0.008, yaw_bias_deg_per_m: 0.03, tilt_bias_deg_per_m: 0.002,
+slam: {rate_hz: 2.0, cloud_every: 6, scale_error: 0.006, yaw_bias_deg_per_m: 0.015, tilt_bias_deg_per_m: 0.002,
        rw_sigma_t_m: 0.002, rw_sigma_r_deg: 0.02, pose_sigma_t_m: 0.004, pose_sigma_r_deg: 0.05}
 lidar: {columns: 300, min_range_m: 0.3, max_range_m: 60.0, range_sigma_m: 0.01, dropout: 0.02,
         T_base_lidar_xyz: [0.0, 0.0, 0.12]}

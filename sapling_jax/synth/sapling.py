@@ -243,13 +243,14 @@ def _leaves(g: BranchGraph, spec: SaplingSpec, rng: np.random.Generator) -> Leav
         step = np.linalg.norm(g.xyz[i] - g.xyz[p])
         depth_from_tip[p] = min(depth_from_tip[p], depth_from_tip[i] + step)
     top = g.xyz[:, 2].max()
-    bearing = (g.order >= 1) & (depth_from_tip < 0.35 * spec.height_m**0.7) | (
-        (g.order == 0) & (g.xyz[:, 2] > top - 0.12 * spec.height_m)
+    conifer = spec.species == "conifer"
+    reach = np.inf if conifer else 0.35 * spec.height_m**0.7  # conifers keep needles on every shoot
+    bearing = (g.order >= 1) & (depth_from_tip < reach) | (
+        (g.order == 0) & (g.xyz[:, 2] > top - (0.3 if conifer else 0.12) * spec.height_m)
     )
     bearing &= g.parent >= 0
     nodes = np.flatnonzero(bearing)
-    conifer = spec.species == "conifer"
-    per_node = 6 if conifer else 2
+    per_node = 12 if conifer else 2
     node = np.repeat(nodes, per_node)
     m = len(node)
     d = g.xyz[node] - g.xyz[g.parent[node]]
@@ -259,7 +260,7 @@ def _leaves(g: BranchGraph, spec: SaplingSpec, rng: np.random.Generator) -> Leav
     side = np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v
     base = g.xyz[node] + g.radius[node][:, None] * side
     length = spec.leaf_length_m * rng.uniform(0.7, 1.25, m) * (0.35 if conifer else 1.0)
-    width = length * (0.06 if conifer else rng.uniform(0.4, 0.6, m))
+    width = length * (0.1 if conifer else rng.uniform(0.4, 0.6, m))
     if conifer:  # needles at ~50° to the twig, no petiole
         mid = np.cos(0.9) * d + np.sin(0.9) * side
         petiole = np.zeros(m)
