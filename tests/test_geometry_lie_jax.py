@@ -90,12 +90,16 @@ def test_check_grads_including_exact_zero(x64, name):
 
 
 def test_float32_gradients_finite_at_exact_identity():
-    """float32 Jacobians at the identity are finite, and d log/dS · d exp/dxi = I (so log∘exp has gradient I)."""
-    J_exp = jax.jit(jax.jacrev(lj.sim3_exp))(jnp.zeros(7, jnp.float32))
-    J_log = jax.jit(jax.jacrev(lj.sim3_log))(jnp.eye(4, dtype=jnp.float32))
-    assert J_exp.dtype == J_log.dtype == jnp.float32
-    assert bool(jnp.all(jnp.isfinite(J_exp))) and bool(jnp.all(jnp.isfinite(J_log)))
-    np.testing.assert_allclose(jnp.einsum("iab,abj->ij", J_log, J_exp), np.eye(7), atol=1e-6)
+    """float32 Jacobians at the identity are finite, and d log/dT · d exp/dxi = I (log∘exp has gradient I)."""
+    J_exp = jax.jit(jax.jacrev(lj.se3_exp))(jnp.zeros(6, jnp.float32))
+    J_log = jax.jit(jax.jacrev(lj.se3_log))(jnp.eye(4, dtype=jnp.float32))
+    J_sim3 = jax.jit(jax.jacrev(lj.sim3_exp))(jnp.zeros(7, jnp.float32))
+    assert J_exp.dtype == J_log.dtype == J_sim3.dtype == jnp.float32
+    for J in (J_exp, J_log, J_sim3):
+        assert bool(jnp.all(jnp.isfinite(J)))
+    np.testing.assert_allclose(jnp.einsum("iab,abj->ij", J_log, J_exp), np.eye(6), atol=1e-6)
+    # d exp(xi)/d sigma at 0 is diag(1, 1, 1, 0): the scale generator
+    np.testing.assert_allclose(J_sim3[..., 6], np.diag([1.0, 1, 1, 0]), atol=1e-7)
 
 
 @jax.jit

@@ -56,7 +56,13 @@ def _so3_coeffs(theta2):
 
 
 def _mv(M, v):
-    return jnp.einsum("...ij,...j->...i", M, v)
+    # elementwise, not a dot: GPU float32 dots may run in TF32 (10-bit mantissa)
+    return jnp.sum(M * v[..., None, :], axis=-1)
+
+
+def _hat2(w):
+    """``(w^)² = w wᵀ − |w|² I`` without a matrix product (see ``_mv``)."""
+    return w[..., :, None] * w[..., None, :] - jnp.sum(w * w, axis=-1)[..., None, None] * jnp.eye(3, dtype=w.dtype)
 
 
 def so3_exp(w):
@@ -64,7 +70,7 @@ def so3_exp(w):
     w = jnp.asarray(w)
     A, B, _, _ = _so3_coeffs(jnp.sum(w * w, axis=-1))
     K = hat(w)
-    return jnp.eye(3, dtype=w.dtype) + A[..., None, None] * K + B[..., None, None] * (K @ K)
+    return jnp.eye(3, dtype=w.dtype) + A[..., None, None] * K + B[..., None, None] * _hat2(w)
 
 
 def _R_to_quat_xyzw(R):
@@ -114,7 +120,7 @@ def se3_exp(xi):
     rho, phi = xi[..., :3], xi[..., 3:]
     A, B, C, _ = _so3_coeffs(jnp.sum(phi * phi, axis=-1))
     K = hat(phi)
-    K2 = K @ K
+    K2 = _hat2(phi)
     eye = jnp.eye(3, dtype=xi.dtype)
     R = eye + A[..., None, None] * K + B[..., None, None] * K2
     J = eye + B[..., None, None] * K + C[..., None, None] * K2
@@ -127,7 +133,7 @@ def se3_log(T):
     phi = so3_log(T[..., :3, :3])
     _, _, _, D = _so3_coeffs(jnp.sum(phi * phi, axis=-1))
     K = hat(phi)
-    J_inv = jnp.eye(3, dtype=T.dtype) - 0.5 * K + D[..., None, None] * (K @ K)
+    J_inv = jnp.eye(3, dtype=T.dtype) - 0.5 * K + D[..., None, None] * _hat2(phi)
     return jnp.concatenate([_mv(J_inv, T[..., :3, 3]), phi], axis=-1)
 
 
@@ -149,7 +155,8 @@ def _moments(sigma, kmax):
     for j in range(1, n_terms):
         powers.append(powers[-1] * s_in / j)
     j, k = np.arange(n_terms)[:, None], np.arange(kmax + 1)[None, :]
-    series = jnp.stack(powers, axis=-1) @ jnp.asarray(1.0 / (k + j + 1), dtype=s_in.dtype)
+    coef = jnp.asarray(1.0 / (k + j + 1), dtype=s_in.dtype)
+    series = jnp.sum(jnp.stack(powers, axis=-1)[..., :, None] * coef, axis=-2)
     return [jnp.where(small, series[..., k], rec[k]) for k in range(kmax + 1)]
 
 
@@ -171,16 +178,16 @@ def _sim3_W_coeffs(theta2, sigma):
     return a, b, c
 
 
-def _poly_K(x, y, z, K):
-    """``x I + y K + z K²`` with (…) coefficients."""
-    eye = jnp.eye(3, dtype=K.dtype)
-    return x[..., None, None] * eye + y[..., None, None] * K + z[..., None, None] * (K @ K)
+def _poly_K(x, y, z, phi):
+    """``x I + y phi^ + z (phi^)²`` with (…) coefficients."""
+    eye = jnp.eye(3, dtype=phi.dtype)
+    return x[..., None, None] * eye + y[..., None, None] * hat(phi) + z[..., None, None] * _hat2(phi)
 
 
 def sim3_W(phi, sigma):
     """``W = ∫₀¹ e^{σu} exp(u phi^) du``, the ``rho`` → translation map of ``sim3_exp``."""
     a, b, c = _sim3_W_coeffs(jnp.sum(phi * phi, axis=-1), sigma)
-    return _poly_K(a, b, c, hat(phi))
+    return _poly_K(a, b, c, phi)
 
 
 def sim3_W_inv(phi, sigma):
@@ -189,7 +196,7 @@ def sim3_W_inv(phi, sigma):
     theta2 = jnp.sum(phi * phi, axis=-1)
     a, b, c = _sim3_W_coeffs(theta2, sigma)
     delta = (a - theta2 * c) ** 2 + theta2 * b**2
-    return _poly_K(1 / a, -b / delta, (b**2 - a * c + theta2 * c**2) / (a * delta), hat(phi))
+    return _poly_K(1 / a, -b / delta, (b**2 - a * c + theta2 * c**2) / (a * delta), phi)
 
 
 def _det3(M):
