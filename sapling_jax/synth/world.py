@@ -2,8 +2,8 @@
 
 ::
 
-    out/sessions/<session>/{slam_poses.csv, individual_clouds/cloud_<sec>_<nsec>.pcd, gnss.csv,
-                            images/cam<k>/<sec>.<nsec>.jpg, calibration.yaml}
+    out/sessions/<session>/{slam_poses.csv, slam_pose_graph.g2o, individual_clouds/cloud_<sec>_<nsec>.pcd,
+                            gnss.csv, images/cam<k>/<sec>.<nsec>.jpg, calibration.yaml}
     out/ground_truth/world.json            EPSG, origin, T_E_W, per-session T_M_W, saplings
     out/ground_truth/trajectories/<session>.tum      true T_W_base at the walk rate
     out/ground_truth/domes.json            true dome windows
