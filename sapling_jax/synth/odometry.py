@@ -5,11 +5,13 @@ Map frame: VILENS starts its map at the first pose, gravity-aligned (the IMU fix
 thus has its own random SE(3) (yaw + translation) offset from W.
 
 Drift: each true relative motion ``ΔT_i = T_{i-1}⁻¹ T_i`` over path length ``d_i`` (m) is perturbed,
-``ΔT̃_i = ΔT_i · Exp(ξ_i)``, ``ξ_i = b·d_i + σ·√d_i·n_i`` with twist ``ξ = (ρ, φ)``: a per-session
-bias ``b`` (scale error along x ``scale_error``, yaw rate ``yaw_bias_deg_per_m``, small roll/pitch
-biases) plus random walk ``σ = (σ_t, σ_t, σ_t, σ_r, σ_r, σ_r)``; the drifted poses are the composition
-``T̃_i = T̃_{i-1} ΔT̃_i``. On top, each written pose gets white noise ``Exp(η)`` (``pose_sigma_t_m``,
-``pose_sigma_r_deg``) that does not accumulate (the jitter of the estimator).
+``ΔT̃_i = ΔT_i · Exp(ξ_i)``, ``ξ_i = b_i + σ·√d_i·n_i`` with twist ``ξ = (ρ, φ)``: per-session biases
+``b_i = (s·t_i, β·d_i)`` (scale error ``s`` along the motion ``t_i``, yaw rate and small roll/pitch
+rates ``β`` per metre) plus random walk ``σ = (σ_t, σ_t, σ_t, σ_r, σ_r, σ_r)``; the drifted poses are
+the composition ``T̃_i = T̃_{i-1} ΔT̃_i``. On top, each written pose gets white noise ``Exp(η)``
+(``pose_sigma_t_m``, ``pose_sigma_r_deg``) that does not accumulate (the jitter of the estimator).
+With the presets' values (s ≈ 0.4–0.6 %, yaw 0.009–0.015°/m, σ_t 2 mm/√m, σ_r 0.02°/√m, jitter
+4 mm / 0.05°) a 300 m lawnmower ends ≈ 0.5–0.8 % off (median 0.65 %), a 40 m walk a few cm.
 """
 
 from __future__ import annotations
@@ -35,15 +37,16 @@ def drift_trajectory(T_W_base: np.ndarray, cfg: dict, rng: np.random.Generator) 
     n = len(T_W_base)
     rel = se3_inverse(T_W_base[:-1]) @ T_W_base[1:]
     d = np.linalg.norm(rel[:, :3, 3], axis=1) + 0.1 * np.linalg.norm(so3_log(rel[:, :3, :3]), axis=1)
-    sign = rng.choice([-1.0, 1.0], 3)
-    bias = np.zeros(6)
-    bias[0] = sign[0] * cfg["scale_error"] * rng.uniform(0.6, 1.0)
-    bias[3:5] = rng.normal(0, np.deg2rad(cfg["tilt_bias_deg_per_m"]), 2)
-    bias[5] = sign[1] * np.deg2rad(cfg["yaw_bias_deg_per_m"]) * rng.uniform(0.6, 1.0)
+    sign = rng.choice([-1.0, 1.0], 2)
+    scale = sign[0] * cfg["scale_error"] * rng.uniform(0.6, 1.0)
+    b_rot = np.r_[
+        rng.normal(0, np.deg2rad(cfg["tilt_bias_deg_per_m"]), 2),
+        sign[1] * np.deg2rad(cfg["yaw_bias_deg_per_m"]) * rng.uniform(0.6, 1.0),
+    ]
     sig = np.r_[np.full(3, cfg["rw_sigma_t_m"]), np.full(3, np.deg2rad(cfg["rw_sigma_r_deg"]))]
-    xi = bias[None] * d[:, None] + sig[None] * np.sqrt(d)[:, None] * rng.normal(size=(n - 1, 6))
-    # the scale error acts along the motion: ρ gets scale_error · (relative translation)
-    xi[:, :3] = rel[:, :3, 3] * bias[0] + sig[None, :3] * np.sqrt(d)[:, None] * rng.normal(size=(n - 1, 3))
+    # ρ: scale error along the motion (s · Δt) + random walk; φ: tilt/yaw bias per metre + random walk
+    bias = np.concatenate([scale * rel[:, :3, 3], b_rot[None] * d[:, None]], 1)
+    xi = bias + sig[None] * np.sqrt(d)[:, None] * rng.normal(size=(n - 1, 6))
     rel_noisy = rel @ se3_exp(xi)
     out = np.empty_like(T_W_base)
     out[0] = T_W_base[0]
@@ -55,9 +58,9 @@ def drift_trajectory(T_W_base: np.ndarray, cfg: dict, rng: np.random.Generator) 
     ]
     out = out @ se3_exp(eta)
     params = {
-        "scale_error": float(bias[0]),
-        "yaw_bias_deg_per_m": float(np.rad2deg(bias[5])),
-        "tilt_bias_deg_per_m": np.rad2deg(bias[3:5]),
+        "scale_error": float(scale),
+        "yaw_bias_deg_per_m": float(np.rad2deg(b_rot[2])),
+        "tilt_bias_deg_per_m": np.rad2deg(b_rot[:2]),
         "path_length_m": float(d.sum()),
     }
     return out, params
