@@ -1,0 +1,39 @@
+# Multi-session merging (sapling_jax.slam.merge.MergeConfig), tuned for a handheld LiDAR in a forest plot.
+submap_neighbours: 2          # keyframe submap = scans i-n .. i+n by the session's odometry
+submap_voxel_m: 0.1
+scan_context: {rings: 20, sectors: 60, max_range_m: 40.0, z_offset_m: 2.0, n_candidates: 10, threshold: 0.3}
+registration:
+  voxel_m: 0.25
+  max_corr_m: 1.0
+  fine_corr_m: 0.3
+  method: point_to_plane      # point_to_plane | gicp
+  icp_iterations: 30
+  coarse_factors: [4.0, 2.0]
+  ransac_iterations: 5000
+  ransac_confidence: 0.999
+  normal_knn: 30
+  fpfh_radius_factor: 5.0
+  seed: 0
+loops:
+  query_stride: 1
+  intra_session: true
+  exclusion_s: 30.0
+  intra_max_dist_m: 10.0
+  min_fitness: 0.5            # open3d fitness = inlier ratio within fine_corr_m (higher is better)
+  max_rmse_m: 0.2
+  use_global: true            # FPFH + RANSAC when the Scan Context yaw start fails the gates
+  consistency_m: 0.5
+  consistency_deg: 3.0
+  drift_per_m: 0.02
+  drift_deg_per_m: 0.1
+  min_cross_loops: 2
+  max_candidates_per_pair: 50
+sigma_rot_deg: 0.05
+sigma_trans_m: 0.005
+odometry_drift: 0.01
+graph_max_corr_m: 0.3
+edge_prune_threshold: 0.25
+max_loop_residual_m: 0.3
+max_loop_residual_deg: 2.0
+rounds: 3
+progress: true

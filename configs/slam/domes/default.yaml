@@ -1,0 +1,11 @@
+# Dome detection (sapling_jax.slam.domes.DomeConfig).
+max_radius_m: 4.0
+min_tangential_speed_mps: 0.08
+min_inward_cos: 0.7
+min_winding_deg: 300.0
+smooth_s: 1.0
+max_gap_s: 2.0
+window_s: 12.0
+window_step_s: 2.0
+merge_centres_m: 1.5
+seed_winding_deg: 150.0

@@ -1,0 +1,168 @@
+"""Loop closures between keyframes: Scan Context candidates, ICP verification, consistency checks.
+
+A candidate pair (query ``s``, match ``t``) becomes a loop ``T_t_s`` when registration passes the
+gates (open3d fitness ≥ ``min_fitness``, inlier RMSE ≤ ``max_rmse_m``). Loops are then checked
+against each other: within a session against the session's own odometry (``T_t⁻¹ T_s``), and
+between sessions ``k`` and ``m`` by pairwise consistency of their frame hypotheses
+``H = T_Mm_t · T_t_s · T_Mk_s⁻¹`` (a maximum clique, as PCM), with a tolerance that grows with
+the distance between the loops (odometry drift).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from sapling_jax.geometry import se3_inverse, so3_angle
+
+from .registration import Prepared, RegistrationConfig, register
+from .scan_context import ScanContextDatabase, shift_to_yaw
+
+
+@dataclass
+class LoopConfig:
+    """Loop search and gates. ``query_stride``: every n-th keyframe queries the database."""
+
+    query_stride: int = 1
+    intra_session: bool = True
+    exclusion_s: float = 30.0
+    min_fitness: float = 0.5
+    max_rmse_m: float = 0.15
+    use_global: bool = True
+    consistency_m: float = 0.5
+    consistency_deg: float = 3.0
+    drift_per_m: float = 0.02
+    drift_deg_per_m: float = 0.1
+    min_cross_loops: int = 2
+    max_candidates_per_pair: int = 50
+    intra_max_dist_m: float = 10.0
+
+
+@dataclass
+class Loop:
+    """A loop edge candidate and its verdict.
+
+    ``s``/``t`` are global node indices (source = query, target = match); ``T_t_s`` maps source into target.
+    """
+
+    s: int
+    t: int
+    sc_distance: float
+    T_t_s: np.ndarray | None = None
+    fitness: float = 0.0
+    rmse_m: float = float("nan")
+    information: np.ndarray | None = None
+    accepted: bool = False
+    reason: str = ""
+
+
+def find_candidates(desc: np.ndarray, session: np.ndarray, t_ns: np.ndarray, sc_threshold: float,
+                    dbs: dict[int, ScanContextDatabase], offsets: dict[int, int], cfg: LoopConfig,
+                    T_local: np.ndarray | None = None) -> list[Loop]:
+    """Best Scan Context match below ``sc_threshold`` per query keyframe and earlier (or own) session.
+
+    Queries of session ``k`` search the databases of sessions ``m < k`` and, if ``intra_session``,
+    session ``k`` itself outside ``± exclusion_s`` and (given ``T_local``) within ``intra_max_dist_m`` by
+    its own odometry. Per session pair only the ``max_candidates_per_pair`` lowest-distance
+    candidates are kept (verification is the expensive step).
+    """
+    per_pair: dict[tuple[int, int], list[Loop]] = {}
+    for q in range(0, len(desc), cfg.query_stride):
+        k = int(session[q])
+        for m in sorted(dbs):
+            if m > k or (m == k and not cfg.intra_session):
+                continue
+            exclude = None
+            if m == k:
+                idx = offsets[m] + np.arange(len(dbs[m].desc))
+                exclude = np.abs(t_ns[idx] - t_ns[q]) < cfg.exclusion_s * 1e9
+                if T_local is not None:
+                    exclude |= np.linalg.norm(T_local[idx, :3, 3] - T_local[q, :3, 3], axis=1) > cfg.intra_max_dist_m
+                if exclude.all():
+                    continue
+            hits = dbs[m].query(desc[q], exclude)
+            if not hits or hits[0][1] > sc_threshold:
+                continue
+            i, d, shift = hits[0]
+            loop = Loop(q, offsets[m] + i, d)
+            loop.reason = f"{shift_to_yaw(shift, desc.shape[2]):.6f}"  # yaw guess, replaced by the verdict
+            per_pair.setdefault((k, m), []).append(loop)
+    out: list[Loop] = []
+    for lps in per_pair.values():
+        out += sorted(lps, key=lambda lp: lp.sc_distance)[: cfg.max_candidates_per_pair]
+    return sorted(out, key=lambda lp: (lp.s, lp.t))
+
+
+def verify(loop: Loop, prepared: dict[int, Prepared], reg_cfg: RegistrationConfig, cfg: LoopConfig) -> Loop:
+    """Register the query submap onto the match's, from the Scan Context yaw and (optionally) FPFH+RANSAC."""
+    yaw = float(loop.reason)
+    init = np.eye(4)
+    init[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    res = register(prepared[loop.s], prepared[loop.t], reg_cfg, inits=[init], use_global=cfg.use_global,
+                   good=lambda r: r.fitness >= cfg.min_fitness and r.rmse_m <= cfg.max_rmse_m)
+    loop.T_t_s, loop.fitness, loop.rmse_m, loop.information = res.T_target_source, res.fitness, res.rmse_m, \
+        res.information
+    if res.fitness < cfg.min_fitness:
+        loop.reason = f"fitness {res.fitness:.2f} < {cfg.min_fitness}"
+    elif res.rmse_m > cfg.max_rmse_m:
+        loop.reason = f"ICP rmse {res.rmse_m:.3f} m > {cfg.max_rmse_m} m"
+    else:
+        loop.accepted, loop.reason = True, "verified"
+    return loop
+
+
+def _tolerance(cfg: LoopConfig, dist_m: float) -> tuple[float, float]:
+    """(m, rad) tolerance between two estimates ``dist_m`` apart along the odometry."""
+    return cfg.consistency_m + cfg.drift_per_m * dist_m, np.radians(cfg.consistency_deg + cfg.drift_deg_per_m * dist_m)
+
+
+def check_intra(loops: list[Loop], T_local: np.ndarray, path_m: np.ndarray, cfg: LoopConfig) -> None:
+    """Reject same-session loops that disagree with the session's own odometry ``T_t⁻¹ T_s``.
+
+    ``T_local`` are the nodes' poses in their own session frames, ``path_m`` the cumulative path length.
+    """
+    for lp in loops:
+        if not lp.accepted:
+            continue
+        E = se3_inverse(lp.T_t_s) @ se3_inverse(T_local[lp.t]) @ T_local[lp.s]
+        tol_t, tol_r = _tolerance(cfg, abs(path_m[lp.s] - path_m[lp.t]))
+        if np.linalg.norm(E[:3, 3]) > tol_t or so3_angle(E[:3, :3]) > tol_r:
+            lp.accepted = False
+            lp.reason = (f"disagrees with odometry by {np.linalg.norm(E[:3, 3]):.2f} m / "
+                         f"{np.degrees(so3_angle(E[:3, :3])):.1f}° (tolerance {tol_t:.2f} m)")
+
+
+def frame_hypothesis(lp: Loop, T_local: np.ndarray) -> np.ndarray:
+    """``H = T_Mm_t · T_t_s · T_Mk_s⁻¹``: session ``k``'s map frame in session ``m``'s, from one loop."""
+    return T_local[lp.t] @ lp.T_t_s @ se3_inverse(T_local[lp.s])
+
+
+def consistent_set(loops: list[Loop], T_local: np.ndarray, cfg: LoopConfig) -> list[int]:
+    """Indices (into ``loops``) of the largest mutually consistent subset of cross-session loops
+    between one pair of sessions (maximum clique of the pairwise-consistency graph)."""
+    H = [frame_hypothesis(lp, T_local) for lp in loops]
+    g = nx.Graph()
+    g.add_nodes_from(range(len(loops)))
+    for a in range(len(loops)):
+        for b in range(a + 1, len(loops)):
+            D = se3_inverse(H[a]) @ H[b]
+            dist = np.linalg.norm(T_local[loops[a].s, :3, 3] - T_local[loops[b].s, :3, 3]) + \
+                np.linalg.norm(T_local[loops[a].t, :3, 3] - T_local[loops[b].t, :3, 3])
+            tol_t, tol_r = _tolerance(cfg, dist)
+            if np.linalg.norm(D[:3, 3]) <= tol_t and so3_angle(D[:3, :3]) <= tol_r:
+                g.add_edge(a, b)
+    if g.number_of_edges() == 0:
+        return [int(np.argmax([lp.fitness for lp in loops]))] if loops else []
+    clique, _ = nx.max_weight_clique(g, weight=None)
+    return sorted(clique)
+
+
+def medoid(Ts: list[np.ndarray]) -> np.ndarray:
+    """The transform with the least summed translation + rotation distance to the others."""
+    if len(Ts) == 1:
+        return Ts[0]
+    cost = [sum(np.linalg.norm((se3_inverse(A) @ B)[:3, 3]) + so3_angle(A[:3, :3].T @ B[:3, :3]) for B in Ts)
+            for A in Ts]
+    return Ts[int(np.argmin(cost))]

@@ -1,0 +1,283 @@
+"""Merge LiDAR SLAM sessions into one pose graph in session 1's map frame ``M1``.
+
+1. Keyframe submaps → Scan Context descriptors; candidates between sessions (and within one).
+2. Verification: FPFH + RANSAC and the Scan Context yaw as starts for point-to-plane/GICP ICP, gated on
+   fitness and RMSE; same-session loops checked against odometry, cross-session loops by their
+   frame hypotheses ``T_Mm_Mk`` (maximum consistent set).
+3. Initial ``T_M1_Mk`` from the consistent loops; pose graph with per-session odometry edges and robust
+   loop edges, node 0 (session 1's first keyframe) anchored; open3d LM; loops the robust kernel
+   prunes or that keep a large residual are rejected and the graph re-optimised.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, fields, is_dataclass
+
+import numpy as np
+import open3d as o3d
+from tqdm import tqdm
+
+from sapling_jax.geometry import DegenerateError, make_T, se3_inverse, umeyama
+from sapling_jax.io.errors import InputError
+from sapling_jax.io.trajectory import Trajectory, session_pose_id
+
+from .keyframes import SessionScans, from_session
+from .loops import Loop, LoopConfig, check_intra, consistent_set, find_candidates, frame_hypothesis, medoid, verify
+from .pose_graph import Edge, edge_residual, odometry_information, optimise
+from .registration import RegistrationConfig, prepare
+from .scan_context import ScanContextConfig, ScanContextDatabase, scan_context
+
+
+@dataclass
+class MergeConfig:
+    """Merging options (``configs/slam/default.yaml`` mirrors them)."""
+
+    submap_neighbours: int = 2
+    submap_voxel_m: float = 0.1
+    scan_context: ScanContextConfig = field(default_factory=ScanContextConfig)
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    loops: LoopConfig = field(default_factory=LoopConfig)
+    sigma_rot_deg: float = 0.05
+    sigma_trans_m: float = 0.005
+    odometry_drift: float = 0.01
+    graph_max_corr_m: float = 0.3
+    edge_prune_threshold: float = 0.25
+    max_loop_residual_m: float = 0.3
+    max_loop_residual_deg: float = 2.0
+    rounds: int = 3
+    progress: bool = True
+
+    @classmethod
+    def from_mapping(cls, cfg) -> MergeConfig:
+        """From a (nested) dict / OmegaConf node holding a subset of the fields."""
+        return _from_mapping(cls, cfg)
+
+
+def _from_mapping(cls, cfg):
+    kw = {}
+    for f in fields(cls):
+        if cfg is None or f.name not in cfg:
+            continue
+        v = cfg[f.name]
+        default = f.default_factory() if callable(f.default_factory) else None  # type: ignore[misc]
+        kw[f.name] = _from_mapping(type(default), v) if is_dataclass(default) else v
+    return cls(**kw)
+
+
+@dataclass
+class MergeResult:
+    """Everything the merge found.
+
+    Attributes:
+        names: session names in order (session ``k = 1 … K`` is ``names[k−1]``).
+        trajectories: per session, the optimised keyframe poses ``T_M1_base`` with ids ``1000·k + i``.
+        T_M1_Mk: per session, the rigid transform from its map frame to ``M1`` (SE(3) fit of its
+            optimised keyframes to its own poses).
+        loops: every verified candidate with its verdict (``accepted``, ``reason``); node indices global.
+        node_session, node_index: session (0-based) and keyframe index of each global node.
+        residuals: loop/odometry residual statistics after optimisation.
+        timing_s: seconds per step.
+    """
+
+    names: list[str]
+    trajectories: dict[str, Trajectory]
+    T_M1_Mk: dict[str, np.ndarray]
+    loops: list[Loop]
+    node_session: np.ndarray
+    node_index: np.ndarray
+    residuals: dict
+    timing_s: dict
+
+    @property
+    def loops_accepted(self) -> list[Loop]:
+        return [lp for lp in self.loops if lp.accepted]
+
+    @property
+    def loops_rejected(self) -> list[Loop]:
+        return [lp for lp in self.loops if not lp.accepted]
+
+    def merged_trajectory(self) -> Trajectory:
+        """All sessions' keyframes in ``M1``, ids ``1000·k + i``, ordered by session then time."""
+        trajs = [self.trajectories[n] for n in self.names]
+        return Trajectory(np.concatenate([t.t_ns for t in trajs]), np.concatenate([t.T for t in trajs]),
+                          np.concatenate([t.ids for t in trajs]), "M1")
+
+    def summary(self) -> dict:
+        """The ``merge.json`` body."""
+        by_pair: dict[str, int] = {}
+        for lp in self.loops_accepted:
+            a, b = self.names[self.node_session[lp.t]], self.names[self.node_session[lp.s]]
+            key = f"{a}<-{b}"
+            by_pair[key] = by_pair.get(key, 0) + 1
+        return {
+            "n_sessions": len(self.names), "sessions": self.names,
+            "n_keyframes": {n: len(self.trajectories[n]) for n in self.names},
+            "loops_candidates": len(self.loops), "loops_accepted": len(self.loops_accepted),
+            "loops_rejected": len(self.loops_rejected), "loops_accepted_by_pair": by_pair,
+            "T_M1_Mk": {n: self.T_M1_Mk[n] for n in self.names}, "residuals": self.residuals,
+            "timing_s": self.timing_s,
+        }
+
+
+def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> MergeResult:
+    """Merge sessions (:class:`SessionScans` or :class:`sapling_jax.io.Session`) into ``M1``.
+
+    Raises:
+        InputError: no sessions, a session without scans or with bad poses, or a session no verified
+            loop connects to the ones merged before it.
+    """
+    cfg = cfg if isinstance(cfg, MergeConfig) else MergeConfig.from_mapping(cfg or {})
+    if not sessions:
+        raise InputError(None, "no sessions to merge")
+    scans = [s if isinstance(s, SessionScans) else _from_io(s) for s in sessions]
+    names = [s.name for s in scans]
+    if len(set(names)) != len(names):
+        raise InputError(None, f"session names must be unique, got {names}")
+    for s in scans:
+        if len(s) > 1000:
+            raise InputError(s.source, f"session {s.name} has {len(s)} keyframes; ids 1000·k + i allow at most 1000")
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    # 1. descriptors of every keyframe submap
+    offsets, node_session, node_index = {}, [], []
+    for k, s in enumerate(scans):
+        offsets[k] = len(node_session)
+        node_session += [k] * len(s)
+        node_index += list(range(len(s)))
+    node_session, node_index = np.asarray(node_session), np.asarray(node_index)
+    T_local = np.concatenate([s.trajectory.T for s in scans])
+    t_ns = np.concatenate([s.trajectory.t_ns for s in scans])
+    path_m = np.concatenate([np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(s.trajectory.positions, axis=0), axis=1))]
+                             for s in scans])
+    submaps = []
+    for s in scans:
+        for i in tqdm(range(len(s)), desc=f"submaps {s.name}", disable=not cfg.progress, leave=False):
+            submaps.append(s.submap(i, cfg.submap_neighbours, cfg.submap_voxel_m))
+            if len(submaps[-1]) < 10:
+                raise InputError(s.source, f"session {s.name}: keyframe {i} has only {len(submaps[-1])} points")
+    desc = np.stack([scan_context(p, cfg.scan_context) for p in submaps])
+    dbs = {k: ScanContextDatabase(desc[offsets[k]:offsets[k] + len(s)], cfg.scan_context) for k, s in enumerate(scans)}
+    timing["descriptors"] = time.perf_counter() - t0
+
+    # 2. candidates and verification
+    t1 = time.perf_counter()
+    loops = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets, cfg.loops, T_local)
+    prepared: dict[int, object] = {}
+    for lp in tqdm(loops, desc="verify loops", disable=not cfg.progress, leave=False):
+        for n in (lp.s, lp.t):
+            if n not in prepared:
+                prepared[n] = prepare(submaps[n], cfg.registration, features=False)
+        verify(lp, prepared, cfg.registration, cfg.loops)
+    timing["loops"] = time.perf_counter() - t1
+
+    # 3. consistency, initial frames
+    intra = [lp for lp in loops if node_session[lp.s] == node_session[lp.t]]
+    check_intra(intra, T_local, path_m, cfg.loops)
+    cross: dict[tuple[int, int], list[Loop]] = {}
+    for lp in loops:
+        k, m = int(node_session[lp.s]), int(node_session[lp.t])
+        if lp.accepted and k != m:
+            cross.setdefault((k, m), []).append(lp)
+    hyp: dict[tuple[int, int], np.ndarray] = {}
+    for pair, lps in cross.items():
+        keep = set(consistent_set(lps, T_local, cfg.loops))
+        for j, lp in enumerate(lps):
+            if j not in keep:
+                lp.accepted, lp.reason = False, "inconsistent with the other loops between these sessions"
+        good = [lps[j] for j in sorted(keep)]
+        if len(good) >= cfg.loops.min_cross_loops:
+            hyp[pair] = medoid([frame_hypothesis(lp, T_local) for lp in good])
+        else:
+            for lp in good:
+                lp.accepted, lp.reason = False, f"fewer than {cfg.loops.min_cross_loops} consistent loops"
+    T_M1_Mk0 = {0: np.eye(4)}
+    for k in range(1, len(scans)):
+        opts = [(len(cross.get((k, m), [])), m) for m in range(k) if (k, m) in hyp and m in T_M1_Mk0]
+        if not opts:
+            mine = [lp for lp in loops if node_session[lp.s] == k and node_session[lp.t] < k]
+            n_ok = sum(lp.reason not in ("",) and not lp.reason.startswith(("fitness", "ICP")) for lp in mine)
+            raise InputError(scans[k].source, f"session {scans[k].name}: no consistent verified loop closure to "
+                                              f"{names[:k]} ({len(mine)} place-recognition candidates, {n_ok} "
+                                              f"passed registration, {cfg.loops.min_cross_loops} consistent "
+                                              f"needed) — it cannot be placed in M1")
+        _, m = max(opts)
+        T_M1_Mk0[k] = T_M1_Mk0[m] @ hyp[(k, m)]
+    T0 = np.stack([T_M1_Mk0[int(k)] @ T for k, T in zip(node_session, T_local, strict=True)])
+
+    # 4. pose graph, robust rounds
+    t2 = time.perf_counter()
+    odo = []
+    for k, s in enumerate(scans):
+        for i in range(len(s) - 1):
+            a, b = offsets[k] + i, offsets[k] + i + 1
+            T_ba = se3_inverse(T_local[b]) @ T_local[a]
+            odo.append(Edge(a, b, T_ba, odometry_information(T_ba, np.radians(cfg.sigma_rot_deg), cfg.sigma_trans_m,
+                                                             cfg.odometry_drift), False))
+    T_opt = T0
+    for _ in range(max(1, cfg.rounds)):
+        acc = [lp for lp in loops if lp.accepted]
+        edges = odo + [Edge(lp.s, lp.t, lp.T_t_s, lp.information, True) for lp in acc]
+        T_opt, kept = optimise(T0, edges, cfg.graph_max_corr_m, cfg.edge_prune_threshold)
+        changed = False
+        for lp, ok in zip(acc, kept[len(odo):], strict=True):
+            r_t, r_r = edge_residual(T_opt, Edge(lp.s, lp.t, lp.T_t_s, lp.information, True))
+            if not ok:
+                lp.accepted, lp.reason, changed = False, "pruned by the robust kernel (line process)", True
+            elif r_t > cfg.max_loop_residual_m or np.degrees(r_r) > cfg.max_loop_residual_deg:
+                lp.accepted, changed = False, True
+                lp.reason = f"residual {r_t:.2f} m / {np.degrees(r_r):.2f}° after optimisation"
+        if not changed:
+            break
+    timing["pose_graph"] = time.perf_counter() - t2
+
+    # 5. results
+    trajectories, T_M1_Mk = {}, {}
+    for k, s in enumerate(scans):
+        sl = slice(offsets[k], offsets[k] + len(s))
+        ids = session_pose_id(k + 1, np.arange(len(s)))
+        trajectories[s.name] = Trajectory(s.trajectory.t_ns.copy(), T_opt[sl], ids, "M1", {"session": s.name})
+        try:
+            R, t, _ = umeyama(T_local[sl, :3, 3], T_opt[sl, :3, 3], with_scale=False)
+            T_M1_Mk[s.name] = make_T(R, t)
+        except DegenerateError:  # a (nearly) straight or static walk: keep the loop-based estimate
+            T_M1_Mk[s.name] = T_opt[offsets[k]] @ se3_inverse(T_local[offsets[k]])
+    acc = [lp for lp in loops if lp.accepted]
+    loop_res = np.array([edge_residual(T_opt, Edge(lp.s, lp.t, lp.T_t_s, lp.information, True)) for lp in acc])
+    odo_res = np.array([edge_residual(T_opt, e) for e in odo]) if odo else np.zeros((0, 2))
+    residuals = {
+        "loop_rmse_m": _rms(loop_res[:, 0]) if len(acc) else None,
+        "loop_rmse_deg": _rms(np.degrees(loop_res[:, 1])) if len(acc) else None,
+        "loop_max_m": float(loop_res[:, 0].max()) if len(acc) else None,
+        "odometry_rmse_m": _rms(odo_res[:, 0]) if len(odo) else None,
+        "odometry_rmse_deg": _rms(np.degrees(odo_res[:, 1])) if len(odo) else None,
+        "mean_fitness": float(np.mean([lp.fitness for lp in acc])) if acc else None,
+        "mean_icp_rmse_m": float(np.mean([lp.rmse_m for lp in acc])) if acc else None,
+    }
+    timing["total"] = time.perf_counter() - t0
+    return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing)
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _from_io(session) -> SessionScans:
+    from sapling_jax.io import read_cloud
+
+    return from_session(session, read_cloud)
+
+
+def merged_map(result: MergeResult, sessions: list, voxel_m: float = 0.2) -> np.ndarray:
+    """(N, 3) voxel-downsampled map in ``M1``: every keyframe scan at its optimised pose."""
+    scans = [s if isinstance(s, SessionScans) else _from_io(s) for s in sessions]
+    pcd = o3d.geometry.PointCloud()
+    for s in scans:
+        traj = result.trajectories[s.name]
+        for i in range(len(s)):
+            T = traj.T[i]
+            part = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(s.scan(i) @ T[:3, :3].T + T[:3, 3]))
+            pcd += part.voxel_down_sample(voxel_m)
+        pcd = pcd.voxel_down_sample(voxel_m)
+    return np.asarray(pcd.points)
