@@ -71,8 +71,10 @@ def speed(sizes: list[int]) -> None:
     ctx = mp.get_context("spawn")
     for n in sizes:
         for stage in ("accurate skeleton", "over-skeleton", "segmentation"):
-            with ctx.Pool(1) as pool:
-                r = pool.map(_stage, [(stage, n)])[0]
+            pool = ctx.Pool(1)
+            r = pool.map(_stage, [(stage, n)])[0]
+            pool.close()
+            pool.join()
             per_in = 1e3 * r["cpu_s"] / r["n"]
             per_c = 1e3 * r["cpu_s"] / r["contracted"] if r["contracted"] else float("nan")
             peer = (f"PC-Skeletor {PC_SKELETOR_MS_PER_POINT[0]}-{PC_SKELETOR_MS_PER_POINT[1]} ms/pt "
@@ -83,8 +85,10 @@ def speed(sizes: list[int]) -> None:
                   f"{per_in:>9.4f} {per_c:>11.4f} {r['peak_rss_mb']:>8.0f}   {peer}", flush=True)
 
 
-def truth(seeds: list[int], density: float) -> None:
+def truth(seeds: list[int], density: float, fast: bool = False) -> None:
     cfg = {"ground_z": 0.0, "leaf": {"radius_m": 0.012}}
+    if fast:  # change detection only needs the accurate skeleton
+        cfg["segmentation"] = {"down_sample": 0.01}
     for seed in seeds:
         results = {}
         for season in ("summer", "late_summer", "winter"):
@@ -107,17 +111,17 @@ def truth(seeds: list[int], density: float) -> None:
                   f"data r {data_r.radius_m * 100:.1f} cm: F1 "
                   f"{wood_scores(data_r.leaf, labels)['wood_f1']:.2f} LWR {data_r.lwr:.2f}; best of sweep "
                   f"r {best['radius_m'] * 100:.0f} cm F1 {best['wood_f1']:.2f} LWR {best['lwr']:.2f}", flush=True)
-        s0, _, xb, lb, _, tb = results["summer"]
-        _, s_late, xa, la, _, ta = results["late_summer"]
+        s0, _, xb, _, _, tb = results["summer"]
+        _, s_late, xa, _, _, ta = results["late_summer"]
         ch = detect_change(xb, tb, xa, ta)
-        g, R = s0.graph, s0.T_W_local[:3, :3]
-        axis = g.axis == s_late.broken_axis
-        true_centroid = R @ g.xyz[axis].mean(axis=0)
-        near = [np.linalg.norm(b.centroid_xyz - true_centroid) for b in ch.lost]
-        print(f"seed {seed} summer->late_summer: {len(ch.lost)} lost branches; nearest to the broken one: "
-              f"{100 * min(near, default=np.inf):.1f} cm from its centroid (length found "
-              f"{ch.lost[int(np.argmin(near))].length_m if near else float('nan'):.2f} m); "
-              f"KDE JS {ch.kde_js:.3f}, dLWR {ch.deltas['delta_lwr']:+.2f}", flush=True)
+        g = s0.graph
+        broken = g.xyz[g.axis == s_late.broken_axis] @ s0.T_W_local[:3, :3].T + s0.position_W
+        near = [float(np.min(np.linalg.norm(broken - b.centroid_xyz, axis=1))) for b in ch.lost]
+        on = [n for n in near if n < 0.05]
+        print(f"seed {seed} summer->late_summer: {len(ch.lost)} lost parts, {len(on)} on the broken branch "
+              f"(centroid {100 * min(near, default=np.inf):.1f} cm from its axis), {len(near) - len(on)} elsewhere; "
+              f"broken branch {'DETECTED' if on else 'missed'}; KDE JS {ch.kde_js:.3f}, "
+              f"dLWR {ch.deltas['delta_lwr']:+.2f}", flush=True)
 
 
 def main() -> None:
@@ -126,11 +130,12 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--density", type=float, default=30_000.0)
+    ap.add_argument("--fast", action="store_true", help="coarse over-skeleton (leaf/wood figures not valid)")
     a = ap.parse_args()
     if a.what == "speed":
         speed(a.sizes)
     else:
-        truth(a.seeds, a.density)
+        truth(a.seeds, a.density, a.fast)
 
 
 if __name__ == "__main__":

@@ -16,5 +16,4 @@ change:
   icp_iterations: 50
   icp_min_gain: 0.1         # ICP is kept only where it lowers the stable-part RMSE of the identity by 10 %
   match_tol_m: 0.03         # a skeleton node is matched when the other cloud has a point this close
-  missing_fraction: 0.6     # a branch is lost when more than this fraction of its nodes is unmatched
-  min_branch_m: 0.08        # shorter branches are not reported
+  min_branch_m: 0.08        # a lost subtree of unmatched nodes shorter than this is noise

@@ -4,10 +4,9 @@
    ``stem_radius_m`` of the stem (branch order 0 of the accurate skeleton) and ground points (label 2 or
    the lowest ``ground_band_m``), so lost branches and leaves do not pull the alignment.
 2. Cloud-to-cloud distances ``d(a, B)`` and ``d(b, A)`` (nearest neighbour) after registration.
-3. Skeleton matching: a branch of ``B`` (order ≥ 1, at least ``min_branch_m`` long) whose skeleton nodes are
-   mostly (``> missing_fraction``) farther than ``match_tol_m`` from the registered ``A`` cloud is lost;
-   only the outermost lost branch of a lost subtree is reported, located at the node where it leaves its
-   parent. New branches are the same test from ``A`` to ``B``.
+3. Skeleton matching: skeleton nodes of ``B`` farther than ``match_tol_m`` from the registered ``A``
+   cloud are missing; each maximal missing subtree at least ``min_branch_m`` long is a lost branch,
+   located at the node where it leaves the present part. New branches: the same from ``A`` to ``B``.
 4. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
 """
 
@@ -32,18 +31,17 @@ class ChangeParams:
     icp_iterations: int = 50
     icp_min_gain: float = 0.1
     match_tol_m: float = 0.03
-    missing_fraction: float = 0.6
     min_branch_m: float = 0.08
 
 
 @dataclass
 class BranchChange:
-    branch_id: int
-    order: int
+    branch_id: int  # index of the lost part
+    order: int  # branch order where it starts
     base_xyz: np.ndarray  # (3,) where the branch leaves its parent (input frame of ``before``)
     centroid_xyz: np.ndarray  # (3,)
     length_m: float
-    missing_fraction: float
+    n_nodes: int
 
 
 @dataclass
@@ -63,7 +61,7 @@ class Change:
         def rows(bs):
             return [{"branch_id": b.branch_id, "order": b.order, "base_xyz": b.base_xyz,
                      "centroid_xyz": b.centroid_xyz, "length_m": b.length_m,
-                     "missing_fraction": b.missing_fraction} for b in bs]
+                     "n_nodes": b.n_nodes} for b in bs]
         d_a, d_b = self.d_after_to_before, self.d_before_to_after
         return {"T_B_A": self.T_B_A, "icp_fitness": self.icp_fitness, "icp_rmse_m": self.icp_rmse_m,
                 "n_stable_before": self.n_stable[0], "n_stable_after": self.n_stable[1],
@@ -112,37 +110,38 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
 
 def branch_changes(tree: TreeGraph, offset: np.ndarray, other: np.ndarray, T_other: np.ndarray,
                    p: ChangeParams) -> list[BranchChange]:
-    """Branches of ``tree`` (internal coords + ``offset``) mostly absent from the cloud ``other``."""
+    """Maximal subtrees of ``tree`` (internal coords + ``offset``) absent from the cloud ``other``.
+
+    A node is missing when ``other`` has no point within ``match_tol_m``; a missing node whose parent is
+    present roots a lost part, which grows through missing children. Parts shorter than
+    ``min_branch_m`` are noise. Branch ids are not used, so a lost leader (order 0) is found too.
+    """
     nodes = tree.nodes + offset
     d, _ = cKDTree(other).query(nodes, k=1, workers=-1)
     missing = d > p.match_tol_m
-    bid, order = branches(tree)
+    _, order = branches(tree)
     length = tree.edge_length
-    lost_ids = set()
+    part = np.full(len(nodes), -1, dtype=np.int64)
+    roots = []
+    for u in tree.order():
+        if not missing[u]:
+            continue
+        par = tree.parent[u]
+        if par >= 0 and part[par] >= 0:
+            part[u] = part[par]
+        else:
+            part[u] = len(roots)
+            roots.append(int(u))
     out = []
-    for b in np.unique(bid[order >= 1]):
-        members = np.flatnonzero(bid == b)
-        frac = float(missing[members].mean())
-        if frac > p.missing_fraction and length[members].sum() >= p.min_branch_m:
-            lost_ids.add(int(b))
-    for b in sorted(lost_ids):
-        members = np.flatnonzero(bid == b)
-        first = members[np.argmin([_depth(tree, m) for m in members])]
-        parent = int(tree.parent[first])
-        if parent >= 0 and int(bid[parent]) in lost_ids:
-            continue  # a sub-branch of a branch already reported lost
-        base = nodes[parent] if parent >= 0 else nodes[first]
-        out.append(BranchChange(int(b), int(order[members[0]]), _apply(T_other, base),
-                                _apply(T_other, nodes[members].mean(axis=0)), float(length[members].sum()),
-                                float(missing[members].mean())))
+    for k, r in enumerate(roots):
+        members = np.flatnonzero(part == k)
+        total = float(length[members].sum())
+        if total < p.min_branch_m:
+            continue
+        base = nodes[tree.parent[r]] if tree.parent[r] >= 0 else nodes[r]
+        out.append(BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, nodes[members].mean(axis=0)),
+                                total, len(members)))
     return out
-
-
-def _depth(tree: TreeGraph, u: int) -> int:
-    n = 0
-    while tree.parent[u] >= 0:
-        u, n = int(tree.parent[u]), n + 1
-    return n
 
 
 def _apply(T: np.ndarray, x: np.ndarray) -> np.ndarray:
