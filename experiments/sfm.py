@@ -130,7 +130,11 @@ def main(cfg: DictConfig, out: Path) -> dict:
     scfg = SfmConfig.from_dict(to_container(cfg.sfm))
     work = out / "colmap_work"
     reference_mode = cfg.images is not None or cfg.reference is not None
-    res = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
+    try:
+        res = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
+    finally:  # the database and raw models are scratch, kept only on request
+        if not cfg.keep_work and work.exists():
+            shutil.rmtree(work)
 
     write_transforms_json(out / "transforms.json", res.frames)
     if len(res.points):
@@ -142,9 +146,7 @@ def main(cfg: DictConfig, out: Path) -> dict:
     with atomic_path(out / "sfm_dome.png") as tmp:
         fig.savefig(tmp, dpi=110)
     summary = {**res.stats, "config": to_container(cfg)}
-    write_json(out / "sfm.json", summary)
-    if not cfg.keep_work and work.exists():
-        shutil.rmtree(work)
+    write_json(out / "sfm.json", summary)  # last: its presence marks a finished stage
     log.info("sfm: %d/%d registered, RMSE %.4g -> %s", res.stats["n_registered"], res.stats["n_images"],
              res.stats["align_rmse_m"], out)
     return summary

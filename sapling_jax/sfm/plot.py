@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure  # no pyplot: no global figure registry, no GUI backend
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from sapling_jax.sfm.pipeline import SfmResult  # noqa: E402
+from sapling_jax.sfm.pipeline import SfmResult
 
 
-def plot_dome(res: SfmResult, title: str = "") -> plt.Figure:
+def plot_dome(res: SfmResult, title: str = "") -> Figure:
     """Top (x–y) and side (x–z) views in local coordinates: sparse points, both centre sets, residuals.
 
     Residual lines (aligned SfM centre → reference centre) are drawn 20× longer than they are.
@@ -27,7 +24,8 @@ def plot_dome(res: SfmResult, title: str = "") -> plt.Figure:
     pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
     if len(pts) > 20000:
         pts = pts[np.random.default_rng(0).choice(len(pts), 20000, replace=False)]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2))
+    fig = Figure(figsize=(11, 5.2))
+    axes = fig.subplots(1, 2)
     for ax, (i, j, name) in zip(axes, [(0, 1, "top (x–y)"), (0, 2, "side (x–z)")]):
         if len(pts):
             ax.scatter(pts[:, i], pts[:, j], s=0.3, c="0.7", label="sparse points", rasterized=True)
