@@ -95,16 +95,20 @@ def test_umeyama_handles_reflection_case_as_proper_rotation():
     assert np.linalg.det(R) == pytest.approx(1.0)
 
 
-def test_robust_umeyama_with_30_percent_outliers():
-    rng = np.random.default_rng(3)
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), with_scale=st.booleans())
+def test_robust_umeyama_with_30_percent_outliers(seed, with_scale):
+    rng = np.random.default_rng(seed)
     n = 200
     src = rng.uniform(-5, 5, size=(n, 3))
-    R_true = Rotation.random(random_state=3).as_matrix()
-    t_true, s_true = np.array([10.0, -4.0, 2.0]), 1.7
+    R_true = Rotation.random(random_state=seed).as_matrix()
+    t_true = rng.normal(size=3) * 10
+    s_true = float(rng.uniform(0.5, 2.0)) if with_scale else 1.0
     dst = s_true * src @ R_true.T + t_true + rng.normal(scale=0.005, size=(n, 3))
     bad = rng.permutation(n)[: int(0.3 * n)]
+    # each outlier is moved by 2–20 m along every axis: far outside the 5 cm threshold
     dst[bad] += rng.uniform(2, 20, size=(len(bad), 3)) * rng.choice([-1, 1], size=(len(bad), 3))
-    R, t, s, inliers = robust_umeyama(src, dst, with_scale=True, threshold=0.05, seed=0)
+    R, t, s, inliers = robust_umeyama(src, dst, with_scale=with_scale, threshold=0.05, seed=0)
     truth = np.ones(n, bool)
     truth[bad] = False
     np.testing.assert_array_equal(inliers, truth)
@@ -112,10 +116,31 @@ def test_robust_umeyama_with_30_percent_outliers():
     assert s == pytest.approx(s_true, rel=1e-3)
     np.testing.assert_allclose(t, t_true, atol=0.02)
     # the plain fit is visibly wrong on the same data, so the test can tell the two apart
-    R_plain, _, s_plain = umeyama(src, dst)
-    assert abs(s_plain - s_true) > 0.01 or np.abs(R_plain - R_true).max() > 0.01
+    R_plain, t_plain, _ = umeyama(src, dst, with_scale=with_scale)
+    assert np.abs(t_plain - t_true).max() > 0.05 or np.abs(R_plain - R_true).max() > 0.01
     # deterministic for a seed
-    np.testing.assert_array_equal(robust_umeyama(src, dst, threshold=0.05, seed=0)[3], inliers)
+    np.testing.assert_array_equal(robust_umeyama(src, dst, with_scale, threshold=0.05, seed=0)[3], inliers)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), kind=st.sampled_from(["few", "collinear", "static"]),
+       n=st.integers(3, 30), scale=st.floats(1e-3, 1e5))
+def test_degenerate_inputs_raise_property(seed, kind, n, scale):
+    rng = np.random.default_rng(seed)
+    other = rng.normal(size=(n, 3)) * scale
+    if kind == "few":
+        bad, other, match = other[: n % 3], other[: n % 3], "at least 3"
+    elif kind == "collinear":
+        bad = rng.normal(size=3) * scale + np.outer(rng.normal(size=n), rng.normal(size=3)) * scale
+        match = "collinear"
+    else:
+        bad = np.tile(rng.normal(size=3) * scale, (n, 1))
+        match = "static"
+    for a, b in [(bad, other), (other, bad)]:
+        with pytest.raises(DegenerateError, match=match):
+            umeyama(a, b)
+        with pytest.raises(DegenerateError, match=match):
+            robust_umeyama(a, b)
 
 
 def test_degenerate_inputs_raise_clear_errors():

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-# Relative spread below which a point set counts as static / collinear (scale-free test).
-_DEGENERATE_RTOL = 1e-9
+# Spread (relative to the coordinates' magnitude) below which a set is static: ~1e4 ulps, so centimetre
+# clouds at UTM coordinates (5e6 m) still pass. Second/first singular value ratio below which it is collinear.
+_STATIC_RTOL = 1e-12
+_COLLINEAR_RTOL = 1e-9
 
 
 class DegenerateError(ValueError):
@@ -40,9 +42,9 @@ def _fit(src: np.ndarray, dst: np.ndarray, with_scale: bool):
 def _check_spread(p: np.ndarray, name: str) -> None:
     sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
     scale = max(float(np.abs(p).max()), 1.0)
-    if sv[0] <= _DEGENERATE_RTOL * scale * np.sqrt(len(p)):
+    if sv[0] <= _STATIC_RTOL * scale * np.sqrt(len(p)):
         raise DegenerateError(f"umeyama: {name} points are static (all {len(p)} coincide); no rotation is defined")
-    if sv[1] <= _DEGENERATE_RTOL * sv[0]:
+    if sv[1] <= _COLLINEAR_RTOL * sv[0]:
         raise DegenerateError(f"umeyama: {name} points are collinear; the rotation about their line is undefined")
 
 
