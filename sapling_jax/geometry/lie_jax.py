@@ -5,6 +5,8 @@ Same conventions as the numpy modules (twists ``(rho, phi)``, Sim(3) ``(rho, phi
 (``sin θ/θ``, ``(1 − cos θ)/θ²``, …) is evaluated with the "double where": the closed form sees a safe
 ``θ² = 1`` inside the small branch, so neither the value nor its gradient is NaN at exactly zero, and the
 small branch uses the Taylor series (to θ⁸), which is exact to float64 round-off for ``θ² < 1e-2``.
+No matrix products are used (only elementwise ops), so float32 on GPUs that run dots in TF32 keeps full
+float32 precision.
 """
 
 from __future__ import annotations

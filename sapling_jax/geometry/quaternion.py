@@ -56,8 +56,9 @@ def quat_xyzw_to_R(q: np.ndarray) -> np.ndarray:
 def R_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     """(…,3,3) rotation → (…,4) canonical ``x y z w`` (``w >= 0``).
 
-    Shepperd's method: solve from the largest of ``w², x², y², z²`` so the division is always by a
-    quantity ≥ 1/2 — accurate for every angle, including near π where the trace method fails.
+    Shepperd's method: build the quaternion from the largest of ``w², x², y², z²`` (its row's pivot
+    entry is ≥ 1, so normalising never amplifies round-off) — accurate for every angle, including near π
+    where the trace formula fails.
     """
     R = np.asarray(R, dtype=np.float64)
     m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
