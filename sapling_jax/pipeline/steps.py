@@ -121,3 +121,61 @@ def nearest_truth(plot: Path, centre_M1: np.ndarray, T_M1_W: np.ndarray | None, 
     d = np.linalg.norm(pos[:, :2] - c_W[:2], axis=1)
     i = int(np.argmin(d))
     return saplings[i] if d[i] <= max_m else None
+
+
+def merge(run: PlotRun, sessions, georefs: dict) -> dict:
+    """Level 2: every session in ``M1`` (one session: ``M1`` is its own map) and ``T_E_M1``.
+
+    Besides the merge stage's keyframe graph this writes each session's full-rate SLAM trajectory
+    in ``M1`` (``T_M1_Mk · T_Mk_base(t)``), which the dome images are associated against.
+    """
+    from sapling_jax.io import read_trajectory, write_trajectory
+
+    folder = run.out / "map" / "merge"
+    inputs = [d / "slam_poses.csv" for _, d in sessions]
+    all_gnss = bool(georefs) and len(georefs) == len(sessions)  # one T_E_M1 from every session's fixes
+    res = run.stage("merge", folder, [f"sessions=[{','.join(str(d) for _, d in sessions)}]",
+                                      f"georef={all_gnss}"], inputs=inputs)
+    summary = read_json(folder / "merge.json")
+    T_M1_Mk = {k: np.asarray(v, float) for k, v in summary["T_M1_Mk"].items()}
+
+    def full_rate(where: Path) -> dict:
+        for name, d in sessions:
+            traj = read_trajectory(d / "slam_poses.csv", "vilens")
+            write_trajectory(where / f"{name}.csv", traj.transformed(T_M1_Mk[name], "M1"), "vilens")
+        return {"sessions": [n for n, _ in sessions]}
+
+    from sapling_jax.pipeline.cache import run_cached
+
+    traj_dir = run.out / "map" / "trajectories_M1"
+    tr = run_cached("trajectories_M1", traj_dir, res.key, full_rate, force=run.force, log=log.info)
+    run.outcomes.append(tr)
+    out = {"key": res.key, "dir": folder, "summary": summary, "T_M1_Mk": T_M1_Mk,
+           "trajectories": {n: traj_dir / f"{n}.csv" for n, _ in sessions}}
+    if (folder / "merged_georef.json").exists():
+        out["georef_json"] = folder / "merged_georef.json"
+        out["T_E_M1"] = np.asarray(summary["T_E_M1"], float)
+        out["epsg"] = summary.get("epsg")
+    elif sessions[0][0] in georefs:  # M1 is session 1's map: its own T_E_M is T_E_M1
+        g = georefs[sessions[0][0]]
+        out["georef_json"], out["T_E_M1"], out["epsg"] = g["dir"] / "georef.json", np.asarray(g["T_E_M"]), g["epsg"]
+    world = run.cfg.plot and Path(run.cfg.plot) / "ground_truth" / "world.json"
+    if world and world.exists():  # synthetic: truth of M1 for reporting (never used to compute anything)
+        first = sessions[0][0]
+        out["T_M1_W"] = np.asarray(read_json(world)["sessions"][first]["T_M_W"], float)
+    return out
+
+
+def domes(run: PlotRun, sessions, merged: dict) -> list[dict]:
+    """Dome windows of every sapling and session, centres in ``M1`` (and ``E``)."""
+    folder = run.out / "map" / "domes"
+    args = [f"sessions=[{','.join(str(d) for _, d in sessions)}]", f"merge={merged['dir']}"]
+    if merged.get("georef_json"):
+        args.append(f"georef={merged['georef_json']}")
+    run.stage("domes", folder, args, upstream=[merged["key"]])
+    found = read_json(folder / "domes.json")
+    found = found["domes"] if isinstance(found, dict) else found
+    merged["domes_json"] = folder / "domes.json"
+    if not found:
+        raise InputError(folder / "domes.json", "no dome found in any session")
+    return found

@@ -51,11 +51,14 @@ def table_rows(plot: Path, per_sapling: dict, T_M1_W) -> tuple[list[dict], list[
 
 def saplings_geojson(domes: list[dict], per_sapling: dict) -> dict:
     """RFC 7946 points (lon, lat) for every sapling dome, with its traits and metrics as properties."""
+    from sapling_jax.georef.projection import make_projection
+
     feats = []
     for d in domes:
-        lonlat = d.get("lon_lat")
-        if lonlat is None:
+        if d.get("centre_E") is None or d.get("epsg") is None:
             continue
+        lat, lon, _ = make_projection([0.0], [0.0], epsg=int(d["epsg"])).inverse(np.asarray(d["centre_E"], float))
+        lonlat = (lon[0], lat[0])
         res = per_sapling.get((str(d["sapling_id"]), str(d["session"])), {})
         t, m = res.get("traits", {}), res.get("metrics", {})
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(lonlat[0]),
