@@ -202,3 +202,20 @@ def test_occupancy_update_marks_dense_region():
     decayed = update_grid(grid, lambda x: jnp.zeros(x.shape[0]), jax.random.PRNGKey(1), 16**3, 0.01,
                           all_cells=True)
     np.testing.assert_allclose(np.asarray(decayed.density), 0.95 * np.asarray(grid.density), rtol=1e-6)
+
+
+def test_lidar_depth_map_of_a_plane():
+    """Points on the plane z = 2 (camera frame) give ray depth 2·‖(x, y, 1)‖ at the pixels they hit."""
+    from sapling_jax.nerf.data import lidar_depth_map
+
+    cam = CameraModel(20, 10, 100.0, 100.0, 10.0, 5.0)  # narrow pixels: depth varies < 0.1 % inside one
+    T = np.eye(4)
+    T[:3, 3] = [1.0, -2.0, 0.5]
+    g = np.stack(np.meshgrid(np.linspace(-0.25, 0.25, 400), np.linspace(-0.12, 0.12, 200)), -1).reshape(-1, 2)
+    pts_cam = np.column_stack([g, np.full(len(g), 2.0)])
+    depth = lidar_depth_map(pts_cam + T[:3, 3], cam, T)
+    d = pixel_directions(cam).reshape(10, 20, 3)
+    want = 2.0 * np.linalg.norm(d, axis=-1)
+    assert (depth > 0).mean() > 0.95
+    hit = depth > 0
+    np.testing.assert_allclose(depth[hit], want[hit], rtol=2e-3)

@@ -10,7 +10,9 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 from hydra import compose, initialize_config_dir
 
@@ -122,6 +124,37 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, scene):
     with pytest.raises(InputError, match="another config"):
         train(frames, config(tmp_path / "b", "train.max_steps=14", "resume=true",
                              "nerf.model.grid.log2_table=11"), tmp_path / "b")
+
+
+class ShiftPoses:
+    """A test pose plug-in: learnable per-camera translations added to the true poses."""
+
+    def init(self, frames):
+        self.T = np.asarray(frames.T_frame_cam)
+        return {"dt": jnp.zeros((len(frames), 3))}
+
+    def camera_poses(self, params, cam_idx):
+        T = jnp.asarray(self.T, jnp.float32)
+        return T[cam_idx, :3, :3], T[cam_idx, :3, 3] + params["dt"][cam_idx]
+
+    def loss(self, params, step):
+        return 1e-3 * jnp.sum(params["dt"] ** 2)
+
+    def optimizer(self):
+        return optax.adam(1e-3)
+
+
+def test_pose_plugin_gets_gradients_and_depth_loss_runs(tmp_path, scene):
+    frames = scene[0].subset(np.arange(6))
+    depths = []
+    for cam, T in zip(frames.cameras, frames.T_frame_cam, strict=True):
+        t = sphere_view(cam, T)[1]
+        depths.append(np.where(np.isfinite(t), t, 0.0).reshape(cam.height, cam.width))
+    res = train(frames, config(tmp_path, "train.max_steps=4", "nerf.loss.depth=0.1"), tmp_path,
+                coupling=ShiftPoses(), depths=depths)
+    dt = np.asarray(res.pose_params["dt"])
+    assert np.abs(dt).max() > 1e-5  # Adam moved every camera that was sampled
+    assert "loss_depth" in res.history[-1]
 
 
 def test_nan_in_training_stops_with_step_and_cause(tmp_path, scene):

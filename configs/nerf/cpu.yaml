@@ -15,7 +15,7 @@ sampler:
   sample_budget: 32768
   n_rays: 2048
   min_rays: 2048
-  max_rays: 8192
+  max_rays: 4096
   eval_chunk: 4096
   eval_budget: 131072
 occupancy:

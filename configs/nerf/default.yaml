@@ -54,3 +54,4 @@ loss:
   huber_delta: 0.1
   distortion: 0.0
   opacity: 0.0
+  depth: 0.0              # LiDAR depth supervision weight (when depth maps are given)

@@ -4,8 +4,22 @@ Modules, one concept each: ``hash_encoding`` (multiresolution hash grid), ``sh``
 ``field`` (density/colour MLPs, appearance, exposure, learned background), ``rays`` (cameras → rays,
 box intersection), ``occupancy`` (grid + bitfield), ``sampling`` (static-shape marching, fixed budget),
 ``render`` (volume-rendering weights), ``renderer`` (``render_rays``, whole cameras), ``losses``,
-``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays), ``scene``
-(specs from the config), ``train`` (``train(frames_train, cfg, out_dir, coupling=None)``),
-``checkpoint``, ``trained`` (loading a run), ``pose_refine`` (test-view poses with the field frozen),
-``export`` (metric point clouds).
+``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays, LiDAR depth maps),
+``scene`` (specs from the config), ``train``, ``checkpoint``, ``trained`` (loading a run),
+``pose_refine`` (test-view poses with the field frozen), ``export`` (metric point clouds).
+
+API other stages use:
+
+- ``train.train(frames_train, cfg, out_dir, coupling=None, frames_val=None, images=None, depths=None)
+  -> TrainResult`` (``model, params, grid, scene, pose_params, steps, seconds, samples_per_second, …``);
+  ``cfg`` is the ``configs/train.yaml`` app config (``nerf.*``, ``data.*``, ``train.*``). Poses come from
+  ``coupling.camera_poses(pose_params, cam_idx)`` inside the jitted step (``poses.FixedPoses`` when None),
+  pose parameters get ``coupling.optimizer()``, ``coupling.loss(params, step)`` is added to the loss.
+- ``renderer.render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None)`` — pure,
+  jit/grad-safe (``spec = result.scene.render`` or ``result.scene.eval_render()``; ``image_idx = -1`` is
+  the mean appearance); ``renderer.render_camera_rays(...)`` renders a whole view in chunks.
+- ``pose_refine.refine_pose(model, params, grid, spec, d_cam, rgb, T0, steps, lr)`` — a test view's pose
+  with the field frozen.
+- ``trained.load_trained(run_dir) -> TrainedField``; ``export.density_cloud / depth_cloud /
+  remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud`.
 """

@@ -30,6 +30,7 @@ class RayData:
     rgb: np.ndarray
     cam_idx: np.ndarray
     shapes: list[tuple[int, int]]
+    depth: np.ndarray | None = None
 
 
 def check_frames(frames: Frames, source: str | None = None, tol: float = 1e-3) -> None:
@@ -101,8 +102,30 @@ def scaled_frames(frames: Frames, downscale: int) -> Frames:
     return out
 
 
-def build_rays(frames: Frames, images: list[np.ndarray]) -> RayData:
-    """Per-pixel camera-frame directions and colours of all frames (cameras must match the images)."""
+def lidar_depth_map(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) -> np.ndarray:
+    """``(H, W)`` ray depths (along the unit ray, 0 = no return) of LiDAR points (local frame) seen by a camera.
+
+    Points ``p_c = Rᵀ(p − t)`` with ``z > 0`` project through the camera's distortion to a pixel; the
+    nearest return per pixel wins (z-buffer); depth along the unit ray is ``z·‖(x/z, y/z, 1)‖``."""
+    from .rays import _distort
+
+    pc = (np.asarray(points, np.float64) - T_local_cam[:3, 3]) @ T_local_cam[:3, :3]
+    pc = pc[pc[:, 2] > 1e-6]
+    x, y = pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2]
+    xd, yd = (x, y) if camera.model == "PINHOLE" or not np.any(camera.dist) else _distort(x, y, camera.model,
+                                                                                          camera.dist)
+    u = np.floor(camera.fx * xd + camera.cx).astype(np.int64)
+    v = np.floor(camera.fy * yd + camera.cy).astype(np.int64)
+    ok = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    depth = np.full(camera.height * camera.width, np.inf)
+    np.minimum.at(depth, v[ok] * camera.width + u[ok], (pc[ok, 2] * np.sqrt(x[ok] ** 2 + y[ok] ** 2 + 1)))
+    depth[~np.isfinite(depth)] = 0.0
+    return depth.reshape(camera.height, camera.width).astype(np.float32)
+
+
+def build_rays(frames: Frames, images: list[np.ndarray], depths: list[np.ndarray] | None = None) -> RayData:
+    """Per-pixel camera-frame directions and colours of all frames (cameras must match the images),
+    with optional per-pixel LiDAR ray depths (``depths[i] (H, W)``, 0 = none)."""
     dirs, rgbs, idx, shapes = [], [], [], []
     cache: dict[int, np.ndarray] = {}
     for i, (cam, img) in enumerate(zip(frames.cameras, images, strict=True)):
@@ -115,7 +138,8 @@ def build_rays(frames: Frames, images: list[np.ndarray]) -> RayData:
         rgbs.append(img.reshape(-1, 3).astype(np.float32))
         idx.append(np.full(cam.height * cam.width, i, np.int32))
         shapes.append((cam.height, cam.width))
-    return RayData(np.concatenate(dirs), np.concatenate(rgbs), np.concatenate(idx), shapes)
+    depth = None if depths is None else np.concatenate([np.asarray(d, np.float32).reshape(-1) for d in depths])
+    return RayData(np.concatenate(dirs), np.concatenate(rgbs), np.concatenate(idx), shapes, depth)
 
 
 def frustum_box(frames: Frames, bounds: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ from sapling_jax.io.frames import Frames
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
 from .data import RayData, build_rays, check_frames, load_images, scaled_frames, scene_box
 from .field import RadianceField, init_field
-from .losses import distortion, masked_mean, opacity_entropy, photometric
+from .losses import depth_l1, distortion, masked_mean, opacity_entropy, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
 from .poses import FixedPoses, PosePlugin
@@ -77,7 +77,10 @@ class TrainResult:
 
 
 def _device_rays(rays: RayData) -> dict[str, jax.Array]:
-    return {"d_cam": jnp.asarray(rays.d_cam), "rgb": jnp.asarray(rays.rgb), "cam": jnp.asarray(rays.cam_idx)}
+    out = {"d_cam": jnp.asarray(rays.d_cam), "rgb": jnp.asarray(rays.rgb), "cam": jnp.asarray(rays.cam_idx)}
+    if rays.depth is not None:
+        out["depth"] = jnp.asarray(rays.depth)
+    return out
 
 
 def _tree_bad_leaves(tree) -> list[str]:
@@ -118,6 +121,9 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         if float(loss_cfg.distortion) > 0:
             aux["loss_distortion"] = distortion(out["weights"], out["t"], spec.step, mask)
             loss = loss + float(loss_cfg.distortion) * aux["loss_distortion"]
+        if float(loss_cfg.depth) > 0 and "depth" in rays:
+            aux["loss_depth"] = depth_l1(out["depth"], rays["depth"][idx], mask)
+            loss = loss + float(loss_cfg.depth) * aux["loss_depth"]
         if float(loss_cfg.opacity) > 0:
             aux["loss_opacity"] = opacity_entropy(out["acc"], mask)
             loss = loss + float(loss_cfg.opacity) * aux["loss_opacity"]
@@ -143,9 +149,13 @@ def _occupancy_due(step: int, occ_cfg) -> bool:
 
 
 def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin | None = None,
-          frames_val: Frames | None = None, images: list[np.ndarray] | None = None) -> TrainResult:
+          frames_val: Frames | None = None, images: list[np.ndarray] | None = None,
+          depths: list[np.ndarray] | None = None) -> TrainResult:
     """Train on ``frames_train`` (images read at ``1/data.downscale`` unless ``images`` are given at the
-    frames' camera size) with the full app config ``cfg`` (``nerf.*``, ``data.*``, ``train.*``)."""
+    frames' camera size) with the full app config ``cfg`` (``nerf.*``, ``data.*``, ``train.*``).
+
+    ``depths`` (one ``(H, W)`` map per frame at the training resolution, see ``data.lidar_depth_map``)
+    adds LiDAR depth supervision weighted by ``nerf.loss.depth``; ``coupling`` is the pose plug-in."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     check_frames(frames_train)
@@ -156,7 +166,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
         images = load_images(frames_train, downscale, bool(cfg.data.white_background))
     aabb = np.asarray(cfg.data.aabb, np.float64) if cfg.data.get("aabb") is not None else scene_box(
         frames, float(cfg.data.box_scale))
-    rays = build_rays(frames, images)
+    rays = build_rays(frames, images, depths)
     scene = scene_setup(ncfg, aabb, len(frames))
     coupling = FixedPoses() if coupling is None else coupling
     pose_params0 = coupling.init(frames)
@@ -254,7 +264,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
             history.append(dict(last))
             bar.set_postfix(loss=f"{last['loss']:.4f}", psnr=f"{last['psnr']:.2f}", rays=n_rays)
             if writer is not None:
-                for k in ("loss", "loss_rgb", "loss_distortion", "loss_opacity", "psnr", "lr",
+                for k in ("loss", "loss_rgb", "loss_distortion", "loss_opacity", "loss_depth", "psnr", "lr",
                           "occupancy_fraction", "samples_per_ray", "n_rays"):
                     if k in last:
                         writer.add_scalar(f"train/{k}", last[k], step)

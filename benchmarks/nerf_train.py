@@ -1,0 +1,111 @@
+"""NeRF throughput on a fixed synthetic scene (an exactly rendered sphere, 24 views of 64×64 px).
+
+Prints, for the ``cpu`` config (or ``--config default``): compile time of the train step, steady-state
+train samples/s for the split (grad; Adam) and the fused (grad+Adam) step, render rays/s, and the
+time to reach a held-out PSNR target. Runs on whatever JAX backend is present (CPU, or a CUDA GPU).
+Peers (REFERENCES.md): pure-JAX hash grid on a 2-core CPU ≈ 0.1–0.4 M samples/s for a full train
+step; instant-ngp ≈ 35 M samples/s on an RTX 3090-class GPU.
+
+    python benchmarks/nerf_train.py [--config cpu] [--steps 100] [--psnr 25]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from hydra import compose, initialize_config_dir
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from sapling_jax.io import CameraModel, Frames  # noqa: E402
+from sapling_jax.nerf.rays import pixel_directions  # noqa: E402
+from sapling_jax.nerf.renderer import render_camera_rays  # noqa: E402
+from sapling_jax.nerf.train import train  # noqa: E402
+from tests.test_nerf_train import look_at, sphere_view  # noqa: E402
+
+
+def scene(n: int = 24, size: int = 64) -> tuple[Frames, list[np.ndarray], Frames, list[np.ndarray]]:
+    cam = CameraModel(size, size, 1.1 * size, 1.1 * size, size / 2, size / 2)
+    poses = []
+    for i in range(n + 3):
+        a, el = 2 * np.pi * i / n + (0.37 if i >= n else 0.0), 0.2 + 0.5 * (i % 3) / 2
+        poses.append(look_at(1.6 * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)])))
+    imgs = [sphere_view(cam, T)[0] for T in poses]
+    mk = lambda P: Frames([f"view{i}.png" for i in range(len(P))], [cam] * len(P), np.stack(P),  # noqa: E731
+                          aabb=np.array([[-0.5] * 3, [0.5] * 3]))
+    return mk(poses[:n]), imgs[:n], mk(poses[n:]), imgs[n:]
+
+
+def cfg_for(config: str, out: str, *extra: str):
+    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+        return compose("train", overrides=[f"nerf={config}", "data.path=unused", f"out={out}",
+                                           "nerf.model.background=white", "nerf.model.appearance_dim=0",
+                                           "train.tensorboard=false", "train.progress=false",
+                                           "train.checkpoint_every=0", "train.log_every=10", *extra])
+
+
+def held_out_psnr(res, frames, imgs) -> float:
+    vals = []
+    for cam, T, gt in zip(frames.cameras, frames.T_frame_cam, imgs, strict=True):
+        out = render_camera_rays(res.model, res.params, T[:3, :3], T[:3, 3], pixel_directions(cam), res.grid,
+                                 res.scene.eval_render())
+        vals.append(-10 * np.log10(np.mean((np.clip(out["rgb"], 0, 1) - gt.reshape(-1, 3)) ** 2)))
+    return float(np.mean(vals))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--config", default="cpu")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--psnr", type=float, default=25.0)
+    ap.add_argument("--max-seconds", type=float, default=120.0)
+    a = ap.parse_args()
+    print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind}), config nerf={a.config}")
+    frames, imgs, test, test_imgs = scene()
+    with tempfile.TemporaryDirectory() as tmp:
+        for fused in (False, True):
+            t0 = time.perf_counter()
+            warm = train(frames, cfg_for(a.config, tmp, "train.max_steps=2", f"train.fused_step={fused}",
+                                         "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
+            compile_s = time.perf_counter() - t0
+            res = train(frames, cfg_for(a.config, tmp, f"train.max_steps={a.steps}", f"train.fused_step={fused}",
+                                        "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
+            steady = [h for h in res.history if h["step"] > 10]
+            dt = (steady[-1]["seconds"] - steady[0]["seconds"]) / max(steady[-1]["step"] - steady[0]["step"], 1)
+            spr = np.mean([h["samples_per_ray"] for h in steady])
+            sps = min(spr * res.history[-1]["n_rays"], res.scene.render.budget) / dt
+            print(f"{'fused' if fused else 'split'} step: first 2 steps (compile) {compile_s:.1f} s, "
+                  f"{dt * 1e3:.0f} ms/step, {sps / 1e6:.3f} M train samples/s (peer CPU 0.1-0.4, GPU 35)")
+            del warm
+        t0 = time.perf_counter()
+        held_out_psnr(res, test, test_imgs)
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        held_out_psnr(res, test, test_imgs)
+        rays = sum(c.width * c.height for c in test.cameras)
+        print(f"render: {rays / (time.perf_counter() - t0) / 1e3:.1f} k rays/s (first call incl. compile "
+              f"{first:.1f} s)")
+        # time to PSNR: train in growing chunks of seconds, evaluating held-out views in between
+        budget, spent, psnr = 10.0, 0.0, 0.0
+        while spent < a.max_seconds:
+            res = train(frames, cfg_for(a.config, tmp, "train.max_steps=100000", f"train.max_seconds={budget}",
+                                        "train.seed=0"), tmp, images=imgs)
+            spent = res.seconds
+            psnr = held_out_psnr(res, test, test_imgs)
+            print(f"  {res.steps} steps, {spent:.1f} s -> held-out PSNR {psnr:.2f} dB")
+            if psnr >= a.psnr:
+                break
+            budget *= 2
+        print(f"time to {a.psnr:g} dB held-out PSNR: {spent:.1f} s ({res.steps} steps)"
+              if psnr >= a.psnr else f"did not reach {a.psnr:g} dB within {a.max_seconds:g} s (best {psnr:.2f})")
+
+
+if __name__ == "__main__":
+    main()
