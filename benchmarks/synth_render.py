@@ -27,13 +27,16 @@ from sapling_jax.synth.world import load_preset
 QT64_POINTS_PER_S = 384_000  # Hesai QT64 datasheet, single return
 
 
-def _best(fn, repeats: int) -> float:
-    times = []
+def _best(fn, repeats: int) -> tuple[float, float]:
+    """Best wall time and best process CPU time of ``repeats`` calls (CPU time is what a shared,
+    overloaded machine does not distort; open3d casts on several threads, so CPU ≥ wall when idle)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return min(wall), min(cpu)
 
 
 def main() -> None:
@@ -61,20 +64,24 @@ def main() -> None:
     for w, h in ((192, 144), (640, 480)):
         cam = make_rig(w, h).cameras["cam0"]
         rays = pixel_rays(cam)
-        t = _best(lambda cam=cam, rays=rays: render(scene, cam, T, light, 1.0, 0.01, rng, rays), args.repeats)
+        def frame(cam=cam, rays=rays):
+            return render(scene, cam, T, light, 1.0, 0.01, rng, rays)
+
+        t, c = _best(frame, args.repeats)
         d = (rays @ T[:3, :3].T).reshape(-1, 3)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        t_cast = _best(lambda d=d: scene.cast(T[:3, 3], d), args.repeats)
+        t_cast, c_cast = _best(lambda d=d: scene.cast(T[:3, 3], d), args.repeats)
         mp = w * h / 1e6
-        print(f"render {w}x{h}: {t / mp:7.2f} s/MP  ({t * 1e3:6.1f} ms/frame)   "
-              f"peer: open3d cast_rays alone {t_cast / mp:6.2f} s/MP ({mp / t_cast:5.2f} Mrays/s)")
+        print(f"render {w}x{h}: {t / mp:6.2f} s/MP wall, {c / mp:6.2f} s/MP CPU ({t * 1e3:6.1f} ms/frame)   "
+              f"peer: open3d cast_rays alone {t_cast / mp:5.2f} s/MP wall, {c_cast / mp:5.2f} s/MP CPU")
     for columns in (600, 1200):
         lcfg = dict(cfg["lidar"], columns=columns)
         T_l = np.eye(4)
         T_l[:3, 3] = saps[0].position_W + [-3.0, 0.0, 1.4]
-        t = _best(lambda lcfg=lcfg, T_l=T_l: spinning_scan(scene, T_l, lcfg, rng), args.repeats)
+        t, c = _best(lambda lcfg=lcfg, T_l=T_l: spinning_scan(scene, T_l, lcfg, rng), args.repeats)
         n = 64 * columns
-        print(f"lidar 64x{columns}: {n / t / 1e6:6.2f} M rays/s ({t * 1e3:6.1f} ms/revolution)   "
+        print(f"lidar 64x{columns}: {n / t / 1e6:5.2f} M rays/s wall, {n / c / 1e6:5.2f} M rays/CPU-s "
+              f"({t * 1e3:6.1f} ms/revolution)   "
               f"peer: Hesai QT64 {QT64_POINTS_PER_S / 1e6:.2f} M points/s "
               f"(x{n / t / QT64_POINTS_PER_S:.1f} real time)")
 
