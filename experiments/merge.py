@@ -1,7 +1,8 @@
 """``sapling-jax merge sessions=[DIR,…] out=DIR``: one pose graph of every session in session 1's frame ``M1``.
 
 Writes ``merged_poses.csv`` (VILENS layout, ids ``1000·k + i``, k = 1 for the first session),
-``merged_map.ply`` (voxel-downsampled), ``merge.json`` (``n_sessions``, ``loops_accepted``,
+``trajectories/<session>.csv`` (every pose of each session in ``M1``, its own ids), ``merged_map.ply``
+(voxel-downsampled), ``merge.json`` (``n_sessions``, ``loops_accepted``,
 ``loops_rejected``, per-session ``T_M1_Mk``, residuals, timing), ``loops.csv`` (every verified
 candidate and its verdict) and ``merge.png``; with ``georef=true`` also ``merged_georef.json`` (one
 ``T_E_M1`` from all sessions' GNSS). Nothing is written until every product has been computed.
@@ -77,6 +78,8 @@ def run(cfg: DictConfig, out: Path) -> dict:
     text = loops_csv(res)
     out.mkdir(parents=True, exist_ok=True)
     write_trajectory(out / "merged_poses.csv", res.merged_trajectory(), "vilens")
+    for name, traj in res.full_trajectories.items():
+        write_trajectory(out / "trajectories" / f"{name}.csv", traj, "vilens")
     write_cloud(out / "merged_map.ply", Cloud(xyz))
     write_text(out / "loops.csv", text)
     with atomic_path(out / "merge.png") as tmp:

@@ -2,8 +2,9 @@
 
 Around a centre ``c`` (horizontal), the device's bearing ``θ(t) = atan2(y − c_y, x − c_x)`` and
 distance ``d(t)`` tell a dome apart from walking past: on a dome ``θ`` sweeps (tangential speed
-``d·|θ̇| > v_min``) while ``d`` stays small and the optical axes point at ``c``; walking up to the
-sapling or away from it is radial (``θ̇ ≈ 0``) and a U-turn between rows looks along the path.
+``d·|θ̇| > v_min``) much faster than ``d`` changes (``|ḋ| ≤ ρ·d·|θ̇|``), ``d`` stays small and an optical
+axis points at ``c``; walking up to the sapling, away from it or past it is mostly radial, and a
+U-turn between rows looks along the path.
 
 With sapling positions the window is the contiguous inward-looking sweep around the nearest
 approach. Without them, centres are found automatically: in sliding windows, the least-squares
@@ -30,10 +31,12 @@ class DomeConfig:
 
     max_radius_m: float = 4.0
     min_tangential_speed_mps: float = 0.08
+    max_radial_ratio: float = 1.5
+    max_refine_shift_m: float = 2.0
     min_inward_cos: float = 0.7
     min_winding_deg: float = 300.0
     smooth_s: float = 1.0
-    max_gap_s: float = 2.0
+    max_gap_s: float = 1.0
     window_s: float = 12.0
     window_step_s: float = 2.0
     merge_centres_m: float = 1.5
@@ -46,7 +49,9 @@ class Dome:
 
     Attributes:
         sapling_id: the sapling's id (given) or ``"auto-<n>"`` (found automatically).
-        centre_M: (3,) centre in the trajectory's map frame; centre_E: in ``E`` when ``T_E_M`` is given.
+        centre_M: (3,) centre in the trajectory's map frame — the point the cameras converge on during the
+            dome (refined from the given sapling position or the automatic seed); centre_E: in ``E``
+            when ``T_E_M`` is given.
         images: per camera, the image paths with stamps inside ``[t_start_ns, t_end_ns]``.
         winding_deg, mean_radius_m: how far and how closely the device circled the centre.
     """
@@ -94,11 +99,13 @@ def sweep_mask(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfi
     theta = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
     omega = np.gradient(theta, t_s)
     v_tan = _smooth(np.abs(omega) * d, t_s, cfg.smooth_s)
+    v_rad = np.abs(_smooth(np.gradient(d, t_s), t_s, cfg.smooth_s))
     to_c = np.asarray(c, np.float64)[None, None, :2] - p[:, None, :2]
     ax = axes[..., :2]
     cos = (ax * to_c).sum(-1) / np.maximum(np.linalg.norm(ax, axis=-1) * np.linalg.norm(to_c, axis=-1), 1e-9)
     inward = _smooth(cos.max(axis=1), t_s, cfg.smooth_s) >= cfg.min_inward_cos
-    return (d <= cfg.max_radius_m) & (v_tan >= cfg.min_tangential_speed_mps) & inward, theta
+    circling = (v_tan >= cfg.min_tangential_speed_mps) & (v_rad <= cfg.max_radial_ratio * v_tan)
+    return (d <= cfg.max_radius_m) & circling & inward, theta
 
 
 def _runs(mask: np.ndarray, t_ns: np.ndarray, max_gap_ns: int) -> list[tuple[int, int]]:
@@ -197,15 +204,21 @@ def find_domes(trajectory: Trajectory, calibration: RigCalibration | None, image
     domes = []
     for sid, c in centres.items():
         found = dome_at(trajectory, axes, c, cfg)
-        if found is not None and sapling_positions is None:
-            # refine the automatic centre on its own dome until the window settles
-            for _ in range(3):
-                c = _centre(trajectory, axes, np.arange(found[0], found[1] + 1))
-                again = dome_at(trajectory, axes, c, cfg)
-                if again is None or again[:2] == found[:2]:
-                    found = again
-                    break
-                found = again
+        # Refine the centre to where the cameras converge on this dome (a given position is off by the
+        # session's drift; an automatic one comes from a short window) until the window settles.
+        c0 = c
+        for _ in range(3):
+            if found is None:
+                break
+            c_new = _centre(trajectory, axes, np.arange(found[0], found[1] + 1))
+            if np.linalg.norm(c_new[:2] - c0[:2]) > cfg.max_refine_shift_m:
+                break
+            again = dome_at(trajectory, axes, c_new, cfg)
+            if again is None:
+                break
+            c, settled, found = c_new, again[:2] == found[:2], again
+            if settled:
+                break
         if found is None:
             continue
         a, b, wind = found

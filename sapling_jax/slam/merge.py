@@ -18,7 +18,8 @@ import numpy as np
 import open3d as o3d
 from tqdm import tqdm
 
-from sapling_jax.geometry import DegenerateError, make_T, se3_inverse, umeyama
+from sapling_jax.geometry import DegenerateError, interpolate_poses, make_T, se3_inverse, umeyama
+from sapling_jax.georef.checks import check_trajectory
 from sapling_jax.io.errors import InputError
 from sapling_jax.io.trajectory import Trajectory, session_pose_id
 
@@ -78,6 +79,8 @@ class MergeResult:
         node_session, node_index: session (0-based) and keyframe index of each global node.
         residuals: loop/odometry residual statistics after optimisation.
         timing_s: seconds per step.
+        full_trajectories: per session, every pose of its full pose stream re-expressed in ``M1``
+            (keyframe corrections interpolated), with the session's own ids.
     """
 
     names: list[str]
@@ -88,6 +91,7 @@ class MergeResult:
     node_index: np.ndarray
     residuals: dict
     timing_s: dict
+    full_trajectories: dict[str, Trajectory] = field(default_factory=dict)
 
     @property
     def loops_accepted(self) -> list[Loop]:
@@ -135,6 +139,7 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
     if len(set(names)) != len(names):
         raise InputError(None, f"session names must be unique, got {names}")
     for s in scans:
+        check_trajectory(s.trajectory, s.source, f"session {s.name} keyframe poses")
         if len(s) > 1000:
             raise InputError(s.source, f"session {s.name} has {len(s)} keyframes; ids 1000·k + i allow at most 1000")
     timing: dict[str, float] = {}
@@ -233,11 +238,13 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
     timing["pose_graph"] = time.perf_counter() - t2
 
     # 5. results
-    trajectories, T_M1_Mk = {}, {}
+    trajectories, T_M1_Mk, full = {}, {}, {}
     for k, s in enumerate(scans):
         sl = slice(offsets[k], offsets[k] + len(s))
         ids = session_pose_id(k + 1, np.arange(len(s)))
         trajectories[s.name] = Trajectory(s.trajectory.t_ns.copy(), T_opt[sl], ids, "M1", {"session": s.name})
+        if s.full_trajectory is not None:
+            full[s.name] = reexpress(s.full_trajectory, s.trajectory.t_ns, T_opt[sl] @ se3_inverse(T_local[sl]))
         try:
             R, t, _ = umeyama(T_local[sl, :3, 3], T_opt[sl, :3, 3], with_scale=False)
             T_M1_Mk[s.name] = make_T(R, t)
@@ -256,7 +263,15 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
         "mean_icp_rmse_m": float(np.mean([lp.rmse_m for lp in acc])) if acc else None,
     }
     timing["total"] = time.perf_counter() - t0
-    return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing)
+    return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing, full)
+
+
+def reexpress(full: Trajectory, kf_t_ns: np.ndarray, C: np.ndarray) -> Trajectory:
+    """Every pose of a session in ``M1``: ``T_M1_base(t) = C(t) · T_Mk_base(t)`` with the keyframe corrections
+    ``C_i = T_M1_i · T_Mk_i⁻¹`` interpolated in time (held constant before the first / after the last)."""
+    t = np.clip(full.t_ns, kf_t_ns[0], kf_t_ns[-1])
+    C_t = interpolate_poses(kf_t_ns, C, t)[0] if len(kf_t_ns) > 1 else np.broadcast_to(C[0], (len(t), 4, 4))
+    return Trajectory(full.t_ns.copy(), C_t @ full.T, full.ids.copy(), "M1", dict(full.meta))
 
 
 def _rms(x: np.ndarray) -> float:

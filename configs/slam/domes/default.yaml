@@ -1,10 +1,12 @@
 # Dome detection (sapling_jax.slam.domes.DomeConfig).
 max_radius_m: 4.0
 min_tangential_speed_mps: 0.08
+max_radial_ratio: 1.5
+max_refine_shift_m: 2.0
 min_inward_cos: 0.7
 min_winding_deg: 300.0
 smooth_s: 1.0
-max_gap_s: 2.0
+max_gap_s: 1.0
 window_s: 12.0
 window_step_s: 2.0
 merge_centres_m: 1.5
