@@ -22,7 +22,8 @@ noise_levels:
   # as realistic with a poor SfM (1 cm, 1° per frame): what the per-frame corrections are for
   noisy_sfm: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.01, sfm_r_deg: 1.0,
               sim3_scale: 0.03, sim3_rot_deg: 1.0}
-collect: null
+collect: null            # DIR: only rebuild the table of the jobs below DIR
+rescore: null            # DIR: recompute registration-only cloud metrics of the finished jobs below DIR
 data:
   downscale: 1
   holdout_every: 8

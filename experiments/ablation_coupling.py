@@ -15,6 +15,7 @@ import json
 import logging
 from pathlib import Path
 
+import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
@@ -27,7 +28,8 @@ from sapling_jax.pipeline.tables import mean_std_table, write_table
 log = logging.getLogger("sapling_jax.ablation")
 
 TABLE_METRICS = ("psnr", "ssim", "lpips", "psnr_unrefined", "scale_err_pct", "rot_err_deg", "centre_mean_cm",
-                 "aligned_centre_rmse_cm", "train_rot_mean_deg", "fscore@0.02", "accuracy_cm", "completeness_cm")
+                 "aligned_centre_rmse_cm", "train_rot_mean_deg", "fscore@0.02", "reg_fscore@0.02", "reg_fscore@0.01",
+                 "accuracy_cm", "completeness_cm", "n_export")
 
 
 def _world(cfg: DictConfig) -> Path:
@@ -105,13 +107,15 @@ def _initial(coupling, sim, idx):
 
 def table_row(mode: str, noise: str, seed: int, m: dict) -> dict:
     """The flat per-job record the table aggregates (errors in %, cm and degrees)."""
-    s3, tp, cl = m.get("sim3", {}), m.get("train_pose", {}), m.get("cloud", {})
+    s3, tp, cl, rc = m.get("sim3", {}), m.get("train_pose", {}), m.get("cloud", {}), m.get("registration_cloud", {})
     row = {"coupling": mode, "noise": noise, "seed": seed, "psnr": m["test"]["psnr"], "ssim": m["test"]["ssim"],
            "lpips": m["test"]["lpips"], "psnr_unrefined": m["test_unrefined"]["psnr"],
            "scale_err_pct": 100 * abs(s3.get("scale_err", float("nan"))),
            "rot_err_deg": s3.get("rot_err_deg"), "centre_mean_cm": 100 * tp.get("centre_mean_m", float("nan")),
            "aligned_centre_rmse_cm": 100 * tp.get("aligned_centre_rmse_m", float("nan")),
            "train_rot_mean_deg": tp.get("rot_mean_deg"), "fscore@0.02": cl.get("fscore@0.02"),
+           "reg_fscore@0.02": rc.get("fscore@0.02"), "reg_fscore@0.01": rc.get("fscore@0.01"),
+           "n_export": m.get("n_export"),
            "accuracy_cm": 100 * cl["accuracy_m"] if "accuracy_m" in cl else None,
            "completeness_cm": 100 * cl["completeness_m"] if "completeness_m" in cl else None}
     return row
@@ -170,8 +174,38 @@ class AblationTable(Callback):
             log.warning("no ablation table: %s", err)
 
 
+def rescore(job: Path) -> dict:
+    """Recompute the registration-only cloud metrics of a finished job from its checkpoint's pose
+    parameters (the inputs are re-simulated from the job's own config: same noise draw)."""
+    from sapling_jax.coupling.evaluate import registration_cloud_metrics
+    from sapling_jax.nerf.data import holdout_split
+    from sapling_jax.nerf.trained import load_trained
+
+    cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+    summary = json.loads((job / "ablation.json").read_text())
+    tpath = Path(summary["capture"])
+    truth = read_transforms_json(tpath)
+    ref_xyz = read_cloud(tpath.parents[1] / str(truth.meta["season"]) / "cloud.ply").xyz
+    T_true = truth.T_frame_cam.copy()
+    T_true[:, :3, 3] += truth.offset
+    train_idx, _ = holdout_split(len(truth), int(cfg.data.holdout_every))
+    sim = simulate(T_true, train_idx, NoiseLevel(**to_container(cfg.noise_levels[str(cfg.noise)])), int(cfg.seed))
+    coupling = make_coupling(CouplingConfig.from_dict(to_container(cfg.coupling)), sim, truth.image_paths)
+    coupling.init(with_poses(truth.subset(train_idx), _initial(coupling, sim, train_idx)))
+    trained = load_trained(job / "nerf")
+    pp = {"sim3": {k: np.asarray(v) for k, v in trained.pose_params["sim3"].items()},
+          "delta": np.asarray(trained.pose_params["delta"])}
+    summary["registration_cloud"] = registration_cloud_metrics(coupling.T_M_cam(pp), T_true[train_idx], ref_xyz,
+                                                               tuple(cfg.eval.thresholds))
+    summary["row"] = table_row(summary["coupling"], summary["noise"], summary["seed"], summary)
+    write_json(job / "ablation.json", summary)
+    return summary["registration_cloud"]
+
+
 @stage_app("ablation_coupling")
 def main(cfg: DictConfig, out: Path) -> dict:
+    if cfg.get("rescore") is not None:
+        return {str(p.parent): rescore(p.parent) for p in sorted(Path(cfg.rescore).rglob("ablation.json"))}
     if cfg.collect is not None:
         return {"tables": [str(p) for p in collect(Path(cfg.collect))]}
     return run_case(cfg, out)

@@ -26,7 +26,7 @@ from sapling_jax.eval.image_metrics import Lpips, psnr, ssim
 from sapling_jax.geometry import sim3_matrix, umeyama
 from sapling_jax.io.frames import Frames
 
-from .evaluate import pose_errors, refine_poses_frozen, sim3_errors
+from .evaluate import pose_errors, refine_poses_frozen, registration_cloud_metrics, sim3_errors
 from .joint import CouplingConfig, JointCoupling
 from .simulate import noisy_poses, perturb_sim3, random_sim3, sfm_from_truth
 
@@ -123,6 +123,9 @@ def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_t
     pp = result.pose_params
     T_train = coupling.T_M_cam(pp)
     out["train_pose"] = pose_errors(T_train, sim.T_true[train])
+    if ref_cloud_xyz is not None:
+        out["registration_cloud"] = registration_cloud_metrics(T_train, sim.T_true[train], ref_cloud_xyz,
+                                                               tuple(eval_cfg.thresholds))
     if coupling.cfg.mode == "slam_only":
         out["sim3"] = {"scale_err": 1.0 / out["train_pose"]["align_scale"] - 1.0}
         S_final = None

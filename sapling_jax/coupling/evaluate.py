@@ -107,6 +107,19 @@ def sim3_errors(S_est: np.ndarray, S_true: np.ndarray) -> dict:
             "trans_err_m": float(np.linalg.norm(rel[:3, 3]) * s_t)}
 
 
+def registration_cloud_metrics(T_est: np.ndarray, T_true: np.ndarray, ref_xyz: np.ndarray,
+                               thresholds=(0.01, 0.02, 0.05)) -> dict:
+    """What the cameras' frame error alone does to a reconstruction: the Sim(3) ``A`` with
+    ``c_est ≈ A·c_true`` (Umeyama of the camera centres) applied to the true surface sample, scored
+    against it (:func:`compare_clouds`). A NeRF is built in its cameras' frame, so a perfect field
+    trained on ``T_est`` lands at ``A·truth``; this isolates the coupling from the field's quality."""
+    from sapling_jax.eval.cloud_metrics import compare_clouds
+
+    R, t, s = umeyama(np.asarray(T_true)[:, :3, 3], np.asarray(T_est)[:, :3, 3], with_scale=True)
+    moved = s * np.asarray(ref_xyz, np.float64) @ R.T + t
+    return compare_clouds(moved, ref_xyz, thresholds)
+
+
 def relative_twist(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
     """``log(T_a^{-1} T_b)`` (N, 6): the per-frame residual between two pose sets (host, float64)."""
     return se3_log(se3_inverse(T_a) @ T_b)
