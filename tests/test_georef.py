@@ -174,3 +174,79 @@ def test_bad_inputs_raise_one_clear_error():
     t[5] = t[4]
     with pytest.raises(InputError, match="trajectory: duplicate timestamps at rows 4 and 5"):
         fit_T_E_M(Trajectory(t, traj.T), fixes)
+
+
+def _write_session(root, traj, fixes):
+    from sapling_jax.io import write_gnss_csv, write_trajectory
+
+    write_trajectory(root / "slam_poses.csv", traj, "vilens")
+    write_gnss_csv(root / "gnss.csv", fixes)
+    return root
+
+
+def test_georef_stage_writes_epsg_tagged_products(tmp_path):
+    import json
+
+    from omegaconf import OmegaConf
+
+    from experiments.georef import run
+
+    traj, fixes, T_E_M = walk(seed=4, noise_m=2.5)
+    sess = _write_session(tmp_path / "sessions" / "2026-07", traj.subset(np.arange(0, len(traj), 2)), fixes)
+    cfg = OmegaConf.create({"session": str(sess), "epsg": None, "out": str(tmp_path / "out"),
+                            "georef": OmegaConf.load("configs/georef/default.yaml")})
+    out = tmp_path / "out"
+    run(cfg, out)
+    summary = json.loads((out / "georef.json").read_text())
+    for key in ("epsg", "T_E_M", "rmse_m", "median_m", "n_fixes", "n_inliers", "yaw_deg"):
+        assert key in summary
+    assert summary["epsg"] == 32630
+    np.testing.assert_allclose(np.array(summary["T_E_M"])[:2, 3], T_E_M[:2, 3], atol=1.0)
+    gj = json.loads((out / "trajectory_E.geojson").read_text())
+    lon, lat, _ = np.array(gj["features"][0]["geometry"]["coordinates"]).T
+    assert gj["features"][0]["properties"]["epsg"] == 32630
+    # RFC 7946 order is lon, lat: the walk is in Wytham Woods (lon ≈ −1.34, lat ≈ 51.77)
+    assert np.all(np.abs(lon - WYTHAM[1]) < 0.01) and np.all(np.abs(lat - WYTHAM[0]) < 0.01)
+    rows = (out / "georef_residuals.csv").read_text().splitlines()
+    assert len(rows) == 1 + summary["n_fixes"]
+    assert (out / "georef.png").stat().st_size > 10_000 and (out / "trajectory_E.csv").is_file()
+
+
+def test_georef_cli_bad_input_one_line_exit_2_nothing_written(tmp_path):
+    import subprocess
+    import sys
+
+    traj, fixes, _ = walk(seed=6)
+    late = _fixes_like(fixes, fixes.t_ns + np.int64(86_400 * 10**9))
+    sess = _write_session(tmp_path / "s1", traj.subset(np.arange(0, len(traj), 4)), late)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "sapling_jax.cli", "georef", f"session={sess}", f"out={out}"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "gnss.csv" in lines[0] and "do not overlap" in lines[0], p.stderr
+    products = [f for f in out.rglob("*") if f.is_file() and ".hydra" not in f.parts and f.suffix != ".log"]
+    assert not products  # only Hydra's own job log and .hydra/ config may exist
+
+
+def test_tiny_world_session_georeferenced_against_truth(tiny_world):
+    """The synthetic session's fixes (1.2 m, 20 s-correlated noise, dropouts, outliers) put its SLAM trajectory
+    within a few metres of the true one in E — a ~1 min walk averages only ~3 independent GNSS errors."""
+    import json
+
+    from sapling_jax.geometry import interpolate_poses
+    from sapling_jax.georef import fit_session
+    from sapling_jax.io import read_session, read_trajectory
+
+    world = json.loads((tiny_world / "ground_truth" / "world.json").read_text())
+    T_E_W = np.asarray(world["T_E_W"])
+    for name in world["sessions"]:
+        s = read_session(tiny_world / "sessions" / name)
+        res = fit_session(s, GeorefConfig())
+        assert res.epsg == world["epsg"]
+        gt = read_trajectory(tiny_world / "ground_truth" / "trajectories" / f"{name}.tum")
+        T_W, _ = interpolate_poses(gt.t_ns, gt.T, s.trajectory.t_ns)
+        d = np.linalg.norm((res.trajectory_E.positions - (T_E_W @ T_W)[:, :3, 3])[:, :2], axis=1)
+        print(f"tiny {name}: geo-referenced trajectory vs truth in E: rmse {np.sqrt(np.mean(d**2)):.2f} m, "
+              f"fix rmse {res.rmse_m:.2f} m, {res.n_inliers}/{res.n_fixes} inliers")
+        assert np.sqrt(np.mean(d**2)) < 3.5

@@ -1,0 +1,116 @@
+"""Merge runtime for a hectare plot with thousands of keyframes (procedural forest, known truth).
+
+    python benchmarks/merge.py [--size-m 100] [--sessions 3] [--spacing-m 1.5] [--max-candidates 50]
+
+A 100 × 100 m plot of trunks and bumpy ground; each session walks the rows (lawnmower, 10 m apart,
+row offsets and direction varying per session) with 1.5 m keyframe spacing, drifting odometry
+(0.5 % scale, 0.02°/m yaw) and its own random map frame; scans are the points within 20 m of the
+sensor, in the base frame, with 1 cm noise. Prints the time per step (descriptors, loop
+verification, pose graph), keyframes per second, the ATE of the merged trajectories against the
+truth (no alignment, in M1) and the accepted-false-loop count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sapling_jax.geometry import make_T, se3_exp, se3_inverse, so3_exp
+from sapling_jax.io import Trajectory
+from sapling_jax.slam.keyframes import SessionScans
+from sapling_jax.slam.merge import MergeConfig, merge_sessions
+
+
+def forest(size: float, rng: np.random.Generator) -> np.ndarray:
+    n_trunks = int(0.04 * size * size)
+    c = rng.uniform(0, size, (n_trunks, 2))
+    r = rng.uniform(0.08, 0.4, n_trunks)
+    pts = []
+    for (x, y), rr in zip(c, r, strict=True):
+        a = rng.uniform(0, 2 * np.pi, 150)
+        pts.append(np.c_[x + rr * np.cos(a), y + rr * np.sin(a), rng.uniform(0, 8, 150)])
+    g = np.mgrid[0:size:0.3, 0:size:0.3].reshape(2, -1).T
+    z = 0.4 * np.sin(g[:, 0] / 7) * np.cos(g[:, 1] / 9)
+    pts.append(np.c_[g, z])
+    shrubs = rng.uniform(0, size, (int(0.02 * size * size), 2))
+    for x, y in shrubs:
+        pts.append(np.c_[rng.normal([x, y], 0.4, (60, 2)), rng.uniform(0, 1.2, 60)])
+    return np.concatenate(pts)
+
+
+def session_walk(size: float, k: int, spacing: float, rng: np.random.Generator) -> np.ndarray:
+    rows = np.arange(5.0, size - 4, 10.0) + rng.uniform(-1, 1)
+    if k % 2:
+        rows = rows[::-1]
+    path = []
+    for j, y in enumerate(rows):
+        xs = np.arange(3.0, size - 3, spacing)
+        path.append(np.c_[xs if j % 2 == 0 else xs[::-1], np.full(len(xs), y)])
+    return np.concatenate(path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--size-m", type=float, default=100.0)
+    ap.add_argument("--sessions", type=int, default=3)
+    ap.add_argument("--spacing-m", type=float, default=1.5)
+    ap.add_argument("--max-candidates", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    world = forest(args.size_m, rng)
+    tree = cKDTree(world[:, :2])
+    sessions, truth = [], []
+    for k in range(args.sessions):
+        xy = session_walk(args.size_m, k, args.spacing_m, rng)
+        d = np.gradient(xy, axis=0)
+        yaw = np.arctan2(d[:, 1], d[:, 0])
+        T_W = np.stack([make_T(so3_exp(np.array([0.0, 0.0, a])), np.r_[p, 1.5]) for a, p in zip(yaw, xy, strict=True)])
+        # drifting odometry: scale error and a yaw bias per metre, integrated step by step
+        T_odo = [T_W[0]]
+        for i in range(1, len(T_W)):
+            step = se3_inverse(T_W[i - 1]) @ T_W[i]
+            step[:3, 3] *= 1.005
+            step = step @ make_T(so3_exp(np.array([0.0, 0.0, np.radians(0.02) * np.linalg.norm(step[:3, 3])])),
+                                 np.zeros(3))
+            T_odo.append(T_odo[-1] @ step)
+        T_M_W = se3_exp(np.r_[rng.uniform(-50, 50, 3), 0.0, 0.0, rng.uniform(-np.pi, np.pi)]) if k else np.eye(4)
+        T_M = T_M_W @ np.stack(T_odo)
+        t_ns = np.int64(k) * 10**13 + np.arange(len(xy), dtype=np.int64) * 10**9
+
+        def load(i, T_W=T_W, seed=k):
+            idx = tree.query_ball_point(T_W[i, :2, 3], 20.0)
+            p = world[idx]
+            p = p[np.random.default_rng([seed, i]).random(len(p)) < 0.5]
+            T = se3_inverse(T_W[i])
+            return p @ T[:3, :3].T + T[:3, 3] + np.random.default_rng([seed, i, 1]).normal(0, 0.01, p.shape)
+
+        sessions.append(SessionScans(f"s{k + 1}", Trajectory(t_ns, T_M), load))
+        truth.append(T_W)
+    n_kf = sum(len(s) for s in sessions)
+    print(f"plot {args.size_m:.0f} × {args.size_m:.0f} m, {len(world)} world points, {args.sessions} sessions, "
+          f"{n_kf} keyframes ({[len(s) for s in sessions]})")
+    cfg = MergeConfig(progress=True)
+    cfg.scan_context.max_range_m, cfg.scan_context.threshold = 20.0, 0.3
+    cfg.submap_neighbours = 1
+    cfg.registration.voxel_m, cfg.registration.max_corr_m, cfg.registration.fine_corr_m = 0.3, 1.0, 0.3
+    cfg.loops.max_candidates_per_pair, cfg.loops.use_global = args.max_candidates, False
+    t0 = time.perf_counter()
+    res = merge_sessions(sessions, cfg)
+    wall = time.perf_counter() - t0
+    T_true = np.concatenate(truth)
+    est = res.merged_trajectory()
+    e = np.linalg.norm(est.positions - T_true[:, :3, 3], axis=1)
+    false = sum(np.linalg.norm((se3_inverse(lp.T_t_s) @ se3_inverse(T_true[lp.t]) @ T_true[lp.s])[:3, 3]) > 0.3
+                for lp in res.loops_accepted)
+    print("timing (s):", {k: round(v, 1) for k, v in res.timing_s.items()})
+    print(f"total {wall:.0f} s for {n_kf} keyframes = {n_kf / wall:.1f} keyframes/s; loops: {len(res.loops)} verified "
+          f"candidates, {len(res.loops_accepted)} accepted, {false} false")
+    print(f"merged ATE vs truth (M1, no alignment): rmse {np.sqrt(np.mean(e**2)):.3f} m, max {e.max():.3f} m")
+
+
+if __name__ == "__main__":
+    main()
