@@ -10,6 +10,7 @@ model:
   density_hidden: 32
   color_hidden: 32
   appearance_dim: 8
+  density_bias: 1.0       # start foggy: with few steps geometry forms instead of the background absorbing it
 sampler:
   n_steps: 192
   sample_budget: 32768
