@@ -27,7 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 RADIUS = 0.3
 TINY = ["nerf=cpu", "nerf.model.grid.n_levels=6", "nerf.model.grid.log2_table=12", "nerf.model.grid.finest_cell=0",
         "nerf.model.grid.max_resolution=64", "nerf.model.density_hidden=16", "nerf.model.color_hidden=16",
-        "nerf.model.appearance_dim=0", "nerf.model.density_bias=-1.0", "nerf.model.background=white", "nerf.sampler.n_steps=64",
+        "nerf.model.appearance_dim=0", "nerf.model.density_bias=-1.0", "nerf.model.background=white",
+        "nerf.sampler.n_steps=64",
         "nerf.sampler.sample_budget=8192", "nerf.sampler.n_rays=1024", "nerf.sampler.min_rays=1024",
         "nerf.sampler.max_rays=2048", "nerf.sampler.eval_budget=32768", "nerf.occupancy.resolution=32",
         "nerf.occupancy.n_cells=8192", "nerf.occupancy.start_step=8", "nerf.occupancy.warmup_steps=16",
