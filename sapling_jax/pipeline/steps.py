@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sapling_jax.io import InputError
+from sapling_jax.io import InputError, write_json
+from sapling_jax.pipeline.cache import config_key, run_cached
 from sapling_jax.pipeline.run import PlotRun, read_json
 
 log = logging.getLogger("sapling_jax.run")
@@ -49,13 +50,33 @@ def georef_sessions(run: PlotRun, sessions) -> dict[str, dict]:
     return out
 
 
-def _tls_file(plot: Path, sapling_id: str) -> Path | None:
-    for folder in (plot / "tls", plot / "ground_truth" / "tls"):
-        for ext in CLOUD_EXT:
-            p = folder / f"{sapling_id}{ext}"
-            if p.exists():
-                return p
-    return None
+def tls_reference(run: PlotRun, plot: Path, sapling_id: str, truth_id: str | None, merged: dict) -> Path | None:
+    """The TLS cloud of a sapling in ``M1``, or None.
+
+    ``plot/tls/<id>.*`` is taken as registered to the map already (a surveyed TLS). A synthetic
+    world's ``ground_truth/tls/<truth id>.*`` is in its world frame W and is moved into ``M1`` with
+    the true ``T_M1_W`` — evaluation only: the NeRF cloud it is compared with never sees the truth.
+    """
+    from sapling_jax.io import read_cloud, write_cloud
+
+    for ext in CLOUD_EXT:
+        if (plot / "tls" / f"{sapling_id}{ext}").exists():
+            return plot / "tls" / f"{sapling_id}{ext}"
+    if truth_id is None or merged.get("T_M1_W") is None:
+        return None
+    src = next((plot / "ground_truth" / "tls" / f"{truth_id}{e}" for e in CLOUD_EXT
+                if (plot / "ground_truth" / "tls" / f"{truth_id}{e}").exists()), None)
+    if src is None:
+        return None
+    folder = run.out / "map" / "tls_M1" / sapling_id
+
+    def place(where: Path) -> dict:
+        write_cloud(where / "tls.ply", read_cloud(src).transformed(merged["T_M1_W"]))
+        return {"source": str(src)}
+
+    run.outcomes.append(run_cached("tls_M1", folder, config_key({"src": str(src), "T": merged["T_M1_W"]}), place,
+                                   force=run.force, log=log.info))
+    return folder / "tls.ply"
 
 
 def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
@@ -79,7 +100,9 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
               "sfm": read_json(root / "sfm" / "sfm.json"), "metrics": read_json(root / "eval" / "metrics.json"),
               "export": read_json(root / "export" / "export.json"),
               "traits": read_json(root / "traits" / "traits.json"), "keys": {"traits": tr.key, "eval": ev.key}}
-    tls = _tls_file(plot, sid)
+    truth = nearest_truth(plot, dome.get("centre_M"), merged.get("T_M1_W"))
+    result["truth_id"] = None if truth is None else truth["id"]
+    tls = tls_reference(run, plot, sid, result["truth_id"], merged)
     if tls is not None and bool(run.cfg.get("compare_tls", True)):
         run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}", f"name={sid}-{session}"],
                   upstream=[ex.key], inputs=[tls])
@@ -124,34 +147,17 @@ def nearest_truth(plot: Path, centre_M1: np.ndarray, T_M1_W: np.ndarray | None, 
 
 
 def merge(run: PlotRun, sessions, georefs: dict) -> dict:
-    """Level 2: every session in ``M1`` (one session: ``M1`` is its own map) and ``T_E_M1``.
-
-    Besides the merge stage's keyframe graph this writes each session's full-rate SLAM trajectory
-    in ``M1`` (``T_M1_Mk · T_Mk_base(t)``), which the dome images are associated against.
-    """
-    from sapling_jax.io import read_trajectory, write_trajectory
-
+    """Level 2: every session in ``M1`` (the merge stage also writes each session's full-rate SLAM
+    trajectory in ``M1``, which the dome images are associated against) and ``T_E_M1``."""
     folder = run.out / "map" / "merge"
     inputs = [d / "slam_poses.csv" for _, d in sessions]
     all_gnss = bool(georefs) and len(georefs) == len(sessions)  # one T_E_M1 from every session's fixes
     res = run.stage("merge", folder, [f"sessions=[{','.join(str(d) for _, d in sessions)}]",
                                       f"georef={all_gnss}"], inputs=inputs)
     summary = read_json(folder / "merge.json")
-    T_M1_Mk = {k: np.asarray(v, float) for k, v in summary["T_M1_Mk"].items()}
-
-    def full_rate(where: Path) -> dict:
-        for name, d in sessions:
-            traj = read_trajectory(d / "slam_poses.csv", "vilens")
-            write_trajectory(where / f"{name}.csv", traj.transformed(T_M1_Mk[name], "M1"), "vilens")
-        return {"sessions": [n for n, _ in sessions]}
-
-    from sapling_jax.pipeline.cache import run_cached
-
-    traj_dir = run.out / "map" / "trajectories_M1"
-    tr = run_cached("trajectories_M1", traj_dir, res.key, full_rate, force=run.force, log=log.info)
-    run.outcomes.append(tr)
-    out = {"key": res.key, "dir": folder, "summary": summary, "T_M1_Mk": T_M1_Mk,
-           "trajectories": {n: traj_dir / f"{n}.csv" for n, _ in sessions}}
+    out = {"key": res.key, "dir": folder, "summary": summary,
+           "T_M1_Mk": {k: np.asarray(v, float) for k, v in summary["T_M1_Mk"].items()},
+           "trajectories": {n: folder / "trajectories" / f"{n}.csv" for n, _ in sessions}}
     if (folder / "merged_georef.json").exists():
         out["georef_json"] = folder / "merged_georef.json"
         out["T_E_M1"] = np.asarray(summary["T_E_M1"], float)
@@ -159,11 +165,27 @@ def merge(run: PlotRun, sessions, georefs: dict) -> dict:
     elif sessions[0][0] in georefs:  # M1 is session 1's map: its own T_E_M is T_E_M1
         g = georefs[sessions[0][0]]
         out["georef_json"], out["T_E_M1"], out["epsg"] = g["dir"] / "georef.json", np.asarray(g["T_E_M"]), g["epsg"]
-    world = run.cfg.plot and Path(run.cfg.plot) / "ground_truth" / "world.json"
-    if world and world.exists():  # synthetic: truth of M1 for reporting (never used to compute anything)
-        first = sessions[0][0]
-        out["T_M1_W"] = np.asarray(read_json(world)["sessions"][first]["T_M_W"], float)
+    world = Path(run.cfg.plot) / "ground_truth" / "world.json"
+    if world.exists():  # synthetic: truth of M1, for reporting and TLS placement only
+        out["T_M1_W"] = np.asarray(read_json(world)["sessions"][sessions[0][0]]["T_M_W"], float)
     return out
+
+
+def link_domes(found: list[dict], radius_m: float) -> list[dict]:
+    """One id per sapling across sessions: dome centres (in ``M1``) closer than ``radius_m`` are the same
+    sapling. Ids ``s01, s02, …`` in order of first appearance; the detector's own id is kept as ``dome_id``."""
+    centres: list[np.ndarray] = []
+    linked = []
+    for d in sorted(found, key=lambda d: (str(d["session"]), int(d["t_start_ns"]))):
+        c = np.asarray(d["centre_M"], float)
+        dist = [np.linalg.norm(c[:2] - k[:2]) for k in centres]
+        if dist and min(dist) <= radius_m:
+            i = int(np.argmin(dist))
+        else:
+            centres.append(c)
+            i = len(centres) - 1
+        linked.append({**d, "dome_id": d["sapling_id"], "sapling_id": f"s{i + 1:02d}"})
+    return linked
 
 
 def domes(run: PlotRun, sessions, merged: dict) -> list[dict]:
@@ -171,11 +193,23 @@ def domes(run: PlotRun, sessions, merged: dict) -> list[dict]:
     folder = run.out / "map" / "domes"
     args = [f"sessions=[{','.join(str(d) for _, d in sessions)}]", f"merge={merged['dir']}"]
     if merged.get("georef_json"):
-        args.append(f"georef={merged['georef_json']}")
-    run.stage("domes", folder, args, upstream=[merged["key"]])
-    found = read_json(folder / "domes.json")
-    found = found["domes"] if isinstance(found, dict) else found
-    merged["domes_json"] = folder / "domes.json"
-    if not found:
+        args.append(f"georef_json={merged['georef_json']}")
+    if run.cfg.get("sapling_positions"):
+        args.append(f"saplings={run.cfg.sapling_positions}")
+    res = run.stage("domes", folder, args, upstream=[merged["key"]])
+    summary = read_json(folder / "domes.json")
+    if not summary["domes"]:
         raise InputError(folder / "domes.json", "no dome found in any session")
+    found = [{**d, "epsg": summary.get("epsg")} for d in summary["domes"]]
+    if summary.get("mode") == "auto":
+        found = link_domes(found, float(run.cfg.get("link_radius_m", 1.0)))
+    # the sfm stage reads the dome windows by (sapling id, session) from this file
+    linked = run.out / "map" / "saplings"
+
+    def write_linked(where: Path) -> dict:
+        write_json(where / "domes.json", {**summary, "domes": found})
+        return {"n_domes": len(found), "n_saplings": len({d["sapling_id"] for d in found})}
+
+    run.outcomes.append(run_cached("link_domes", linked, res.key, write_linked, force=run.force, log=log.info))
+    merged["domes_json"] = linked / "domes.json"
     return found
