@@ -1,9 +1,9 @@
-"""``sapling-jax domes sessions=[DIR,…] out=DIR [merge=DIR] [georef=PATH] [saplings=PATH]``: dome windows.
+"""``sapling-jax domes sessions=[DIR,…] out=DIR [merge=DIR] [georef_json=PATH] [saplings=PATH]``: dome windows.
 
 Per session, the sub-trajectory ``y_ij`` around each sapling — at given positions (``saplings=``: a JSON
 list of ``{"id", "position_M": [x, y, z]}`` in the trajectory frame, or ``"position_E"`` with
-``georef=``) or found automatically. With ``merge=`` the trajectories are the sessions' poses in ``M1``
-written by the merge (``trajectories/<session>.csv``) and the centres are in ``M1``; ``georef=`` (a
+``georef_json=``) or found automatically. With ``merge=`` the trajectories are the sessions' poses in ``M1``
+written by the merge (``trajectories/<session>.csv``) and the centres are in ``M1``; ``georef_json=`` (a
 ``georef.json`` / ``merged_georef.json``) adds ``centre_E`` and the EPSG. Writes ``domes.json`` and
 ``domes.png``.
 """
@@ -42,7 +42,7 @@ def sapling_positions(path: Path, T_E_M: np.ndarray | None) -> dict[str, np.ndar
             out[str(entry["id"])] = np.asarray(entry["position_M"], np.float64)
         elif "position_E" in entry:
             if T_E_M is None:
-                raise InputError(path, f"sapling {entry['id']} is given in E: pass georef=georef.json for T_E_M")
+                raise InputError(path, f"sapling {entry['id']} is given in E: pass georef_json=georef.json for T_E_M")
             p = se3_inverse(T_E_M) @ np.r_[np.asarray(entry["position_E"], np.float64), 1.0]
             out[str(entry["id"])] = p[:3]
         else:
@@ -55,7 +55,7 @@ def sapling_positions(path: Path, T_E_M: np.ndarray | None) -> dict[str, np.ndar
 def run(cfg: DictConfig, out: Path) -> dict:
     dirs = [Path(p) for p in (cfg.sessions if not isinstance(cfg.sessions, str) else [cfg.sessions])]
     sessions = [read_session(d) for d in dirs]
-    geo = _read_json(Path(cfg.georef), "georef summary") if cfg.get("georef") else None
+    geo = _read_json(Path(cfg.georef_json), "georef summary") if cfg.get("georef_json") else None
     T_E_M = None if geo is None else np.asarray(geo.get("T_E_M1", geo.get("T_E_M")), np.float64)
     trajectories = {s.name: s.trajectory for s in sessions}
     frame = "session map frames"
@@ -70,7 +70,9 @@ def run(cfg: DictConfig, out: Path) -> dict:
     dcfg = DomeConfig(**to_container(cfg.domes))
     domes = []
     for s in sessions:
-        domes += find_domes(trajectories[s.name], s.calibration, s.images, positions, dcfg, T_E_M, s.name)
+        # a single session's georef.json holds T_E_M of that session's map; a merged one, of M1 for all
+        T = T_E_M if frame == "M1" or geo is None or geo.get("session") in (None, s.name) else None
+        domes += find_domes(trajectories[s.name], s.calibration, s.images, positions, dcfg, T, s.name)
     summary = {"frame": frame, "epsg": None if geo is None else geo.get("epsg"), "n_domes": len(domes),
                "mode": "given" if positions is not None else "auto", "domes": [d.summary() for d in domes],
                "config": to_container(cfg.domes)}

@@ -4,7 +4,7 @@ Writes ``merged_poses.csv`` (VILENS layout, ids ``1000·k + i``, k = 1 for the f
 ``trajectories/<session>.csv`` (every pose of each session in ``M1``, its own ids), ``merged_map.ply``
 (voxel-downsampled), ``merge.json`` (``n_sessions``, ``loops_accepted``,
 ``loops_rejected``, per-session ``T_M1_Mk``, residuals, timing), ``loops.csv`` (every verified
-candidate and its verdict) and ``merge.png``; with ``georef=true`` also ``merged_georef.json`` (one
+candidate and its verdict) and ``merge.png``; with ``georef_map=true`` also ``merged_georef.json`` (one
 ``T_E_M1`` from all sessions' GNSS). Nothing is written until every product has been computed.
 """
 
@@ -51,10 +51,10 @@ def georef_merged(res: MergeResult, sessions: list, cfg: GeorefConfig) -> dict:
     fixes = [sessions[k].gnss for k in order]
     if any(f is None for f in fixes):
         missing = [res.names[k] for k in order if sessions[k].gnss is None]
-        raise InputError(sessions[order[0]].root, f"georef=true but sessions {missing} have no GNSS")
+        raise InputError(sessions[order[0]].root, f"georef_map=true but sessions {missing} have no GNSS")
     for a, b in zip(trajs[:-1], trajs[1:], strict=True):
         if b.t_ns[0] <= a.t_ns[-1]:
-            raise InputError(None, "georef=true needs sessions that do not overlap in time")
+            raise InputError(None, "georef_map=true needs sessions that do not overlap in time")
     traj = Trajectory(np.concatenate([t.t_ns for t in trajs]), np.concatenate([t.T for t in trajs]), frame="M1")
     g = GnssFixes(np.concatenate([f.t_ns for f in fixes]), np.concatenate([f.lat_deg for f in fixes]),
                   np.concatenate([f.lon_deg for f in fixes]), np.concatenate([f.alt_m for f in fixes]),
@@ -73,7 +73,7 @@ def run(cfg: DictConfig, out: Path) -> dict:
     xyz = merged_map(res, scans, float(cfg.map_voxel_m))
     summary = {**res.summary(), "session_dirs": [str(d) for d in dirs], "frame": "M1",
                "map_points": int(len(xyz)), "config": to_container(cfg.slam)}
-    geo = georef_merged(res, sessions, GeorefConfig.from_mapping(cfg.georef_cfg)) if cfg.georef else None
+    geo = georef_merged(res, sessions, GeorefConfig.from_mapping(cfg.georef_cfg)) if cfg.georef_map else None
     fig = merge_top_view(res, xyz)
     text = loops_csv(res)
     out.mkdir(parents=True, exist_ok=True)

@@ -94,3 +94,32 @@ def test_nan_pose_is_one_clear_error():
     traj.T[10, 2, 3] = np.nan
     with pytest.raises(InputError, match="session x trajectory: pose 10 .* not finite"):
         find_domes(traj, None, None, session="x")
+
+
+def test_domes_stage_writes_json_with_given_saplings(tiny_world, tmp_path):
+    from omegaconf import OmegaConf
+
+    from experiments.domes import run
+
+    world = json.loads((tiny_world / "ground_truth" / "world.json").read_text())
+    name = next(iter(world["sessions"]))
+    T_M_W = np.asarray(world["sessions"][name]["T_M_W"])
+    sap = [{"id": sp["id"], "position_M": (T_M_W[:3, :3] @ np.asarray(sp["position_W"]) + T_M_W[:3, 3]).tolist()}
+           for sp in world["saplings"]]
+    (tmp_path / "saplings.json").write_text(json.dumps(sap))
+    cfg = OmegaConf.create({"sessions": [str(tiny_world / "sessions" / name)], "merge": None, "georef_json": None,
+                            "saplings": str(tmp_path / "saplings.json"), "out": str(tmp_path / "out"),
+                            "domes": OmegaConf.load("configs/slam/domes/default.yaml")})
+    run(cfg, tmp_path / "out")
+    out = json.loads((tmp_path / "out" / "domes.json").read_text())
+    truth = [t for t in json.loads((tiny_world / "ground_truth" / "domes.json").read_text()) if t["session"] == name]
+    assert out["n_domes"] == len(truth) and out["mode"] == "given"
+    for key in ("sapling_id", "session", "t_start_ns", "t_end_ns", "centre_M", "centre_E", "images"):
+        assert key in out["domes"][0]
+    assert abs(out["domes"][0]["t_start_ns"] - truth[0]["t_start_ns"]) <= 2e9
+    assert (tmp_path / "out" / "domes.png").is_file()
+    (tmp_path / "bad.json").write_text('[{"id": "s01"}]')
+    cfg.saplings = str(tmp_path / "bad.json")
+    with pytest.raises(InputError, match="neither 'position_M' nor 'position_E'"):
+        run(cfg, tmp_path / "out2")
+    assert not (tmp_path / "out2").exists()
