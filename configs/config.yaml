@@ -16,5 +16,16 @@ sessions: null        # restrict to these session ids
 saplings: null        # restrict to these sapling ids
 sfm_mode: colmap      # colmap (SfM + Umeyama, loose coupling) | slam (SLAM camera poses, no COLMAP)
 compare_tls: true     # compare each NeRF cloud with plot/tls/<id>.* when present
-stage_overrides:      # extra overrides per stage, e.g. {train: [train.max_steps=300]}
+link_radius_m: 1.0    # automatic domes of different sessions closer than this are one sapling
+sapling_positions: null  # optional JSON list of {"id", "position_M": [x, y, z]} (M1) instead of automatic domes
+stage_overrides:      # extra overrides per stage, e.g. 'stage_overrides.train=["train.max_steps=300"]'
+  georef: []
+  merge: []
+  domes: []
+  sfm: []
   train: []
+  eval: []
+  export: []
+  traits: []
+  change: []
+  compare: []

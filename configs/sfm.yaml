@@ -19,7 +19,7 @@ cams: null            # rig cameras to use (e.g. [cam0]); default all
 centre: auto          # [x, y, z] in the map frame: keep images whose SLAM camera sees it; auto: the dome's centre_M
                       # if domes.json has one, else where the SLAM cameras' optical axes meet; null: keep all
 trajectory: null      # T_M_base trajectory to align to (e.g. the merged map M1); default the session's SLAM poses
-georef: null          # optional JSON with T_E_M (4x4) and epsg, recorded in transforms.json
+georef_json: null     # optional georef.json / merged_georef.json (T_E_M 4x4 + epsg), recorded in transforms.json
 images: null          # reference mode: folder of images
 reference: null       # reference mode: transforms.json with the reference poses
 keep_work: false      # keep the COLMAP database and raw models under out/colmap_work

@@ -67,12 +67,13 @@ def _dome_entry(cfg: DictConfig) -> dict:
 
 
 def _georef(cfg: DictConfig) -> tuple[np.ndarray | None, int | None]:
-    if cfg.georef is None:
+    if cfg.georef_json is None:
         return None, None
-    path = Path(cfg.georef)
+    path = Path(cfg.georef_json)
     try:
         g = json.loads(path.read_text())
-        return np.asarray(g["T_E_M"], dtype=np.float64).reshape(4, 4), int(g["epsg"])
+        T = g["T_E_M1"] if "T_E_M1" in g else g["T_E_M"]
+        return np.asarray(T, dtype=np.float64).reshape(4, 4), int(g["epsg"])
     except (OSError, json.JSONDecodeError, KeyError, ValueError, TypeError) as err:
         raise InputError(path, f"need T_E_M (4x4) and epsg: {err}") from None
 

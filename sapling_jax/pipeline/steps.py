@@ -88,7 +88,7 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
     if merged.get("trajectories", {}).get(session):
         sfm_args.append(f"trajectory={merged['trajectories'][session]}")
     if merged.get("georef_json"):
-        sfm_args.append(f"georef={merged['georef_json']}")
+        sfm_args.append(f"georef_json={merged['georef_json']}")
     sfm = run.stage("sfm", root / "sfm", sfm_args, upstream=[merged["key"]])
     nerf = run.stage("train", root / "nerf", [f"data.path={root / 'sfm' / 'transforms.json'}"], upstream=[sfm.key])
     ev = run.stage("eval", root / "eval", [f"run={root / 'nerf'}"], upstream=[nerf.key])
@@ -153,7 +153,7 @@ def merge(run: PlotRun, sessions, georefs: dict) -> dict:
     inputs = [d / "slam_poses.csv" for _, d in sessions]
     all_gnss = bool(georefs) and len(georefs) == len(sessions)  # one T_E_M1 from every session's fixes
     res = run.stage("merge", folder, [f"sessions=[{','.join(str(d) for _, d in sessions)}]",
-                                      f"georef={all_gnss}"], inputs=inputs)
+                                      f"georef_map={all_gnss}"], inputs=inputs)
     summary = read_json(folder / "merge.json")
     out = {"key": res.key, "dir": folder, "summary": summary,
            "T_M1_Mk": {k: np.asarray(v, float) for k, v in summary["T_M1_Mk"].items()},
