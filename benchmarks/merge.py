@@ -4,7 +4,7 @@
 
 A 100 × 100 m plot of trunks and bumpy ground; each session walks the rows (lawnmower, 10 m apart,
 row offsets and direction varying per session) with 1.5 m keyframe spacing, drifting odometry
-(0.5 % scale, 0.02°/m yaw) and its own random map frame; scans are the points within 20 m of the
+(default 0.5 % scale, 0.005°/m yaw) and its own random map frame; scans are the points within 20 m of the
 sensor, in the base frame, with 1 cm noise. Prints the time per step (descriptors, loop
 verification, pose graph), keyframes per second, the ATE of the merged trajectories against the
 truth (no alignment, in M1) and the accepted-false-loop count.
@@ -59,11 +59,13 @@ def main() -> None:
     ap.add_argument("--spacing-m", type=float, default=1.5)
     ap.add_argument("--max-candidates", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scale-error", type=float, default=0.005)
+    ap.add_argument("--yaw-deg-per-m", type=float, default=0.005)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     world = forest(args.size_m, rng)
     tree = cKDTree(world[:, :2])
-    sessions, truth = [], []
+    sessions, truth, raw = [], [], []
     for k in range(args.sessions):
         xy = session_walk(args.size_m, k, args.spacing_m, rng)
         d = np.gradient(xy, axis=0)
@@ -73,9 +75,9 @@ def main() -> None:
         T_odo = [T_W[0]]
         for i in range(1, len(T_W)):
             step = se3_inverse(T_W[i - 1]) @ T_W[i]
-            step[:3, 3] *= 1.005
-            step = step @ make_T(so3_exp(np.array([0.0, 0.0, np.radians(0.02) * np.linalg.norm(step[:3, 3])])),
-                                 np.zeros(3))
+            step[:3, 3] *= 1.0 + args.scale_error
+            dyaw = np.radians(args.yaw_deg_per_m) * np.linalg.norm(step[:3, 3])
+            step = step @ make_T(so3_exp(np.array([0.0, 0.0, dyaw])), np.zeros(3))
             T_odo.append(T_odo[-1] @ step)
         T_M_W = se3_exp(np.r_[rng.uniform(-50, 50, 3), 0.0, 0.0, rng.uniform(-np.pi, np.pi)]) if k else np.eye(4)
         T_M = T_M_W @ np.stack(T_odo)
@@ -90,6 +92,7 @@ def main() -> None:
 
         sessions.append(SessionScans(f"s{k + 1}", Trajectory(t_ns, T_M), load))
         truth.append(T_W)
+        raw.append(se3_inverse(T_M_W) @ T_M)  # the session's own odometry placed with its true frame
     n_kf = sum(len(s) for s in sessions)
     print(f"plot {args.size_m:.0f} × {args.size_m:.0f} m, {len(world)} world points, {args.sessions} sessions, "
           f"{n_kf} keyframes ({[len(s) for s in sessions]})")
@@ -109,7 +112,9 @@ def main() -> None:
     print("timing (s):", {k: round(v, 1) for k, v in res.timing_s.items()})
     print(f"total {wall:.0f} s for {n_kf} keyframes = {n_kf / wall:.1f} keyframes/s; loops: {len(res.loops)} verified "
           f"candidates, {len(res.loops_accepted)} accepted, {false} false")
-    print(f"merged ATE vs truth (M1, no alignment): rmse {np.sqrt(np.mean(e**2)):.3f} m, max {e.max():.3f} m")
+    e_raw = np.linalg.norm(np.concatenate(raw)[:, :3, 3] - T_true[:, :3, 3], axis=1)
+    print(f"merged ATE vs truth (M1, no alignment): rmse {np.sqrt(np.mean(e**2)):.3f} m, max {e.max():.3f} m; "
+          f"odometry alone in the true frames: rmse {np.sqrt(np.mean(e_raw**2)):.3f} m")
 
 
 if __name__ == "__main__":
