@@ -156,8 +156,11 @@ def collect(sweep: Path) -> list[Path]:
         raise InputError(sweep, "no ablation.json below it to collect")
     table = mean_std_table(rows, ["noise", "coupling"], list(TABLE_METRICS),
                            caption="Loose vs joint coupling (synthetic world; mean ± std over seeds). PSNR/SSIM/"
-                                   "LPIPS(alex) on held-out views after frozen-field test-pose refinement; "
-                                   "errors vs truth of the training cameras; F-score at 2 cm of the exported cloud.")
+                                   "LPIPS(alex) on held-out views after frozen-field test-pose refinement "
+                                   "(psnr_unrefined: before it); Sim(3) and camera errors vs truth of the training "
+                                   "cameras; fscore@0.02: exported NeRF cloud vs the true surface ('–' when the "
+                                   "density export is empty); reg_fscore: the true surface moved by the cameras' "
+                                   "Sim(3) frame error, vs itself (the coupling's effect alone).")
     write_json(Path(sweep) / "ablation_rows.json", rows)
     return write_table(table, Path(sweep) / "ablation")
 
