@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,6 +66,8 @@ def run_cached(name: str, folder: Path, key: str, fn: Callable[[Path], dict | No
     if not force and stamp is not None and stamp.get("key") == key:
         log(f"[{name}] cached ({folder})")
         return StageOutcome(name, folder, key, "cached", 0.0, result=stamp.get("result"))
+    for stale in folder.parent.glob(f".{folder.name}.*.tmp"):  # left by a run that was killed here
+        shutil.rmtree(stale, ignore_errors=True)
     t0 = time.perf_counter()
     log(f"[{name}] running → {folder}")
     def finish(where: Path) -> tuple[dict, float]:
