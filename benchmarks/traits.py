@@ -1,6 +1,6 @@
 """Traits benchmark: speed/memory per 10⁵ and 10⁶ points, and accuracy against synthetic ground truth.
 
-    python benchmarks/traits.py speed [--sizes 100000 1000000]
+    python benchmarks/traits.py speed [--sizes 100000 1000000] [--stages accurate over segmentation]
     python benchmarks/traits.py truth [--seeds 0 1] [--density 30000]
 
 ``speed``: a synthetic 1 m sapling (``sapling_jax.synth``) sampled to N points; each stage runs in a fresh
@@ -32,6 +32,7 @@ from sapling_jax.traits.measure import measure_traits, skeletonize
 from sapling_jax.traits.segmentation import radius_sweep, segment_leaves, wood_scores
 
 PC_SKELETOR_MS_PER_POINT = (1.1, 1.7)
+STAGES = ("accurate", "over", "segmentation")
 
 
 def sapling_cloud(n_points: int | None, seed: int = 0, season: str = "summer", density: float | None = None):
@@ -48,10 +49,10 @@ def _stage(args) -> dict:
     stage, n = args
     _, _, xyz, _, _ = sapling_cloud(n)
     t0, c0 = time.perf_counter(), time.process_time()
-    if stage == "accurate skeleton":
+    if stage == "accurate":
         sk = skeletonize(xyz, {"down_sample": 0.008, "prune_length_m": 0.03})
         contracted = len(sk.contraction.points)
-    elif stage == "over-skeleton":
+    elif stage == "over":
         sk = skeletonize(xyz, {"down_sample": 0.001})
         contracted = len(sk.contraction.points)
     else:  # segmentation step on a given over-skeleton (built outside the timing)
@@ -65,12 +66,12 @@ def _stage(args) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def speed(sizes: list[int]) -> None:
+def speed(sizes: list[int], stages: list[str]) -> None:
     print(f"{'stage':<18} {'points':>8} {'contracted':>10} {'wall s':>8} {'cpu s':>8} {'ms/pt in':>9} "
           f"{'ms/pt contr':>11} {'peak MB':>8}   peer / limit")
     ctx = mp.get_context("spawn")
     for n in sizes:
-        for stage in ("accurate skeleton", "over-skeleton", "segmentation"):
+        for stage in stages:
             pool = ctx.Pool(1)
             r = pool.map(_stage, [(stage, n)])[0]
             pool.close()
@@ -128,12 +129,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["speed", "truth"])
     ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
+    ap.add_argument("--stages", nargs="+", default=list(STAGES), choices=list(STAGES))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--density", type=float, default=30_000.0)
     ap.add_argument("--fast", action="store_true", help="coarse over-skeleton (leaf/wood figures not valid)")
     a = ap.parse_args()
     if a.what == "speed":
-        speed(a.sizes)
+        speed(a.sizes, a.stages)
     else:
         truth(a.seeds, a.density, a.fast)
 
