@@ -4,7 +4,7 @@
 
 A 100 × 100 m plot of trunks and bumpy ground; each session walks the rows (lawnmower, 10 m apart,
 row offsets and direction varying per session) with 1.5 m keyframe spacing, drifting odometry
-(default 0.5 % scale, 0.005°/m yaw) and its own random map frame; scans are the points within 20 m of the
+(default ±0.5 % scale, ±0.005°/m yaw, signs drawn per session) and its own random map frame; scans are the points within 20 m of the
 sensor, in the base frame, with 1 cm noise. Prints the time per step (descriptors, loop
 verification, pose graph), keyframes per second, the ATE of the merged trajectories against the
 truth (no alignment, in M1) and the accepted-false-loop count.
@@ -72,11 +72,13 @@ def main() -> None:
         yaw = np.arctan2(d[:, 1], d[:, 0])
         T_W = np.stack([make_T(so3_exp(np.array([0.0, 0.0, a])), np.r_[p, 1.5]) for a, p in zip(yaw, xy, strict=True)])
         # drifting odometry: scale error and a yaw bias per metre, integrated step by step
+        # each session drifts its own way (random signs): a drift common to all sessions is unobservable by loops
+        scale, yaw_rate = 1.0 + rng.choice([-1, 1]) * args.scale_error, rng.choice([-1, 1]) * args.yaw_deg_per_m
         T_odo = [T_W[0]]
         for i in range(1, len(T_W)):
             step = se3_inverse(T_W[i - 1]) @ T_W[i]
-            step[:3, 3] *= 1.0 + args.scale_error
-            dyaw = np.radians(args.yaw_deg_per_m) * np.linalg.norm(step[:3, 3])
+            step[:3, 3] *= scale
+            dyaw = np.radians(yaw_rate) * np.linalg.norm(step[:3, 3])
             step = step @ make_T(so3_exp(np.array([0.0, 0.0, dyaw])), np.zeros(3))
             T_odo.append(T_odo[-1] @ step)
         T_M_W = se3_exp(np.r_[rng.uniform(-50, 50, 3), 0.0, 0.0, rng.uniform(-np.pi, np.pi)]) if k else np.eye(4)
