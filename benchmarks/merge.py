@@ -5,9 +5,9 @@
 A 100 × 100 m plot of trunks and bumpy ground; each session walks the rows (lawnmower, 10 m apart,
 row offsets and direction varying per session) with 1.5 m keyframe spacing, drifting odometry
 (default ±0.5 % scale, ±0.005°/m yaw, signs drawn per session) and its own random map frame;
-scans are the points within 20 m of the sensor, in the base frame, with 1 cm noise. Prints the time per step (descriptors, loop
-verification, pose graph), keyframes per second, the ATE of the merged trajectories against the
-truth (no alignment, in M1) and the accepted-false-loop count.
+scans are the points within 20 m of the sensor, in the base frame, with 1 cm noise. Prints the
+time per step (descriptors, loop verification, pose graph), keyframes per second, the ATE of the
+merged trajectories against the truth (no alignment, in M1) and the accepted-false-loop count.
 """
 
 from __future__ import annotations
