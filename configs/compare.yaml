@@ -10,6 +10,7 @@ reference: ???        # e.g. the TLS scan of the same sapling
 name: null
 box: null             # [[xmin, ymin, zmin], [xmax, ymax, zmax]]; null: the cloud's bounding box + margin
 margin_m: 0.05
+keep_labels: null     # e.g. [0, 1]: keep only wood/leaf points of labelled clouds (drops TLS ground)
 thresholds_m: [0.01, 0.02, 0.05, 0.10]
 traits_enabled: true  # false: geometry metrics only
 progress: false

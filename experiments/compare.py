@@ -34,6 +34,10 @@ def main(cfg: DictConfig, out: Path) -> dict:
     cloud, ref = read_cloud(cloud_path), read_cloud(ref_path)
     cloud = cloud.select(np.all(np.isfinite(cloud.xyz), axis=1))
     ref = ref.select(np.all(np.isfinite(ref.xyz), axis=1))
+    if cfg.keep_labels is not None:  # e.g. [0, 1]: wood and leaf of a labelled TLS scan, no ground
+        keep = [int(k) for k in cfg.keep_labels]
+        cloud = cloud if cloud.labels is None else cloud.select(np.isin(cloud.labels, keep))
+        ref = ref if ref.labels is None else ref.select(np.isin(ref.labels, keep))
     if len(cloud) == 0:
         raise InputError(cloud_path, "no finite points")
     box = np.asarray(cfg.box, dtype=np.float64) if cfg.box is not None else sapling_box(cloud.xyz, cfg.margin_m)
