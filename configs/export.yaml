@@ -9,6 +9,7 @@ voxel: 0.004              # density sampling step (m)
 jitter: false
 opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
 acc_threshold: 0.98       # depth back-projection: keep pixels with accumulation above this
+depth: median             # median (first surface) | mean (expected depth D)
 depth_stride: 2
 outliers:
   k: 20

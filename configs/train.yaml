@@ -15,6 +15,7 @@ train:
   max_seconds: null       # stop at whichever of max_steps / max_seconds comes first
   seed: 0
   fused_step: false       # one jitted grad+Adam step (slower on XLA:CPU)
+  compile_cache: ~/.cache/sapling_jax/xla  # JAX persistent compilation cache (null = off)
   log_every: 50
   checkpoint_every: 1000
   val_every: 2000

@@ -28,7 +28,7 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
         if frames_train is None:
             raise InputError(None, "method=depth needs the training frames (data=)")
         c = depth_cloud(tf.model, tf.params, tf.grid, tf.scene, frames_train, float(cfg.acc_threshold),
-                        int(cfg.depth_stride))
+                        int(cfg.depth_stride), median=str(cfg.get("depth", "median")) == "median")
         parts.append(c)
     if not parts:
         raise InputError(None, f"unknown export method {cfg.method!r} (density | depth | both)")

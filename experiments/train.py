@@ -38,6 +38,17 @@ def split_frames(frames: Frames, holdout_every: int) -> tuple[Frames, Frames]:
     return frames.subset(train_idx), frames.subset(test_idx)
 
 
+def enable_compile_cache(path: str | None) -> None:
+    """JAX's persistent compilation cache in ``path`` (``~`` expanded; None = off): the train step compiles
+    once per shape, not once per sapling or per rerun."""
+    if not path:
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(Path(path).expanduser()))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def rewrite_data_override(argv: list[str]) -> list[str]:
     """``data=PATH`` → ``data.path=PATH`` (``data`` is also the node of ``data.downscale`` etc.)."""
     return [f"data.path={a[len('data='):]}" if a.startswith("data=") else a for a in argv]
@@ -48,6 +59,7 @@ def _app():
 
     @stage_app("train")
     def run(cfg: DictConfig, out: Path) -> None:
+        enable_compile_cache(cfg.train.get("compile_cache"))
         frames = load_frames(cfg.data.path)
         if frames.aabb is None and cfg.data.aabb is None:  # one box for the train and the test views
             frames.aabb = scene_box(frames, float(cfg.data.box_scale))

@@ -13,10 +13,17 @@ from scipy.interpolate import RegularGridInterpolator
 from sapling_jax.io.cameras import CameraModel
 from sapling_jax.nerf.field import trunc_exp
 from sapling_jax.nerf.hash_encoding import HashGridSpec, encode, init_tables
-from sapling_jax.nerf.losses import distortion
+from sapling_jax.nerf.losses import distortion, packed_distortion
 from sapling_jax.nerf.occupancy import init_grid, lookup, update_grid
 from sapling_jax.nerf.rays import _distort, pixel_directions, ray_box, undistort_normalized
-from sapling_jax.nerf.render import composite, render_weights
+from sapling_jax.nerf.render import (
+    composite,
+    packed_composite,
+    packed_median_depth,
+    packed_weights,
+    render_weights,
+    segment_starts,
+)
 from sapling_jax.nerf.sampling import march, scatter_to_rays
 from sapling_jax.nerf.sh import sh_encode
 
@@ -134,6 +141,53 @@ def test_distortion_matches_pairwise_definition():
     brute += (w**2).sum(1) * delta / 3
     got = distortion(jnp.asarray(w), jnp.asarray(t), delta, jnp.ones(3, bool))
     assert float(got) == pytest.approx(brute.mean(), rel=1e-5)
+
+
+def _packed(values: np.ndarray, counts: np.ndarray, budget: int):
+    """Rows ``values (R, S, ...)`` truncated to ``counts`` samples each, packed in ray order and padded."""
+    ray = np.concatenate([np.full(c, i) for i, c in enumerate(counts)])
+    k = np.concatenate([np.arange(c) for c in counts])
+    pad = budget - len(ray)
+    packed = np.concatenate([values[ray, k], np.zeros((pad, *values.shape[2:]))])
+    return packed, np.concatenate([ray, np.zeros(pad, int)]), np.arange(budget) < len(ray)
+
+
+def test_packed_compositing_matches_dense_rows():
+    """Segmented scans over the packed buffer give the per-ray dense weights, colour, depth, A and the
+    pairwise distortion; the median depth is where the dense cumulative weight first reaches ½."""
+    rng = np.random.default_rng(4)
+    r, s = 7, 30
+    counts = np.array([30, 0, 5, 17, 1, 30, 12])
+    sigma = rng.exponential(20.0, (r, s))
+    t = np.sort(rng.uniform(0.5, 2.0, (r, s)), axis=1)
+    rgb = rng.uniform(0, 1, (r, s, 3))
+    live = np.arange(s)[None] < counts[:, None]
+    sig = np.where(live, sigma, 0.0)
+    w_dense, _ = render_weights(jnp.asarray(sig), jnp.full((r, s), 0.02))
+    bg = rng.uniform(0, 1, (r, 3))
+    c_d, d_d, a_d = composite(w_dense, jnp.asarray(rgb), jnp.asarray(t), jnp.asarray(bg))
+    budget = int(counts.sum()) + 9
+    sig_p, ray, mask = _packed(sigma, counts, budget)
+    t_p, rgb_p = _packed(t, counts, budget)[0], _packed(rgb, counts, budget)[0]
+    first = segment_starts(jnp.asarray(ray), jnp.asarray(mask))
+    w = packed_weights(jnp.asarray(np.where(mask, sig_p * 0.02, 0.0)), first)
+    seg = jnp.asarray(np.where(mask, ray, r))
+    c, d, a = packed_composite(w, jnp.asarray(rgb_p), jnp.asarray(t_p), seg, r, jnp.asarray(bg))
+    np.testing.assert_allclose(np.asarray(w)[mask], np.asarray(w_dense)[live], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(a), np.asarray(a_d), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(c), np.asarray(c_d), atol=1e-5)
+    hit = counts > 0
+    np.testing.assert_allclose(np.asarray(d)[hit], np.asarray(d_d)[hit], atol=1e-5)
+    got = packed_distortion(w, jnp.asarray(t_p), first, seg, 0.02, jnp.ones(r, bool))
+    wd, td = np.asarray(w_dense, np.float64), t
+    brute = (wd[:, :, None] * wd[:, None, :] * np.abs(td[:, :, None] - td[:, None, :])).sum((1, 2))
+    brute += (wd**2).sum(1) * 0.02 / 3
+    assert float(got) == pytest.approx(brute.mean(), rel=1e-4)
+    med = np.asarray(packed_median_depth(w, jnp.asarray(t_p), first, seg, r))
+    cum = np.cumsum(np.asarray(w_dense), axis=1)
+    for i in range(r):
+        above = np.nonzero(cum[i] >= 0.5)[0]
+        assert (med[i] == pytest.approx(t[i, above[0]])) if len(above) else np.isinf(med[i])
 
 
 def test_ray_box_slab_test():

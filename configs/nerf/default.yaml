@@ -16,14 +16,14 @@ model:
   appearance_dim: 32      # per-image appearance embedding (0 = off); mean embedding at evaluation
   exposure: false         # per-image learned log-exposure
   density_bias: -1.0
-  background: learned     # white | black | learned (the forest behind the sapling)
+  background: learned     # white | black | random (per ray, training) | learned (the forest behind)
 sampler:
   n_steps: 1024           # marching steps over the box diagonal (instant-ngp: sqrt(3)/1024)
   sample_budget: 262144   # 2^18 samples per step
   n_rays: 4096            # initial rays per batch, adapted between steps
   adapt_rays: true
   min_rays: 1024
-  max_rays: 65536
+  max_rays: 16384         # the ray arrays' static size (n_rays is traced: no recompiles)
   near_min: 0.05
   grid_margin: 0.0        # cube around the box: extra margin (fraction)
   eval_chunk: 4096

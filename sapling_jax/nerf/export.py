@@ -4,7 +4,8 @@
   restricted to occupied cells, keeping points with opacity ``1 − exp(−σ·voxel) > opacity_threshold``;
   normals ``n = −∇σ / ‖∇σ‖``; colour ``c(x, −n)`` (the surface seen head-on, mean appearance).
 - Depth back-projection: each pixel of the given views gives ``o + D·d`` where the accumulation
-  ``A > acc_threshold`` (ns-export uses 0.5, SiLVR 0.98), coloured by the rendered colour.
+  ``A > acc_threshold`` (ns-export uses 0.5, SiLVR 0.98), coloured by the rendered colour; ``D`` is
+  the median depth by default (the first surface, not a blend of a twig and the ground behind it).
 - Statistical outlier removal (open3d): drop points whose mean distance to ``k`` neighbours exceeds
   the global mean by ``std_ratio`` standard deviations.
 Coordinates are local (re-centred) until :func:`to_frame` adds ``offset`` (and optionally maps by
@@ -85,8 +86,9 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
 
 
 def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
-                acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096) -> Cloud:
-    """Back-projected expected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates."""
+                acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True) -> Cloud:
+    """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
+    the median depth (first surface; needs ``A ≥ ½``) or, with ``median=False``, the expected depth."""
     xs, cs = [], []
     spec = scene.eval_render()
     lo, hi = scene.aabb
@@ -95,8 +97,10 @@ def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneS
         out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam, grid, spec, chunk)
         d = d_cam @ T[:3, :3].T
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        p = T[:3, 3] + out["depth"][:, None] * d
-        keep = (out["acc"] > acc_threshold) & np.all((p >= lo) & (p <= hi), axis=1)
+        depth = out["depth_median"] if median else out["depth"]
+        ok = (out["acc"] > acc_threshold) & np.isfinite(depth)
+        p = T[:3, 3] + np.where(ok, depth, 0.0)[:, None] * d
+        keep = ok & np.all((p >= lo) & (p <= hi), axis=1)
         xs.append(p[keep])
         cs.append(out["rgb"][keep])
     return Cloud(np.concatenate(xs), np.clip(np.concatenate(cs), 0, 1))

@@ -9,7 +9,10 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+
+from .render import segmented_exclusive_cumsum
 
 
 def masked_mean(x: jnp.ndarray, mask: jnp.ndarray) -> jnp.ndarray:
@@ -42,3 +45,14 @@ def opacity_entropy(acc: jnp.ndarray, mask: jnp.ndarray, eps: float = 1e-5) -> j
 
 def depth_l1(depth: jnp.ndarray, target: jnp.ndarray, mask: jnp.ndarray) -> jnp.ndarray:
     return masked_mean(jnp.abs(depth - target), mask & (target > 0))
+
+
+def packed_distortion(weights: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray, segment: jnp.ndarray,
+                      delta: float, mask: jnp.ndarray) -> jnp.ndarray:
+    """:func:`distortion` on the renderer's packed samples (``segment`` = ray, ``R`` on padding)."""
+    n_rays = mask.shape[0]
+    w_before = segmented_exclusive_cumsum(weights, first)
+    ws_before = segmented_exclusive_cumsum(weights * t, first)
+    per_sample = 2.0 * weights * (t * w_before - ws_before) + weights**2 * delta / 3.0
+    per_ray = jax.ops.segment_sum(per_sample, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]
+    return masked_mean(per_ray, mask)

@@ -3,10 +3,14 @@
 With optical thickness ``τ_i = σ_i δ_i``, opacity ``α_i = 1 − exp(−τ_i)``, transmittance
 ``T_i = exp(−Σ_{j<i} τ_j)`` and weights ``w_i = T_i α_i``: colour ``C = Σ w_i c_i + (1 − A) c_bg``,
 accumulation ``A = Σ w_i = 1 − exp(−Σ τ_i) ≤ 1`` and depth ``D = Σ w_i t_i / A``.
+
+The ``packed_*`` forms work on the marcher's compacted sample buffer (samples sorted by ray, padding
+last) so the cost follows the sample budget ``B``, not rays × candidate steps ``R·S``.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
@@ -25,3 +29,53 @@ def composite(weights: jnp.ndarray, rgb: jnp.ndarray, t: jnp.ndarray, background
     color = jnp.sum(weights[..., None] * rgb, axis=-2) + (1.0 - acc)[..., None] * background
     depth = jnp.sum(weights * t, axis=-1) / jnp.maximum(acc, 1e-6)
     return color, depth, acc
+
+
+def segment_starts(ray: jnp.ndarray, mask: jnp.ndarray) -> jnp.ndarray:
+    """``first (B,)``: True at the first real sample of each ray in a ray-sorted packed buffer."""
+    prev = jnp.concatenate([jnp.full((1,), -1, ray.dtype), ray[:-1]])
+    return mask & (ray != prev)
+
+
+def segmented_exclusive_cumsum(x: jnp.ndarray, first: jnp.ndarray) -> jnp.ndarray:
+    """``Σ_{j<i, same ray} x_j`` over a packed buffer whose segments begin where ``first`` is True.
+
+    A segmented scan (``(f, v) ∘ (g, w) = (f ∨ g, w if g else v + w)``): sums never cross a ray, so
+    there is no cancellation against other rays' optical thickness as with one global cumsum."""
+
+    def combine(a, b):
+        fa, va = a
+        fb, vb = b
+        return fa | fb, jnp.where(fb, vb, va + vb)
+
+    _, incl = jax.lax.associative_scan(combine, (first, x))
+    return incl - x
+
+
+def packed_weights(tau: jnp.ndarray, first: jnp.ndarray) -> jnp.ndarray:
+    """``w_i = T_i α_i`` of packed samples with optical thickness ``tau (B,)`` (0 on padding)."""
+    return jnp.exp(-segmented_exclusive_cumsum(tau, first)) * (1.0 - jnp.exp(-tau))
+
+
+def packed_composite(weights: jnp.ndarray, rgb: jnp.ndarray, t: jnp.ndarray, segment: jnp.ndarray, n_rays: int,
+                     background: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """:func:`composite` for packed samples: ``segment (B,)`` is each sample's ray (``n_rays`` = padding)."""
+
+    def per_ray(v):
+        return jax.ops.segment_sum(v, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]
+
+    acc = per_ray(weights)
+    color = per_ray(weights[:, None] * rgb) + (1.0 - acc)[:, None] * background
+    depth = per_ray(weights * t) / jnp.maximum(acc, 1e-6)
+    return color, depth, acc
+
+
+def packed_median_depth(weights: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray, segment: jnp.ndarray,
+                        n_rays: int) -> jnp.ndarray:
+    """Median depth ``t*`` of each ray: the first sample where ``Σ_{j≤i} w_j ≥ ½`` (``inf`` when ``A < ½``).
+
+    Unlike the mean ``D`` it does not average a surface with what lies behind it, so back-projected
+    points stay on the first surface a ray becomes opaque at."""
+    cum = segmented_exclusive_cumsum(weights, first) + weights
+    t_hit = jnp.where(cum >= 0.5, t, jnp.inf)
+    return jax.ops.segment_min(t_hit, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]

@@ -2,7 +2,7 @@
 
 ``render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None)`` is a pure function
 (jit/grad-safe; ``origins``/``dirs`` may depend on learnable poses) returning colour, depth, accumulation,
-weights and the per-ray completeness flag. ``render_image`` renders a whole camera in fixed-size
+packed weights and the per-ray completeness flag. ``render_image`` renders a whole camera in fixed-size
 chunks on the host, re-rendering rays that did not fit the sample budget, so no ray is ever truncated.
 """
 
@@ -18,8 +18,8 @@ import numpy as np
 from .field import RadianceField
 from .occupancy import OccupancyGrid
 from .rays import ray_box, rays_from_poses
-from .render import composite, render_weights
-from .sampling import march, scatter_to_rays
+from .render import packed_composite, packed_median_depth, packed_weights, segment_starts
+from .sampling import march
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,8 @@ class RenderSpec:
     """Static marching/rendering parameters; boxes as ``((min), (max))`` tuples in local coordinates.
 
     ``aabb`` bounds marching (the sapling box); ``grid_box`` is the cube the hash and occupancy grids
-    cover. ``step = diag(aabb) / n_steps``. ``background`` is ``white``, ``black`` or ``learned``.
+    cover. ``step = diag(aabb) / n_steps``. ``background`` is ``white``, ``black``, ``learned``
+    or ``random`` (a uniform colour per ray while training, instant-ngp; white at inference).
     """
 
     aabb: tuple
@@ -44,47 +45,59 @@ class RenderSpec:
 
 
 def background_color(model: RadianceField, params, dirs: jax.Array, spec: RenderSpec) -> jax.Array:
+    """The spec's background at inference; ``random`` (a training-time colour per ray) renders white."""
     if spec.background == "learned":
         return model.apply(params, dirs, method=RadianceField.background)
-    value = {"white": 1.0, "black": 0.0}[spec.background]
+    value = {"white": 1.0, "black": 0.0, "random": 1.0}[spec.background]
     return jnp.full(dirs.shape, value, jnp.float32)
 
 
 def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: jax.Array, image_idx: jax.Array,
                 grid: OccupancyGrid, spec: RenderSpec, key: jax.Array | None = None,
-                background: jax.Array | None = None) -> dict[str, jax.Array]:
-    """Render ``R`` rays: ``rgb (R, 3)``, ``depth (R,)``, ``acc (R,)``, ``weights``/``t (R, S)``,
-    ``ray_complete (R,)``, ``n_valid``. ``background (R, 3)`` overrides the spec's background colour."""
+                background: jax.Array | None = None, active: jax.Array | None = None) -> dict[str, jax.Array]:
+    """Render ``R`` rays: ``rgb (R, 3)``, ``depth (R,)`` (mean), ``depth_median (R,)``, ``acc (R,)``,
+    ``ray_complete (R,)``, ``n_valid``, and the packed samples ``weights``/``t``/``segment``/``first``
+    (B,) (``segment`` = ray, ``R`` on padding).
+
+    ``background (R, 3)`` overrides the spec's background colour; rays with ``active (R,)`` False get no
+    samples (a fixed ray-array shape serving a varying number of rays without recompiling)."""
     r = origins.shape[0]
     aabb = jnp.asarray(spec.aabb, jnp.float32)
     near, far = ray_box(origins, dirs, aabb, spec.near_min)
+    if active is not None:
+        far = jnp.where(active, far, near)
     s = march(key, origins, dirs, near, far, grid, jnp.asarray(spec.grid_box, jnp.float32), spec.n_steps,
               spec.budget, spec.step)
     sigma, rgb = model.apply(field_params, s.x01, dirs[s.ray], image_idx[s.ray])
-    sigma = scatter_to_rays(sigma, s, r, spec.n_steps)
-    rgb = scatter_to_rays(rgb, s, r, spec.n_steps)
-    weights, _ = render_weights(sigma, jnp.full_like(sigma, spec.step))
+    tau = jnp.where(s.mask, sigma * spec.step, 0.0)
+    first = segment_starts(s.ray, s.mask)
+    weights = packed_weights(tau, first)
+    segment = jnp.where(s.mask, s.ray, r)
+    t = s.t.reshape(-1)[jnp.where(s.mask, s.flat, 0)]
     bg = background_color(model, field_params, dirs, spec) if background is None else background
-    color, depth, acc = composite(weights, rgb, s.t, bg)
-    return {"rgb": color, "depth": depth, "acc": acc, "weights": weights, "t": s.t,
-            "ray_complete": s.ray_complete, "n_valid": s.n_valid}
+    color, depth, acc = packed_composite(weights, rgb, t, segment, r, bg)
+    return {"rgb": color, "depth": depth, "depth_median": packed_median_depth(weights, t, first, segment, r),
+            "acc": acc, "weights": weights, "t": t, "segment": segment,
+            "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
 @partial(jax.jit, static_argnames=("model", "spec"))
 def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec):
     o, d = rays_from_poses(R, t, d_cam)
     out = render_rays(model, params, o, d, image_idx, grid, spec)
-    return {k: out[k] for k in ("rgb", "depth", "acc", "ray_complete")}
+    return {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
 
 
 def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarray, d_cam: np.ndarray,
                        grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1
                        ) -> dict[str, np.ndarray]:
-    """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``, ``acc``.
+    """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``,
+    ``depth_median``, ``acc``.
 
     Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
     p = len(d_cam)
-    out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
+    out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32),
+           "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
     Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
     tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
     idx = jnp.full((chunk,), image_idx, jnp.int32)

@@ -6,8 +6,9 @@ inside the jitted step, so gradients reach learnable poses) → rays → static-
 sample budget → field → compositing → loss. The gradient and the Adam update are two jitted functions
 (on XLA:CPU a fused grad+Adam step over a large hash table is much slower; ``train.fused_step=true``
 fuses them); the update donates the state. The occupancy grid is refreshed by its own jitted function
-on instant-ngp's schedule. ``R`` is adapted between steps (powers of two) so that the budget is just
-filled. Stops at ``train.max_steps`` or ``train.max_seconds``, whichever comes first.
+on instant-ngp's schedule. ``R`` is adapted between steps so that the budget is just filled; it is a
+traced argument over fixed ``max_rays``-sized ray arrays, so the step compiles once. Stops at
+``train.max_steps`` or ``train.max_seconds``, whichever comes first.
 
 The run directory gets ``config.yaml``, ``checkpoints/`` (atomic, every ``train.checkpoint_every``),
 ``tb/`` (TensorBoard: losses, PSNR, lr, occupancy fraction, samples/ray, validation renders) and
@@ -37,7 +38,7 @@ from sapling_jax.io.frames import Frames
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
 from .data import RayData, build_rays, check_frames, load_images, scaled_frames, scene_box
 from .field import RadianceField, init_field
-from .losses import depth_l1, distortion, masked_mean, opacity_entropy, photometric
+from .losses import depth_l1, masked_mean, opacity_entropy, packed_distortion, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
 from .poses import FixedPoses, PosePlugin
@@ -104,22 +105,28 @@ def diagnose(step: int, params, grads, aux: dict) -> TrainingDiverged:
     return TrainingDiverged(step, f"non-finite loss terms {bad_terms} (values {terms})")
 
 
-def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, loss_cfg, n_pixels: int):
+def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, loss_cfg, n_pixels: int,
+                 max_rays: int):
+    """``loss_fn(params, pose_params, grid, rays, key, step, n_rays)``: ``n_rays ≤ max_rays`` is traced
+    (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles."""
     spec = scene.render
 
     def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
-        k_idx, k_march = jax.random.split(key)
-        idx = jax.random.randint(k_idx, (n_rays,), 0, n_pixels)
+        k_idx, k_march, k_bg = jax.random.split(key, 3)
+        idx = jax.random.randint(k_idx, (max_rays,), 0, n_pixels)
         cam, target = rays["cam"][idx], rays["rgb"][idx]
         R, t = coupling.camera_poses(pose_params, cam)
         o, d = rays_from_poses(R, t, rays["d_cam"][idx])
-        out = render_rays(model, params, o, d, cam, grid, spec, key=k_march)
-        mask = out["ray_complete"]
+        active = jnp.arange(max_rays) < n_rays
+        bg = jax.random.uniform(k_bg, (max_rays, 3)) if spec.background == "random" else None
+        out = render_rays(model, params, o, d, cam, grid, spec, key=k_march, background=bg, active=active)
+        mask = out["ray_complete"] & active
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
         loss = l_rgb + coupling.loss(pose_params, step)
         aux = {"loss_rgb": l_rgb}
         if float(loss_cfg.distortion) > 0:
-            aux["loss_distortion"] = distortion(out["weights"], out["t"], spec.step, mask)
+            aux["loss_distortion"] = packed_distortion(out["weights"], out["t"], out["first"], out["segment"],
+                                                       spec.step, mask)
             loss = loss + float(loss_cfg.distortion) * aux["loss_distortion"]
         if float(loss_cfg.depth) > 0 and "depth" in rays:
             aux["loss_depth"] = depth_l1(out["depth"], rays["depth"][idx], mask)
@@ -135,10 +142,9 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
 
 
 def _adapt_rays(n_rays: int, n_valid: int, budget: int, lo: int, hi: int) -> int:
-    """The power of two of rays whose expected samples fill ``budget`` (kept within ``[lo, hi]``)."""
+    """The number of rays (a multiple of 64) whose expected samples fill ``budget``, within ``[lo, hi]``."""
     per_ray = max(n_valid / n_rays, 1e-3)
-    target = budget / per_ray
-    new = 2 ** int(math.floor(math.log2(max(target, 1.0))))
+    new = 64 * int(budget / per_ray // 64)
     return int(min(max(new, lo), hi))
 
 
@@ -191,8 +197,10 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
             log.info("resumed %s at step %d", info["path"], int(state["step"]))
 
     rays_dev = _device_rays(rays)
-    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb))
-    grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True), static_argnames=("n_rays",))
+    lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
+    max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
+    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb), max_rays)
+    grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True))
 
     def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
         upd, opt_state = tx.update(grads, opt_state, params)
@@ -205,7 +213,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
 
     update_fn = jax.jit(apply_update, donate_argnums=(0, 1, 2, 3, 4))
 
-    @partial(jax.jit, static_argnames=("n_rays",), donate_argnums=(0, 1, 2, 3, 4))
+    @partial(jax.jit, donate_argnums=(0, 1, 2, 3, 4))
     def fused_fn(params, opt_state, pose_params, pose_opt_state, ema, grid, rays, key, step, n_rays):
         (_, aux), (g, pg) = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)(
             params, pose_params, grid, rays, key, step, n_rays)
@@ -223,10 +231,9 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     writer = _tb_writer(out_dir / "tb") if bool(tcfg.tensorboard) else None
     fused = bool(tcfg.fused_step)
     budget = scene.render.budget
-    lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     history: list[dict] = []
     step0 = int(state["step"])
-    step, n_rays = step0, int(state["n_rays"])
+    step, n_rays = step0, min(int(state["n_rays"]), max_rays)
     p, o, pp, po, ema, grid = (state[k] for k in ("params", "opt_state", "pose_params", "pose_opt_state",
                                                    "ema", "grid"))
     total_samples, last = 0, {}
@@ -239,12 +246,12 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
             grid = occ_fn(p, grid, jax.random.fold_in(k_occ, step))
         key = jax.random.fold_in(k_steps, step)
         if fused:
-            p, o, pp, po, ema, aux = fused_fn(p, o, pp, po, ema, grid, rays_dev, key, step, n_rays=n_rays)
+            p, o, pp, po, ema, aux = fused_fn(p, o, pp, po, ema, grid, rays_dev, key, step, n_rays)
             aux = jax.device_get(aux)
             if not math.isfinite(float(aux["loss"])):
                 raise diagnose(step, p, None, aux)
         else:
-            (_, aux), (g, pg) = grad_fn(p, pp, grid, rays_dev, key, step, n_rays=n_rays)
+            (_, aux), (g, pg) = grad_fn(p, pp, grid, rays_dev, key, step, n_rays)
             aux = jax.device_get(aux)
             if not math.isfinite(float(aux["loss"])):
                 raise diagnose(step, p, g, aux)
