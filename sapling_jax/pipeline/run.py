@@ -159,15 +159,13 @@ def run_plot(cfg: DictConfig, out: Path, stages: dict[str, StageFn]) -> dict:
     for dome in domes:
         if wanted and str(dome["sapling_id"]) not in wanted:
             continue
-        res = run.attempt(f"sapling {dome['sapling_id']} / {dome['session']}",
-                          lambda d=dome: steps.sapling(run, plot, d, merged))
-        if res is not None:
-            per_sapling[(str(dome["sapling_id"]), str(dome["session"]))] = res
+        per_sapling[(str(dome["sapling_id"]), str(dome["session"]))] = steps.sapling(run, plot, dome, merged)
     changes = steps.changes(run, per_sapling)
     tables = summary.write_outputs(run, plot, sessions, merged, georefs, domes, per_sapling, changes)
     result = {**run.summary(time.perf_counter() - t0),
               "report": str(run.out / "report" / "report.html"),
               "tables": {k: [str(p) for p in v] for k, v in tables.items()},
-              "n_saplings": len({k[0] for k in per_sapling}), "n_reconstructions": len(per_sapling)}
+              "n_saplings": len({k[0] for k in per_sapling}),
+              "n_reconstructions": sum("traits" in r for r in per_sapling.values())}
     write_json(run.out / "run.json", result)
     return result

@@ -80,34 +80,44 @@ def tls_reference(run: PlotRun, plot: Path, sapling_id: str, truth_id: str | Non
 
 
 def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
-    """Level 1 for one sapling and session: sfm → train → eval → export → traits (→ compare with TLS)."""
+    """Level 1 for one sapling and session: sfm → train → eval → export → traits (→ compare with TLS).
+
+    A stage that fails is recorded in ``run.failures``; what finished before it is still returned
+    (and reported), so a failed export does not hide the sapling's novel-view metrics.
+    """
     sid, session = str(dome["sapling_id"]), str(dome["session"])
     root = run.out / "saplings" / sid / session
-    sfm_args = [f"domes={merged['domes_json']}", f"dome={sid}", f"session={session}", f"plot={plot}",
-                f"mode={run.cfg.sfm_mode}"]
-    if merged.get("trajectories", {}).get(session):
-        sfm_args.append(f"trajectory={merged['trajectories'][session]}")
-    if merged.get("georef_json"):
-        sfm_args.append(f"georef_json={merged['georef_json']}")
-    sfm = run.stage("sfm", root / "sfm", sfm_args, upstream=[merged["key"]])
-    nerf = run.stage("train", root / "nerf", [f"data.path={root / 'sfm' / 'transforms.json'}"], upstream=[sfm.key])
-    ev = run.stage("eval", root / "eval", [f"run={root / 'nerf'}"], upstream=[nerf.key])
-    ex = run.stage("export", root / "export", [f"run={root / 'nerf'}", f"earth={bool(merged.get('georef_json'))}"],
-                   upstream=[nerf.key])
-    cloud = root / "export" / "cloud.ply"
-    tr = run.stage("traits", root / "traits", [f"cloud={cloud}", f"name={sid}-{session}"], upstream=[ex.key])
-    result = {"sapling_id": sid, "session": session, "dir": root, "cloud": cloud, "centre_M1": dome.get("centre_M"),
-              "sfm": read_json(root / "sfm" / "sfm.json"), "metrics": read_json(root / "eval" / "metrics.json"),
-              "export": read_json(root / "export" / "export.json"),
-              "traits": read_json(root / "traits" / "traits.json"), "keys": {"traits": tr.key, "eval": ev.key}}
     truth = nearest_truth(plot, dome.get("centre_M"), merged.get("T_M1_W"))
-    result["truth_id"] = None if truth is None else truth["id"]
-    tls = tls_reference(run, plot, sid, result["truth_id"], merged)
-    if tls is not None and bool(run.cfg.get("compare_tls", True)):
-        run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}", f"name={sid}-{session}"],
-                  upstream=[ex.key], inputs=[tls])
-        result["compare"] = read_json(root / "compare_tls" / "compare.json")
-        result["tls"] = tls
+    result = {"sapling_id": sid, "session": session, "dir": root, "cloud": root / "export" / "cloud.ply",
+              "centre_M1": dome.get("centre_M"), "truth_id": None if truth is None else truth["id"], "keys": {}}
+
+    def chain() -> None:
+        sfm_args = [f"domes={merged['domes_json']}", f"dome={sid}", f"session={session}", f"plot={plot}",
+                    f"mode={run.cfg.sfm_mode}"]
+        if merged.get("trajectories", {}).get(session):
+            sfm_args.append(f"trajectory={merged['trajectories'][session]}")
+        if merged.get("georef_json"):
+            sfm_args.append(f"georef_json={merged['georef_json']}")
+        sfm = run.stage("sfm", root / "sfm", sfm_args, upstream=[merged["key"]])
+        result["sfm"] = read_json(root / "sfm" / "sfm.json")
+        nerf = run.stage("train", root / "nerf", [f"data.path={root / 'sfm' / 'transforms.json'}"],
+                         upstream=[sfm.key])
+        ev = run.stage("eval", root / "eval", [f"run={root / 'nerf'}"], upstream=[nerf.key])
+        result["metrics"] = read_json(root / "eval" / "metrics.json")
+        ex = run.stage("export", root / "export", [f"run={root / 'nerf'}",
+                                                   f"earth={bool(merged.get('georef_json'))}"], upstream=[nerf.key])
+        result["export"] = read_json(root / "export" / "export.json")
+        cloud = result["cloud"]
+        tr = run.stage("traits", root / "traits", [f"cloud={cloud}", f"name={sid}-{session}"], upstream=[ex.key])
+        result["traits"], result["keys"] = read_json(root / "traits" / "traits.json"), {"traits": tr.key,
+                                                                                          "eval": ev.key}
+        tls = tls_reference(run, plot, sid, result["truth_id"], merged)
+        if tls is not None and bool(run.cfg.get("compare_tls", True)):
+            run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}",
+                                                        f"name={sid}-{session}"], upstream=[ex.key], inputs=[tls])
+            result["compare"], result["tls"] = read_json(root / "compare_tls" / "compare.json"), tls
+
+    run.attempt(f"sapling {sid} / {session}", chain)
     return result
 
 
@@ -115,8 +125,9 @@ def changes(run: PlotRun, per_sapling: dict) -> dict:
     """Across sessions: each sapling's consecutive session pairs through ``change``."""
     out = {}
     by_id: dict[str, list[str]] = {}
-    for sid, session in per_sapling:
-        by_id.setdefault(sid, []).append(session)
+    for (sid, session), res in per_sapling.items():
+        if "traits" in res:
+            by_id.setdefault(sid, []).append(session)
     for sid, sessions in by_id.items():
         sessions = sorted(sessions)
         for a, b in zip(sessions, sessions[1:]):

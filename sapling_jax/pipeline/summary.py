@@ -13,7 +13,6 @@ import numpy as np
 from sapling_jax.io import write_json
 from sapling_jax.pipeline.report import Section, write_report
 from sapling_jax.pipeline.run import PlotRun, read_json
-from sapling_jax.pipeline.steps import nearest_truth
 from sapling_jax.pipeline.tables import nvs_table, traits_table, write_table
 
 log = logging.getLogger("sapling_jax.run")
@@ -21,28 +20,29 @@ log = logging.getLogger("sapling_jax.run")
 TRAIT_KEYS = ("height_m", "lwr", "bifurcations_deg3", "bifurcations_sum", "n_points")
 
 
-def _truth_traits(plot: Path, res: dict, T_M1_W) -> dict | None:
+def _truth_traits(plot: Path, res: dict) -> dict | None:
     """Ground-truth traits of the synthetic sapling behind a dome, in the season of its session."""
-    gt = nearest_truth(plot, res["centre_M1"], T_M1_W) if res.get("centre_M1") is not None else None
-    if gt is None:
+    if res.get("truth_id") is None:
         return None
     world = read_json(plot / "ground_truth" / "world.json")
     season = world.get("sessions", {}).get(res["session"], {}).get("season")
-    path = plot / "ground_truth" / "saplings" / gt["id"] / str(season) / "traits.json"
-    return {**read_json(path), "truth_id": gt["id"]} if path.exists() else None
+    path = plot / "ground_truth" / "saplings" / res["truth_id"] / str(season) / "traits.json"
+    return read_json(path) if path.exists() else None
 
 
-def table_rows(plot: Path, per_sapling: dict, T_M1_W) -> tuple[list[dict], list[dict]]:
+def table_rows(plot: Path, per_sapling: dict) -> tuple[list[dict], list[dict]]:
     nvs, traits = [], []
     for (sid, session), res in sorted(per_sapling.items()):
-        m, t = res["metrics"], res["traits"]
-        nvs.append(dict(sapling=sid, session=session, height_m=t.get("height_m"), psnr=m.get("psnr"),
-                        ssim=m.get("ssim"), lpips=m.get("lpips"), n_test=len(m.get("per_image", []))))
-        traits.append(dict(sapling=sid, session=session, source="nerf", **{k: t.get(k) for k in TRAIT_KEYS}))
+        m, t = res.get("metrics", {}), res.get("traits", {})
+        if m:
+            nvs.append(dict(sapling=sid, session=session, height_m=t.get("height_m"), psnr=m.get("psnr"),
+                            ssim=m.get("ssim"), lpips=m.get("lpips"), n_test=len(m.get("per_image", []))))
+        if t:
+            traits.append(dict(sapling=sid, session=session, source="nerf", **{k: t.get(k) for k in TRAIT_KEYS}))
         if "compare" in res and isinstance(res["compare"].get("traits"), dict):
             ref = {k: (v or {}).get("reference") for k, v in res["compare"]["traits"].items()}
             traits.append(dict(sapling=sid, session=session, source="tls", **{k: ref.get(k) for k in TRAIT_KEYS}))
-        truth = _truth_traits(plot, res, T_M1_W)
+        truth = _truth_traits(plot, res)
         if truth is not None:
             traits.append(dict(sapling=sid, session=session, source="truth",
                                **{k: truth.get(k) for k in TRAIT_KEYS if k != "n_points"}))
@@ -78,9 +78,8 @@ def write_outputs(run: PlotRun, plot: Path, sessions, merged: dict, georefs: dic
                   per_sapling: dict, changes: dict) -> dict:
     """Tables (CSV/MD/TeX), ``saplings.geojson`` and ``report/report.html``; returns the table paths."""
     report = run.out / "report"
-    T_M1_W = merged.get("T_M1_W")
-    nvs_rows, trait_rows = table_rows(plot, per_sapling, None if T_M1_W is None else np.asarray(T_M1_W))
-    lpips_net = next((r["metrics"].get("lpips_net") for r in per_sapling.values()), "alex")
+    nvs_rows, trait_rows = table_rows(plot, per_sapling)
+    lpips_net = next((r["metrics"].get("lpips_net") for r in per_sapling.values() if "metrics" in r), "alex")
     t_nvs, t_traits = nvs_table(nvs_rows, lpips_net), traits_table(trait_rows)
     paths = {"table_nvs": write_table(t_nvs, report / "table_nvs"),
              "table_traits": write_table(t_traits, report / "table_traits")}
@@ -103,7 +102,7 @@ def write_outputs(run: PlotRun, plot: Path, sessions, merged: dict, georefs: dic
         sections.append(Section(f"Sapling {sid} — {session}", images=imgs,
                                 text=f"registered {sfm.get('n_registered')}/{sfm.get('n_images')} images, "
                                      f"alignment RMSE {sfm.get('align_rmse_m')} m, "
-                                     f"{res['export'].get('n_points')} points exported"))
+                                     f"{res.get('export', {}).get('n_points', 'no')} points exported"))
     for (sid, a, b), ch in sorted(changes.items()):
         sections.append(Section(f"Change {sid}: {a} → {b}", images=[(p, p.stem) for p in _pngs(ch["dir"])]))
     if run.failures:
