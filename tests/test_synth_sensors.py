@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 import pycolmap
-import pytest
 from pyproj import Transformer
 from test_synth_ply import read_mesh_face_labels
 
@@ -218,12 +217,12 @@ def test_same_seed_gives_byte_identical_output(tiny_world, tmp_path):
     assert [k for k in a if a[k] != b[k]] == []
 
 
-def test_cli_rejects_an_unknown_preset(tmp_path, monkeypatch, capsys):
-    from experiments import synth
+def test_cli_rejects_an_unknown_preset(tmp_path):
+    # a subprocess, as a user runs it (in-process Hydra apps leave logging bound to pytest's capture streams)
+    import subprocess
 
-    monkeypatch.setattr(sys, "argv", ["sapling-jax synth", "preset=nope", f"out={tmp_path}"])
-    with pytest.raises(SystemExit) as e:
-        synth.main()
-    assert e.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    res = subprocess.run([sys.executable, "-m", "sapling_jax.cli", "synth", "preset=nope", f"out={tmp_path}"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2
+    err = [line for line in res.stderr.strip().splitlines() if line.strip()]
     assert len(err) == 1 and "nope.yaml" in err[0] and "unknown synth preset" in err[0]
