@@ -4,11 +4,11 @@ defaults:
   - _self_
 run: ???
 data: null                # frames for depth back-projection; null = the run's data.path
-method: density           # density | depth | both
+method: depth             # depth (median-depth back-projection from the training views) | density | both
 voxel: 0.004              # density sampling step (m)
 jitter: false
 opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
-acc_threshold: 0.98       # depth back-projection: keep pixels with accumulation above this
+acc_threshold: 0.5        # depth back-projection: keep pixels with accumulation above this (ns-export)
 depth: median             # median (first surface) | mean (expected depth D)
 depth_stride: 2
 outliers:

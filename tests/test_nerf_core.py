@@ -154,12 +154,12 @@ def _packed(values: np.ndarray, counts: np.ndarray, budget: int):
 
 def test_packed_compositing_matches_dense_rows():
     """Segmented scans over the packed buffer give the per-ray dense weights, colour, depth, A and the
-    pairwise distortion; the median depth is where the dense cumulative weight first reaches ½."""
+    pairwise distortion; the median depth is where the opacity of the piecewise-constant density reaches ½."""
     rng = np.random.default_rng(4)
     r, s = 7, 30
     counts = np.array([30, 0, 5, 17, 1, 30, 12])
     sigma = rng.exponential(20.0, (r, s))
-    t = np.sort(rng.uniform(0.5, 2.0, (r, s)), axis=1)
+    t = rng.uniform(0.5, 1.0, (r, 1)) + (np.arange(s) + 0.5) * 0.02  # marcher layout, step 0.02
     rgb = rng.uniform(0, 1, (r, s, 3))
     live = np.arange(s)[None] < counts[:, None]
     sig = np.where(live, sigma, 0.0)
@@ -183,11 +183,22 @@ def test_packed_compositing_matches_dense_rows():
     brute = (wd[:, :, None] * wd[:, None, :] * np.abs(td[:, :, None] - td[:, None, :])).sum((1, 2))
     brute += (wd**2).sum(1) * 0.02 / 3
     assert float(got) == pytest.approx(brute.mean(), rel=1e-4)
-    med = np.asarray(packed_median_depth(w, jnp.asarray(t_p), first, seg, r))
-    cum = np.cumsum(np.asarray(w_dense), axis=1)
-    for i in range(r):
-        above = np.nonzero(cum[i] >= 0.5)[0]
-        assert (med[i] == pytest.approx(t[i, above[0]])) if len(above) else np.isinf(med[i])
+    tau_p = jnp.asarray(np.where(mask, sig_p * 0.02, 0.0))
+    med = np.asarray(packed_median_depth(w, tau_p, jnp.asarray(t_p), first, seg, r, 0.02))
+    for i in range(r):  # brute force: bisect 1 − T(t) = ½ on the piecewise-constant density of each row
+        edges = t[i, :counts[i]] - 0.01
+        if counts[i] == 0 or sig[i].sum() * 0.02 < np.log(2):
+            assert np.isinf(med[i])
+            continue
+
+        def opacity(x, i=i, edges=edges):
+            inside = np.clip(x - edges, 0.0, 0.02)
+            return 1 - np.exp(-np.sum(sig[i, :counts[i]] * inside))
+
+        a, b = edges[0], edges[-1] + 0.02
+        for _ in range(60):
+            a, b = (a, (a + b) / 2) if opacity((a + b) / 2) >= 0.5 else ((a + b) / 2, b)
+        assert med[i] == pytest.approx(a, abs=1e-5)
 
 
 def test_ray_box_slab_test():

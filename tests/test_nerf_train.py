@@ -114,6 +114,32 @@ def test_depth_backprojection_lies_on_the_sphere_and_offset_is_added(scene):
     np.testing.assert_allclose(mapped.xyz - frames.offset, cloud.xyz, atol=1e-6)
 
 
+def _sphere_surface(n: int = 20000) -> np.ndarray:
+    """Fibonacci points on the true sphere (spacing ~0.4 cm)."""
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    a = np.pi * (1 + 5**0.5) * k
+    return RADIUS * np.column_stack([np.sqrt(1 - z * z) * np.cos(a), np.sqrt(1 - z * z) * np.sin(a), z])
+
+
+def test_exported_cloud_is_a_surface_not_a_fog(scene):
+    """Median-depth export from the training views against the analytic surface: accuracy and F-score
+    that a fog filling the sphere's neighbourhood (the box ±5 cm around it) cannot reach."""
+    from sapling_jax.eval.cloud_metrics import compare_clouds
+
+    frames, _, res, _ = scene
+    train_views = frames.subset(holdout_split(len(frames), 6)[0])
+    cloud = depth_cloud(res.model, res.params, res.grid, res.scene, train_views, acc_threshold=0.5, stride=2)
+    truth = _sphere_surface()
+    m = compare_clouds(cloud.xyz, truth, thresholds=(0.02, 0.05))
+    ok = lambda m: m["accuracy_m"] < 0.06 and m["accuracy_median_m"] < 0.045 and m["fscore@0.05"] > 0.65  # noqa: E731
+    assert ok(m), m  # 150 steps of a tiny model at 32 px (3.7 cm pixels): ~4.6 / 3.2 cm, F@5cm ~0.72
+    rng = np.random.default_rng(0)
+    fog = rng.uniform(-RADIUS - 0.05, RADIUS + 0.05, (len(cloud), 3))
+    fog_m = compare_clouds(fog, truth, thresholds=(0.02, 0.05))
+    assert not ok(fog_m), fog_m  # ~8.6 / 7.8 cm, F@5cm ~0.49
+
+
 def test_resume_reproduces_an_uninterrupted_run(tmp_path, scene):
     frames = scene[0]
     full = train(frames, config(tmp_path / "a", "train.max_steps=12"), tmp_path / "a")

@@ -15,7 +15,7 @@ sampler:
   n_steps: 192
   sample_budget: 32768
   n_rays: 2048
-  min_rays: 2048
+  min_rays: 1024          # lets R drop so that all rays fit the budget while the grid is still dense
   max_rays: 4096
   eval_chunk: 4096
   eval_budget: 131072

@@ -3,7 +3,8 @@
 Modules, one concept each: ``hash_encoding`` (multiresolution hash grid), ``sh`` (view encoding),
 ``field`` (density/colour MLPs, appearance, exposure, learned background), ``rays`` (cameras → rays,
 box intersection), ``occupancy`` (grid + bitfield), ``sampling`` (static-shape marching, fixed budget),
-``render`` (volume-rendering weights), ``renderer`` (``render_rays``, whole cameras), ``losses``,
+``render`` (volume-rendering weights, dense and on the packed sample buffer), ``renderer``
+(``render_rays``, whole cameras), ``losses``,
 ``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays, LiDAR depth maps),
 ``scene`` (specs from the config), ``train``, ``checkpoint``, ``trained`` (loading a run),
 ``pose_refine`` (test-view poses with the field frozen), ``export`` (metric point clouds).
@@ -15,11 +16,14 @@ API other stages use:
   ``cfg`` is the ``configs/train.yaml`` app config (``nerf.*``, ``data.*``, ``train.*``). Poses come from
   ``coupling.camera_poses(pose_params, cam_idx)`` inside the jitted step (``poses.FixedPoses`` when None),
   pose parameters get ``coupling.optimizer()``, ``coupling.loss(params, step)`` is added to the loss.
-- ``renderer.render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None)`` — pure,
-  jit/grad-safe (``spec = result.scene.render`` or ``result.scene.eval_render()``; ``image_idx = -1`` is
-  the mean appearance); ``renderer.render_camera_rays(...)`` renders a whole view in chunks.
+- ``renderer.render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None,
+  background=None, active=None)`` — pure, jit/grad-safe (``spec = result.scene.render`` or
+  ``result.scene.eval_render()``; ``image_idx = -1`` is the mean appearance); ``rgb, depth, depth_median,
+  acc, ray_complete`` per ray, ``weights``/``t`` per packed sample (B,), not (R, S);
+  ``renderer.render_camera_rays(...)`` renders a whole view in chunks.
 - ``pose_refine.refine_pose(model, params, grid, spec, d_cam, rgb, T0, steps, lr)`` — a test view's pose
   with the field frozen.
 - ``trained.load_trained(run_dir) -> TrainedField``; ``export.density_cloud / depth_cloud /
-  remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud`.
+  remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud`` back-projects the median
+  depth by default; ``sapling-jax export`` defaults to it with ``acc_threshold=0.5``).
 """

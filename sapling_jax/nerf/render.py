@@ -70,12 +70,16 @@ def packed_composite(weights: jnp.ndarray, rgb: jnp.ndarray, t: jnp.ndarray, seg
     return color, depth, acc
 
 
-def packed_median_depth(weights: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray, segment: jnp.ndarray,
-                        n_rays: int) -> jnp.ndarray:
-    """Median depth ``t*`` of each ray: the first sample where ``Σ_{j≤i} w_j ≥ ½`` (``inf`` when ``A < ½``).
+def packed_median_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray,
+                        segment: jnp.ndarray, n_rays: int, delta: float) -> jnp.ndarray:
+    """Median depth ``t*`` of each ray, where the accumulated opacity reaches ½ (``inf`` when ``A < ½``).
 
+    In the crossing sample (density ``σ = τ/δ`` constant over ``[t_i − δ/2, t_i + δ/2]``, entering
+    transmittance ``T_i``) it is ``t* = t_i − δ/2 + ln(2 T_i)/σ``, so it is not quantised to the step.
     Unlike the mean ``D`` it does not average a surface with what lies behind it, so back-projected
     points stay on the first surface a ray becomes opaque at."""
-    cum = segmented_exclusive_cumsum(weights, first) + weights
-    t_hit = jnp.where(cum >= 0.5, t, jnp.inf)
+    before = segmented_exclusive_cumsum(weights, first)
+    trans = jnp.maximum(1.0 - before, 1e-12)
+    s = jnp.clip(delta * jnp.log(jnp.maximum(2.0 * trans, 1.0)) / jnp.maximum(tau, 1e-12), 0.0, delta)
+    t_hit = jnp.where(before + weights >= 0.5, t - 0.5 * delta + s, jnp.inf)
     return jax.ops.segment_min(t_hit, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]

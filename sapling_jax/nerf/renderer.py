@@ -76,9 +76,9 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
     t = s.t.reshape(-1)[jnp.where(s.mask, s.flat, 0)]
     bg = background_color(model, field_params, dirs, spec) if background is None else background
     color, depth, acc = packed_composite(weights, rgb, t, segment, r, bg)
-    return {"rgb": color, "depth": depth, "depth_median": packed_median_depth(weights, t, first, segment, r),
-            "acc": acc, "weights": weights, "t": t, "segment": segment,
-            "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
+    median = packed_median_depth(weights, tau, t, first, segment, r, spec.step)
+    return {"rgb": color, "depth": depth, "depth_median": median, "acc": acc, "weights": weights, "t": t,
+            "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
 @partial(jax.jit, static_argnames=("model", "spec"))
