@@ -8,12 +8,12 @@ method: depth             # depth (median-depth back-projection from the trainin
 voxel: 0.004              # density sampling step (m)
 jitter: false
 opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
-acc_threshold: 0.5        # depth back-projection: keep pixels with accumulation above this (ns-export)
+acc_threshold: 0.9        # depth back-projection: keep pixels with accumulation above this (ns-export 0.5)
 depth: median             # median (first surface) | mean (expected depth D)
 depth_stride: 2
 outliers:
   k: 20
-  std_ratio: 2.0          # <= 0 disables statistical outlier removal
+  std_ratio: 1.0          # <= 0 disables statistical outlier removal (demo s01: F@2cm 0.32 vs 0.27 at 2.0/A>0.5)
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
 normals: true
 seed: 0

@@ -25,5 +25,5 @@ API other stages use:
   with the field frozen.
 - ``trained.load_trained(run_dir) -> TrainedField``; ``export.density_cloud / depth_cloud /
   remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud`` back-projects the median
-  depth by default; ``sapling-jax export`` defaults to it with ``acc_threshold=0.5``).
+  depth by default; ``sapling-jax export`` defaults to it with ``acc_threshold=0.9``).
 """
