@@ -129,12 +129,13 @@ def write_orbit(tf: TrainedField, frames_train, cfg: DictConfig, out: Path) -> N
 
 
 def _app():
-    from experiments.train import load_frames, split_frames
+    from experiments.train import enable_compile_cache, load_frames, split_frames
     from sapling_jax.pipeline.app import stage_app
 
     @stage_app("eval")
     def run(cfg: DictConfig, out: Path) -> None:
         tf = load_trained(cfg.run)
+        enable_compile_cache(tf.cfg.train.get("compile_cache"))  # the run's cache: its render shapes
         data = cfg.data if cfg.data is not None else tf.cfg.data.path
         frames = load_frames(data)
         frames_train, frames_test = split_frames(frames, int(tf.cfg.data.holdout_every))

@@ -42,12 +42,13 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
 
 
 def _app():
-    from experiments.train import load_frames, split_frames
+    from experiments.train import enable_compile_cache, load_frames, split_frames
     from sapling_jax.pipeline.app import stage_app
 
     @stage_app("export")
     def run(cfg: DictConfig, out: Path) -> None:
         tf = load_trained(cfg.run)
+        enable_compile_cache(tf.cfg.train.get("compile_cache"))  # the run's cache: its render shapes
         s = tf.summary
         frames_train = None
         if cfg.method in ("depth", "both"):
