@@ -10,4 +10,13 @@ preset: demo
 seed: 0
 sfm_mode: colmap
 stage_overrides:
+  georef: []
+  merge: []
+  domes: []
+  sfm: []
   train: [train.max_seconds=75, train.max_steps=3000, train.val_every=0, train.checkpoint_every=500]
+  eval: [orbit_frames=12]
+  export: []
+  traits: []
+  change: []
+  compare: []

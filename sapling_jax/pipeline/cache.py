@@ -69,7 +69,8 @@ def run_cached(name: str, folder: Path, key: str, fn: Callable[[Path], dict | No
     for stale in folder.parent.glob(f".{folder.name}.*.tmp"):  # left by a run that was killed here
         shutil.rmtree(stale, ignore_errors=True)
     t0 = time.perf_counter()
-    log(f"[{name}] running → {folder}")
+    why = "forced" if force and stamp else ("new" if stamp is None else f"config changed: {stamp.get('key')} → {key}")
+    log(f"[{name}] running → {folder} ({why})")
     def finish(where: Path) -> tuple[dict, float]:
         result = fn(where) or {}
         seconds = time.perf_counter() - t0
