@@ -20,3 +20,6 @@ stage_overrides:
   traits: []
   change: []
   compare: []
+traits:
+  segmentation:
+    max_points: 30000   # the over-skeleton's voxel grows until at most this many points are contracted (CPU budget)
