@@ -10,7 +10,7 @@ model:
   density_hidden: 32
   color_hidden: 32
   appearance_dim: 8
-  density_bias: 1.0       # start foggy: with few steps geometry forms instead of the background absorbing it
+  density_bias: -1.0      # demo s01, 75 s: F@2cm 0.55 vs 0.32 and accuracy 8.1 vs 10.9 cm against +1.0 (fog)
 sampler:
   n_steps: 192
   sample_budget: 32768
