@@ -18,19 +18,21 @@ from sapling_jax.pipeline.tables import Table, mean_std_table
 
 METRICS = ("psnr", "ssim", "lpips", "train_seconds", "samples_per_second")
 TRAITS = ("height_m", "lwr", "bifurcations_deg3")
-REPEAT_KEYS = ("seed", "train.seed", "out", "hydra.", "plot")
+REPEAT_KEYS = ("seed=", "train.seed=", "out=", "hydra.", "plot=", "run=")
 
 
 def job_overrides(path: Path, top: Path) -> list[str]:
-    """Overrides of the nearest Hydra job at or above ``path`` (up to ``top``), repeat keys removed."""
+    """Overrides of every Hydra job from ``path`` up to ``top`` (an ``eval`` job inside a ``train`` job
+    contributes both), keys that only pick a repeat or a folder removed."""
+    found: set[str] = set()
     for folder in [path, *path.parents]:
         f = folder / ".hydra" / "overrides.yaml"
         if f.exists():
             items = yaml.safe_load(f.read_text()) or []
-            return sorted(o for o in items if not o.lstrip("+~").startswith(REPEAT_KEYS))
+            found |= {o for o in items if not o.lstrip("+~").startswith(REPEAT_KEYS)}
         if folder == top:
             break
-    return []
+    return sorted(found)
 
 
 def collect_records(runs: list[str | Path]) -> list[dict]:
