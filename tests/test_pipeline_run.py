@@ -22,7 +22,7 @@ import pytest
 from conftest import chromium_image_check
 
 FAST = ["sfm_mode=slam", 'stage_overrides.train=["train.max_steps=40","train.log_every=20"]',
-        'stage_overrides.eval=["orbit_frames=4"]', 'stage_overrides.export=["voxel=0.01","opacity_threshold=0.05"]']
+        'stage_overrides.eval=["orbit_frames=4"]', 'stage_overrides.export=["acc_threshold=0.5","depth_stride=2"]']
 
 
 def _cmd(plot: Path, out: Path) -> list[str]:
