@@ -12,3 +12,7 @@ refine_steps: 100
 refine_lr: 1.0e-3
 orbit_frames: 36
 orbit_downscale: 2
+hydra:
+  sweep:                  # multirun (`eval -m run=A,B,…`): each job still writes into its own run's eval/ folder
+    dir: ${oc.env:TMPDIR,/tmp}/sapling-jax-eval-multirun
+    subdir: ${out}

@@ -30,4 +30,4 @@ def test_sweep_jobs_group_by_overrides_without_seed(tmp_path):
         lr = "1e-2" if "lr=1e-2" in row["config"] else "3e-3"
         v = np.array([psnr[(lr, 0)], psnr[(lr, 1)]])
         assert row["n"] == 2 and row["psnr"] == f"{v.mean():.4g} ± {v.std(ddof=1):.2g}"
-        assert "orbit_frames=0" in row["config"] and "seed" not in row["config"]
+        assert "orbit_frames" not in row["config"] and "seed" not in row["config"]  # shared, repeat keys dropped

@@ -58,6 +58,10 @@ def collect_records(runs: list[str | Path]) -> list[dict]:
                 i = parts.index("saplings")
                 rec["sapling"], rec["session"] = parts[i + 1], parts[i + 2]
             records.append(rec)
+    # show only what differs between the records: overrides shared by all of them say nothing
+    common = set.intersection(*(set(r["config"].split()) for r in records)) if len(records) > 1 else set()
+    for r in records:
+        r["config"] = " ".join(o for o in r["config"].split() if o not in common) or "(shared)"
     return records
 
 
