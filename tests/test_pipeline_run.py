@@ -21,7 +21,10 @@ from pathlib import Path
 import pytest
 from conftest import chromium_image_check
 
-FAST = ["sfm_mode=slam", 'stage_overrides.train=["train.max_steps=40","train.log_every=20"]',
+# A 40-step field is a fog, not a sapling; a positive density bias makes that fog dense enough to export, which is
+# all the mechanics under test need (quality is measured elsewhere).
+FAST = ["sfm_mode=slam", "nerf.model.density_bias=1.0",
+        'stage_overrides.train=["train.max_steps=40","train.log_every=20"]',
         'stage_overrides.eval=["orbit_frames=4"]', 'stage_overrides.export=["acc_threshold=0.5","depth_stride=2"]']
 
 
