@@ -45,16 +45,12 @@ def object_aabb(points: np.ndarray, centres: np.ndarray, margin: float) -> np.nd
 
     Points within 0.75 × the median horizontal camera radius of the cameras' centroid, 2–98th
     percentile per axis, grown by ``margin``; the cameras' own box when fewer than 20 such points.
-    The top is at least the highest camera plus a quarter of the ring radius: sparse features
-    gather on the ground and the lower foliage, and a box that stops at their 98th percentile cuts
-    the crown of a taller sapling (a box too large only costs samples, one too small loses the top).
     """
     c0 = centres.mean(0)
     r = np.median(np.linalg.norm(centres[:, :2] - c0[:2], axis=1))
     inside = points[np.linalg.norm(points[:, :2] - c0[:2], axis=1) < 0.75 * r] if len(points) else points
     if len(inside) >= 20:
         lo, hi = np.percentile(inside, 2, axis=0), np.percentile(inside, 98, axis=0)
-        hi[2] = max(hi[2], centres[:, 2].max() + 0.25 * r)
     else:
         lo, hi = centres.min(0), centres.max(0)
     return np.stack([lo - margin, hi + margin])
