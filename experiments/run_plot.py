@@ -11,7 +11,7 @@ from sapling_jax.pipeline.app import stage_app
 from sapling_jax.pipeline.run import run_plot
 
 
-@stage_app("config")
+@stage_app("config", stage="run")
 def main(cfg: DictConfig, out: Path) -> dict:
     summary = run_plot(cfg, out, stage_functions())
     print(f"run: {summary['n_reconstructions']} reconstructions of {summary['n_saplings']} saplings, "

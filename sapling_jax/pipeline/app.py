@@ -34,7 +34,8 @@ def output_dir(cfg: DictConfig) -> Path:
         return Path(cfg.out)
 
 
-def stage_app(config_name: str) -> Callable[[Callable[[DictConfig, Path], Any]], Callable[[], None]]:
+def stage_app(config_name: str, stage: str | None = None
+              ) -> Callable[[Callable[[DictConfig, Path], Any]], Callable[[], None]]:
     """Decorate ``fn(cfg, out_dir)`` into a Hydra ``main()`` with the stage contract.
 
     The returned ``main`` keeps ``main.run = fn`` and ``main.config_name``, so ``run``/``demo``
@@ -50,7 +51,7 @@ def stage_app(config_name: str) -> Callable[[Callable[[DictConfig, Path], Any]],
             try:
                 return fn(cfg, out)
             except InputError as err:
-                print(f"sapling-jax {config_name}: error: {err}", file=sys.stderr)
+                print(f"sapling-jax {stage or config_name}: error: {err}", file=sys.stderr)
                 sys.exit(2)
 
         task.run = fn  # the undecorated stage, for orchestration: run(cfg, out_dir) -> summary
