@@ -108,13 +108,49 @@ def test_slam_camera_poses_interpolate_and_respect_the_gap():
 
 def test_object_aabb_holds_the_object_inside_the_ring():
     rng = np.random.default_rng(4)
-    centres = _dome_poses(30, rng)[:, :3, 3]
+    T_M_cam = _dome_poses(30, rng)
+    cams = [CameraModel(64, 48, 32.0, 32.0, 31.5, 23.5)] * 30
     sapling = rng.uniform([-0.2, -0.2, 0.0], [0.2, 0.2, 1.0], (500, 3))
     far = rng.uniform(-6, 6, (100, 3)) * np.array([1, 1, 0]) + np.array([0, 0, -0.1])
     far = far[np.linalg.norm(far[:, :2], axis=1) > 2.5]
-    box = object_aabb(np.r_[sapling, far], centres, margin=0.05)
+    box = object_aabb(np.r_[sapling, far], T_M_cam, cams, margin=0.05)
     assert np.all(box[0] < [-0.15, -0.15, 0.05]) and np.all(box[1] > [0.15, 0.15, 0.95])
-    assert np.all(box[0] > [-0.3, -0.3, -0.1]) and np.all(box[1] < [0.3, 0.3, 1.1])
+    assert np.all(box[0] > [-1.2, -1.2, -0.1]) and np.all(box[1] < [1.2, 1.2, 2.0])
+
+
+def test_object_aabb_keeps_the_crown_that_sfm_barely_triangulated():
+    """As in a real dome (the demo world's): cameras 1.0–1.9 m above the ground on a 1.2 m ring aimed at the
+    sapling's middle; nine in ten sparse points inside the ring are ground and the crown of the 1.3 m sapling
+    has a handful — the box still holds the whole sapling (the frusta see it) and stays near it."""
+    rng = np.random.default_rng(6)
+    a = np.linspace(0, 6 * np.pi, 36, endpoint=False)
+    c = np.stack([1.2 * np.cos(a), 1.2 * np.sin(a), np.repeat([1.0, 1.45, 1.9], 12)], axis=1)
+    T_M_cam = np.zeros((36, 4, 4))
+    for i, ci in enumerate(c):
+        z = (np.array([0.0, 0.0, 0.6]) - ci) / np.linalg.norm(np.array([0.0, 0.0, 0.6]) - ci)
+        x = np.cross(z, [0, 0, 1.0])
+        x /= np.linalg.norm(x)
+        T_M_cam[i] = make_T(np.stack([x, np.cross(z, x), z], axis=1), ci)
+    cams = [CameraModel(192, 144, 96.0, 96.0, 95.5, 71.5)] * 36  # the demo camera: 90 deg horizontal FOV
+    ground = np.c_[rng.uniform(-0.9, 0.9, (900, 2)), rng.normal(0.0, 0.005, 900)]
+    stem = np.c_[rng.normal(0, 0.01, (60, 2)), rng.uniform(0.0, 0.6, 60)]
+    crown = np.c_[rng.uniform(-0.25, 0.25, (8, 2)), rng.uniform(0.6, 1.3, 8)]  # true top z = 1.3
+    pts = np.r_[ground, stem, crown]
+    box = object_aabb(pts, T_M_cam, cams, margin=0.05)
+    assert np.percentile(pts[:, 2], 98) < 0.7  # where the sparse points' percentiles alone would cut
+    assert box[0, 2] < 0.0 and box[1, 2] > 1.3
+    assert box[1, 2] < 1.3 + 1.2  # not taller than the sapling plus one ring radius
+    assert np.all(box[0, :2] > -1.0) and np.all(box[1, :2] < 1.0)
+
+
+def test_object_aabb_without_points_spans_the_visible_column():
+    rng = np.random.default_rng(7)
+    T_M_cam = _dome_poses(24, rng)
+    cams = [CameraModel(64, 48, 32.0, 32.0, 31.5, 23.5)] * 24
+    box = object_aabb(np.zeros((0, 3)), T_M_cam, cams, margin=0.0)
+    assert box[0, 2] <= 0.0 <= box[1, 2]  # the cameras look at the origin
+    np.testing.assert_allclose(box[1, :2], 0.75 * 1.5, atol=0.05)
+    np.testing.assert_allclose(box[0, :2], -0.75 * 1.5, atol=0.05)
 
 
 def test_dome_centre_and_view_filter_with_side_cameras():

@@ -40,17 +40,43 @@ def dome_centre(T_M_cam: np.ndarray, scale_m: float = 0.2, iterations: int = 20)
     return p
 
 
-def object_aabb(points: np.ndarray, centres: np.ndarray, margin: float) -> np.ndarray:
-    """(2, 3) box around what the cameras look at: the sparse points inside the camera ring.
+def visible_column(T_M_cam: np.ndarray, cameras: list[CameraModel], xy: np.ndarray, z_range: tuple[float, float],
+                   min_view_frac: float = 0.25, step_m: float = 0.02) -> tuple[float, float] | None:
+    """``(z_lo, z_hi)`` of the vertical line through ``xy`` that at least ``min_view_frac`` of the cameras see.
 
-    Points within 0.75 × the median horizontal camera radius of the cameras' centroid, 2–98th
-    percentile per axis, grown by ``margin``; the cameras' own box when fewer than 20 such points.
+    This is the part of the dome's volume a radiance field can be fitted to: a point seen by too few
+    views is not constrained. None when no height in ``z_range`` is seen by enough cameras.
     """
+    zs = np.arange(z_range[0], z_range[1] + 0.5 * step_m, step_m)
+    frac = np.array([in_view(T_M_cam, cameras, np.array([xy[0], xy[1], z])).mean() for z in zs])
+    seen = zs[frac >= min_view_frac]
+    return (float(seen.min()), float(seen.max())) if len(seen) else None
+
+
+def object_aabb(points: np.ndarray, T_M_cam: np.ndarray, cameras: list[CameraModel], margin: float,
+                min_view_frac: float = 0.25) -> np.ndarray:
+    """(2, 3) box around what the dome's cameras look at.
+
+    Horizontally: the sparse points inside the camera ring (within 0.75 × the median horizontal camera
+    radius ``r`` of the cameras' centroid ``c0``), 2–98th percentile. Vertically: from the ground (the
+    points' 2nd percentile) up to the higher of the points' 98th percentile and the top of the
+    :func:`visible_column` above ``c0``. SfM triangulates few points on foliage — nine in ten points
+    inside a ring are ground — so point percentiles alone cut the crown of a tall sapling off; the
+    view frusta do not. Grown by ``margin``. With fewer than 20 points inside the ring the box is the
+    disc of radius 0.75 r around ``c0`` over the visible column within ``c0_z ± 2 r``.
+    """
+    centres = T_M_cam[:, :3, 3]
     c0 = centres.mean(0)
-    r = np.median(np.linalg.norm(centres[:, :2] - c0[:2], axis=1))
+    r = float(np.median(np.linalg.norm(centres[:, :2] - c0[:2], axis=1)))
     inside = points[np.linalg.norm(points[:, :2] - c0[:2], axis=1) < 0.75 * r] if len(points) else points
     if len(inside) >= 20:
         lo, hi = np.percentile(inside, 2, axis=0), np.percentile(inside, 98, axis=0)
+        column = visible_column(T_M_cam, cameras, c0[:2], (float(lo[2]), float(c0[2] + 2 * r)), min_view_frac)
+        if column is not None:
+            hi[2] = max(hi[2], column[1])
     else:
-        lo, hi = centres.min(0), centres.max(0)
+        column = visible_column(T_M_cam, cameras, c0[:2], (float(c0[2] - 2 * r), float(c0[2] + 2 * r)), min_view_frac)
+        z_lo, z_hi = column if column is not None else (centres[:, 2].min(), centres[:, 2].max())
+        lo = np.array([c0[0] - 0.75 * r, c0[1] - 0.75 * r, z_lo])
+        hi = np.array([c0[0] + 0.75 * r, c0[1] + 0.75 * r, z_hi])
     return np.stack([lo - margin, hi + margin])

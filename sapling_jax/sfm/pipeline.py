@@ -167,8 +167,9 @@ def _aligned_result(
     offset = centres.mean(0) if offset is None else np.asarray(offset, dtype=np.float64)
     T_local = T_M_cam.copy()
     T_local[:, :3, 3] -= offset
-    frames = Frames([model.image_paths[i] for i in idx], [cameras[i] for i in idx], T_local, t_ns[idx], offset,
-                    frame, object_aabb(points.xyz - offset, centres - offset, cfg.aabb_margin_m), **frames_kw)
+    cams = [cameras[i] for i in idx]
+    box = object_aabb(points.xyz - offset, T_local, cams, cfg.aabb_margin_m)
+    frames = Frames([model.image_paths[i] for i in idx], cams, T_local, t_ns[idx], offset, frame, box, **frames_kw)
     rot = rotation_errors_deg(apply_to_poses(al.S_M_F, model.T_F_cam[inlier]), T_ref_cam[inlier])
     ref_centres = T_ref_cam[:, :3, 3]
     extent = scene_extent(ref_centres[pairs])
@@ -350,8 +351,9 @@ def slam_frames(
     offset = centres.mean(0)
     T_local = T_M_cam[idx].copy()
     T_local[:, :3, 3] -= offset
-    frames = Frames([paths[i] for i in idx], [calibration.cameras[groups[i]] for i in idx], T_local, t_ns[idx],
-                    offset, trajectory.frame or "M", object_aabb(np.zeros((0, 3)), centres - offset, cfg.aabb_margin_m),
+    cams = [calibration.cameras[groups[i]] for i in idx]
+    box = object_aabb(np.zeros((0, 3)), T_local, cams, cfg.aabb_margin_m)
+    frames = Frames([paths[i] for i in idx], cams, T_local, t_ns[idx], offset, trajectory.frame or "M", box,
                     epsg=epsg, T_E_frame=T_E_M, meta=dict(meta or {}, source="slam"))
     stats = {"mode": "slam", "n_images": len(paths), "n_registered": len(idx),
              "registration_rate": len(idx) / len(paths), "n_no_slam_pose": int((~valid).sum()),
