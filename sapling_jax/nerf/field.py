@@ -76,7 +76,9 @@ class RadianceField(nn.Module):
             self.bg_out = nn.Dense(3, name="background_out")
 
     def geometry(self, x01: jax.Array) -> tuple[jax.Array, jax.Array]:
-        h = encode(self.tables, x01, self.spec.grid)
+        # coarse-to-fine: the trainer passes per-level weights as variables {"c2f": {"level_weights": (L,)}}
+        lw = self.get_variable("c2f", "level_weights") if self.has_variable("c2f", "level_weights") else None
+        h = encode(self.tables, x01, self.spec.grid, lw)
         for layer in self.density_mlp:
             h = nn.relu(layer(h))
         h = self.density_out(h)

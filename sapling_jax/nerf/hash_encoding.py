@@ -69,8 +69,11 @@ def corner_indices(corners: jax.Array, resolution: int, dense: bool, table_size:
 _OFFSETS = np.array([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=np.int32)  # (8, 3)
 
 
-def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec) -> jax.Array:
-    """Features ``(..., L·F)`` of points ``x (..., 3)`` in the unit cube (clamped to it)."""
+def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec, level_weights: jax.Array | None = None) -> jax.Array:
+    """Features ``(..., L·F)`` of points ``x (..., 3)`` in the unit cube (clamped to it).
+
+    ``level_weights (L,)`` scales level ``l``'s features by ``w_l`` (BARF-style coarse-to-fine during pose
+    refinement, :func:`sapling_jax.coupling.schedule.c2f_level_weights`); None = all levels on."""
     batch_shape = x.shape[:-1]
     x = jnp.clip(x.reshape(-1, 3), 0.0, 1.0)
     feats = []
@@ -83,4 +86,6 @@ def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec) -> jax.Array:
         w = jnp.prod(jnp.where(_OFFSETS[None] == 1, frac[:, None, :], 1.0 - frac[:, None, :]), axis=-1)  # (B, 8)
         f = tables[level][idx]  # (B, 8, F)
         feats.append(jnp.sum(w[..., None] * f, axis=1))
+        if level_weights is not None:
+            feats[-1] = feats[-1] * level_weights[level]
     return jnp.concatenate(feats, axis=-1).reshape(*batch_shape, spec.out_dim)
