@@ -5,6 +5,8 @@ A plug-in (the joint coupling, ``sapling_jax.coupling``) provides ``init(frames)
 re-centred frame), ``loss(params, step) -> scalar`` (tie/prior terms added to the photometric loss) and
 ``optimizer() -> optax.GradientTransformation`` (its own optimiser). The trainer calls
 ``camera_poses`` inside its jitted step, so the photometric gradients reach the pose parameters.
+Optionally ``level_weights(step, n_levels) -> (L,) | None``: coarse-to-fine weights of the hash levels
+used while training (BARF; the field sees them as its ``c2f`` variables), None = all levels on.
 """
 
 from __future__ import annotations
@@ -48,3 +50,14 @@ class FixedPoses:
 
     def optimizer(self) -> optax.GradientTransformation:
         return optax.identity()
+
+    def level_weights(self, step: jax.Array, n_levels: int) -> jax.Array | None:
+        return None
+
+
+def field_variables(params: Any, plugin: Any, step: jax.Array, n_levels: int) -> Any:
+    """The field's variables for a training step: ``params`` plus the plug-in's coarse-to-fine level
+    weights as the ``c2f`` collection (not a parameter: no gradient, no optimiser state)."""
+    fn = getattr(plugin, "level_weights", None)
+    w = None if fn is None else fn(step, n_levels)
+    return params if w is None else {**params, "c2f": {"level_weights": w}}

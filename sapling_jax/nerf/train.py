@@ -41,7 +41,7 @@ from .field import RadianceField, init_field
 from .losses import depth_l1, masked_mean, opacity_entropy, packed_distortion, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
-from .poses import FixedPoses, PosePlugin
+from .poses import FixedPoses, PosePlugin, field_variables
 from .rays import rays_from_poses
 from .renderer import render_camera_rays, render_rays
 from .scene import SceneSetup, scene_setup, shape_config
@@ -119,7 +119,8 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         o, d = rays_from_poses(R, t, rays["d_cam"][idx])
         active = jnp.arange(max_rays) < n_rays
         bg = jax.random.uniform(k_bg, (max_rays, 3)) if spec.background == "random" else None
-        out = render_rays(model, params, o, d, cam, grid, spec, key=k_march, background=bg, active=active)
+        fvars = field_variables(params, coupling, step, scene.field.grid.n_levels)  # + c2f level weights
+        out = render_rays(model, fvars, o, d, cam, grid, spec, key=k_march, background=bg, active=active)
         mask = out["ray_complete"] & active
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
         loss = l_rgb + coupling.loss(pose_params, step)
