@@ -250,3 +250,17 @@ def test_tiny_world_session_georeferenced_against_truth(tiny_world):
         print(f"tiny {name}: geo-referenced trajectory vs truth in E: rmse {np.sqrt(np.mean(d**2)):.2f} m, "
               f"fix rmse {res.rmse_m:.2f} m, {res.n_inliers}/{res.n_fixes} inliers")
         assert np.sqrt(np.mean(d**2)) < 3.5
+
+
+def test_nmea_only_session_errors_name_the_nmea_log():
+    """A session whose fixes come from an NMEA log (real: a Pixel 6 log) names that log, not a gnss.csv."""
+    from sapling_jax.georef import fit_session
+    from sapling_jax.io import Session, read_nmea
+    from tests.conftest import real_path
+
+    log = real_path("nmea", "pixel6.nmea")
+    traj, _, _ = walk(seed=7)  # 2026 stamps: the 2023 log does not overlap them
+    session = Session("pixel", log.parent, traj, np.zeros(0, np.int64), [], read_nmea(log))
+    with pytest.raises(InputError, match="do not overlap") as err:
+        fit_session(session, GeorefConfig())
+    assert "pixel6.nmea" in str(err.value) and "gnss.csv" not in str(err.value)

@@ -204,7 +204,7 @@ def fit_session(session, cfg: GeorefConfig | dict | None = None) -> GeorefResult
     root = Path(session.root)
     if session.gnss is None:
         raise InputError(root, "session has no GNSS fixes (gnss.csv or *.nmea)")
-    source = session.gnss.meta.get("path", root / "gnss.csv")
+    source = session.gnss.meta.get("source", root / "gnss.csv")
     res = fit_T_E_M(session.trajectory, session.gnss, gcfg, source=source)
     res.meta["session"] = session.name
     return res
