@@ -13,4 +13,6 @@ margin_m: 0.05
 keep_labels: null     # e.g. [0, 1]: keep only wood/leaf points of labelled clouds (drops TLS ground)
 thresholds_m: [0.01, 0.02, 0.05, 0.10]
 traits_enabled: true  # false: geometry metrics only
+cloud_traits: null    # traits.json of the cloud as compared (its traits stage): not measured again
+reference_traits: null  # traits.json of the reference (run: the TLS, measured once per sapling)
 progress: false

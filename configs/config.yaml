@@ -17,6 +17,9 @@ saplings: null        # restrict to these sapling ids
 sfm_mode: colmap      # colmap (SfM + Umeyama, loose coupling) | slam (SLAM camera poses, no COLMAP)
 compare_tls: true     # compare each NeRF cloud with plot/tls/<id>.* when present
 link_radius_m: 1.0    # automatic domes of different sessions closer than this are one sapling
+tls_column:           # a sapling's TLS traits: measured once, in this column about its first dome centre (M1)
+  half_width_m: 0.8
+  height_m: 2.5        # above the lowest TLS point in the column (the ground)
 sapling_positions: null  # optional JSON list of {"id", "position_M": [x, y, z]} (M1) instead of automatic domes
 stage_overrides:      # extra overrides per stage, e.g. 'stage_overrides.train=["train.max_steps=300"]'
   georef: []

@@ -2,11 +2,15 @@
 
 Writes ``compare.json`` (box, accuracy/completeness/chamfer, precision/recall/F-score at each threshold,
 and the traits of both clouds side by side), ``compare-<name>.png`` (F-score over the threshold) and the
-trait products of both cropped clouds under ``cloud/`` and ``reference/``.
+trait products of both cropped clouds under ``cloud/`` and ``reference/``. A cloud whose traits were measured
+already (``cloud_traits=`` / ``reference_traits=``: a ``traits.json`` of the traits stage) is not measured
+again: ``sapling-jax run`` passes the sapling's own traits and the TLS traits it measures once per sapling, so
+``compare.json`` records where they came from instead of repeating the skeletons.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -21,10 +25,22 @@ from experiments.traits import write_traits  # noqa: E402
 from sapling_jax.eval.cloud_metrics import threshold_key  # noqa: E402
 from sapling_jax.io import InputError, atomic_path, read_cloud, write_json  # noqa: E402
 from sapling_jax.pipeline.app import stage_app, to_container  # noqa: E402
-from sapling_jax.traits.compare import compare_geometry, crop, sapling_box, traits_table  # noqa: E402
+from sapling_jax.traits.compare import TABLE_KEYS, compare_geometry, crop, sapling_box  # noqa: E402
 from sapling_jax.traits.measure import measure_traits  # noqa: E402
 
 log = logging.getLogger("sapling_jax.compare")
+
+
+def read_traits_json(path: Path) -> dict:
+    """A ``traits.json`` record (the traits stage's summary); InputError when it is not one."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise InputError(path, f"cannot read traits JSON: {err}") from None
+    missing = [k for k in TABLE_KEYS if k not in record]
+    if missing:
+        raise InputError(path, f"not a traits.json record: no {', '.join(missing)}")
+    return record
 
 
 @stage_app("compare")
@@ -49,15 +65,20 @@ def main(cfg: DictConfig, out: Path) -> dict:
     summary = {"cloud": str(cloud_path), "reference": str(ref_path), "box": box, **metrics}
     if cfg.traits_enabled:
         tcfg = to_container(cfg.traits)
-        traits = {}
+        measured, sources = {}, {}
         for key, path, c in (("cloud", cloud_path, cloud), ("reference", ref_path, ref)):
+            given = cfg.get(f"{key}_traits")
+            if given is not None:
+                measured[key], sources[key] = read_traits_json(Path(given)), str(given)
+                continue
             c = crop(c, box)
             try:
-                traits[key] = measure_traits(c, tcfg, name=key, progress=bool(cfg.progress))
+                traits = measure_traits(c, tcfg, name=key, progress=bool(cfg.progress))
             except InputError as err:
                 raise InputError(path, err.problem) from None
-            write_traits(out / key, c, traits[key])
-        summary["traits"] = traits_table(traits)
+            measured[key], sources[key] = write_traits(out / key, c, traits), str(Path(key) / "traits.json")
+        summary["traits"] = {k: {name: s.get(k) for name, s in measured.items()} for k in TABLE_KEYS}
+        summary["traits_source"] = sources
     fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
     t_cm = [t * 100 for t in thresholds]
     for kind in ("precision", "recall", "fscore"):

@@ -65,3 +65,19 @@ def compare_clouds(pred_xyz, ref_xyz, thresholds=DEFAULT_THRESHOLDS) -> dict:
         out[f"recall@{k}"] = r
         out[f"fscore@{k}"] = 0.0 if p + r == 0 else 2 * p * r / (p + r)
     return out
+
+
+def reference_column(xyz, centre_xy, half_width_m: float, height_m: float) -> np.ndarray:
+    """(2, 3) box of a reference scan (TLS) around one sapling, independent of the reconstruction compared to it.
+
+    The square column ``|x − c_x|, |y − c_y| ≤ half_width_m`` about the sapling's dome centre ``c``, from the
+    lowest reference point inside it (the ground) up ``height_m``: the whole sapling, not the part a NeRF found.
+    """
+    xyz = _xyz(xyz, "xyz")
+    c = np.asarray(centre_xy, dtype=np.float64)[:2]
+    inside = np.all(np.abs(xyz[:, :2] - c) <= half_width_m, axis=1)
+    if not inside.any():
+        raise ValueError(f"no reference point within {half_width_m} m of the centre {c.tolist()}")
+    z0 = float(xyz[inside, 2].min())
+    return np.array([[c[0] - half_width_m, c[1] - half_width_m, z0], [c[0] + half_width_m, c[1] + half_width_m,
+                                                                      z0 + height_m]])

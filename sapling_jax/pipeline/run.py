@@ -69,7 +69,7 @@ def compose_stage(name: str, overrides: list[str], run_cfg: DictConfig) -> DictC
     return cfg
 
 
-def _fingerprint(paths: list[Path]) -> list:
+def fingerprint(paths: list[Path]) -> list:
     """Cheap identity of input files (size, mtime) so a changed input invalidates its stage."""
     out = []
     for p in paths:
@@ -101,7 +101,7 @@ class PlotRun:
         base = compose_stage(name, [*overrides, f"out={folder}"], self.cfg)
         keyed = OmegaConf.to_container(base, resolve=True)
         keyed.pop("out", None)
-        key = config_key({"stage": name, "cfg": keyed, "inputs": _fingerprint(list(inputs))}, list(upstream))
+        key = config_key({"stage": name, "cfg": keyed, "inputs": fingerprint(list(inputs))}, list(upstream))
         fn = self.stages[name]
 
         def work(where: Path) -> dict | None:
@@ -143,6 +143,15 @@ def read_json(path: Path) -> dict:
         raise InputError(path, f"cannot read JSON: {err}") from None
 
 
+def sapling_centres(domes: list[dict]) -> dict[str, list[float]]:
+    """One centre in ``M1`` per sapling id: its dome in the first session (the one ``link_domes`` keys on)."""
+    out: dict[str, list[float]] = {}
+    for d in sorted(domes, key=lambda d: (str(d["session"]), int(d.get("t_start_ns", 0)))):
+        if d.get("centre_M") is not None:
+            out.setdefault(str(d["sapling_id"]), [float(c) for c in d["centre_M"]])
+    return out
+
+
 def run_plot(cfg: DictConfig, out: Path, stages: dict[str, StageFn]) -> dict:
     """All levels for the plot at ``cfg.plot`` into ``out``; returns the ``run.json`` summary."""
     from sapling_jax.pipeline import steps, summary
@@ -155,11 +164,13 @@ def run_plot(cfg: DictConfig, out: Path, stages: dict[str, StageFn]) -> dict:
     merged = steps.merge(run, sessions, georefs)
     domes = steps.domes(run, sessions, merged)
     wanted = {str(s) for s in (cfg.get("saplings") or [])}
+    centres = sapling_centres(domes)
     per_sapling = {}
     for dome in domes:
         if wanted and str(dome["sapling_id"]) not in wanted:
             continue
-        per_sapling[(str(dome["sapling_id"]), str(dome["session"]))] = steps.sapling(run, plot, dome, merged)
+        per_sapling[(str(dome["sapling_id"]), str(dome["session"]))] = steps.sapling(
+            run, plot, dome, merged, centres.get(str(dome["sapling_id"])))
     changes = steps.changes(run, per_sapling)
     tables = summary.write_outputs(run, plot, sessions, merged, georefs, domes, per_sapling, changes)
     result = {**run.summary(time.perf_counter() - t0),

@@ -13,7 +13,7 @@ import numpy as np
 
 from sapling_jax.io import InputError, write_json
 from sapling_jax.pipeline.cache import config_key, run_cached
-from sapling_jax.pipeline.run import PlotRun, read_json
+from sapling_jax.pipeline.run import PlotRun, fingerprint, read_json
 
 log = logging.getLogger("sapling_jax.run")
 
@@ -79,11 +79,48 @@ def tls_reference(run: PlotRun, plot: Path, sapling_id: str, truth_id: str | Non
     return folder / "tls.ply"
 
 
-def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
+def tls_traits(run: PlotRun, sapling_id: str, tls: Path, centre_M1) -> tuple[Path, str]:
+    """The TLS reference's traits, measured once per sapling (every session's ``compare`` reuses them).
+
+    The TLS scan holds the ground and its neighbours, so it is cut to the column
+    (``tls_column.half_width_m``, ``tls_column.height_m``) about the sapling's centre in ``M1``, a box that
+    does not depend on any session's NeRF, and that cut goes through the ``traits`` stage. Returns the
+    ``traits.json`` path and the stage key.
+    """
+    from sapling_jax.eval.cloud_metrics import reference_column
+    from sapling_jax.io import read_cloud, write_cloud
+    from sapling_jax.traits.compare import crop
+
+    col = run.cfg.get("tls_column") or {}
+    half, height = float(col.get("half_width_m", 0.8)), float(col.get("height_m", 2.5))
+    centre = [float(c) for c in np.asarray(centre_M1, float)[:2]]
+    column = run.out / "map" / "tls_column" / sapling_id
+
+    def cut(where: Path) -> dict:
+        cloud = read_cloud(tls)
+        cloud = cloud.select(np.all(np.isfinite(cloud.xyz), axis=1))
+        try:
+            box = reference_column(cloud.xyz, centre, half, height)
+        except ValueError as err:
+            raise InputError(tls, str(err)) from None
+        inside = crop(cloud, box)
+        write_cloud(where / "tls.ply", inside)
+        return {"source": str(tls), "box": box, "n_points": len(inside)}
+
+    key = config_key({"tls": fingerprint([tls]), "centre_xy": centre, "half_width_m": half, "height_m": height})
+    run.outcomes.append(run_cached("tls_column", column, key, cut, force=run.force, log=log.info))
+    folder = run.out / "map" / "tls_traits" / sapling_id
+    res = run.stage("traits", folder, [f"cloud={column / 'tls.ply'}", f"name={sapling_id}-tls"], upstream=[key])
+    return folder / "traits.json", res.key
+
+
+def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) -> dict:
     """Level 1 for one sapling and session: sfm → train → eval → export → traits (→ compare with TLS).
 
-    A stage that fails is recorded in ``run.failures``; what finished before it is still returned
-    (and reported), so a failed export does not hide the sapling's novel-view metrics.
+    ``centre_M1`` is the sapling's centre shared by its sessions (default: this dome's centre); the TLS
+    traits are measured about it once. A stage that fails is recorded in ``run.failures``; what finished
+    before it is still returned (and reported), so a failed export does not hide the sapling's novel-view
+    metrics.
     """
     sid, session = str(dome["sapling_id"]), str(dome["session"])
     root = run.out / "saplings" / sid / session
@@ -113,8 +150,13 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict) -> dict:
                                                                                           "eval": ev.key}
         tls = tls_reference(run, plot, sid, result["truth_id"], merged)
         if tls is not None and bool(run.cfg.get("compare_tls", True)):
-            run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}",
-                                                        f"name={sid}-{session}"], upstream=[ex.key], inputs=[tls])
+            centre = dome.get("centre_M") if centre_M1 is None else centre_M1
+            ref_traits, ref_key = tls_traits(run, sid, tls, centre)
+            # the cloud's traits are the traits stage's: compare's box (the cloud's bounds + margin) holds all of it
+            run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}", f"name={sid}-{session}",
+                                                        f"cloud_traits={root / 'traits' / 'traits.json'}",
+                                                        f"reference_traits={ref_traits}"],
+                      upstream=[ex.key, tr.key, ref_key], inputs=[tls])
             result["compare"], result["tls"] = read_json(root / "compare_tls" / "compare.json"), tls
 
     run.attempt(f"sapling {sid} / {session}", chain)
