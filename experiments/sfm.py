@@ -1,6 +1,7 @@
 """``sapling-jax sfm``: COLMAP on a dome (or any posed capture) + Umeyama Sim(3) into the map frame.
 
-Writes into ``out=``: ``transforms.json`` (map frame, re-centring offset recorded), ``sfm.json``,
+Writes into ``out=``: ``transforms.json`` (map frame, re-centring offset recorded), ``transforms_slam.json``
+(the reference/SLAM camera poses ``y_k`` of the images, for ``sapling-jax train coupling=joint``), ``sfm.json``,
 ``sfm_dome.png``, ``sparse.ply`` (points in the map frame) and ``colmap/`` (the aligned COLMAP model).
 See ``configs/sfm.yaml`` for the three modes.
 """
@@ -16,6 +17,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from sapling_jax.io import (
+    Frames,
     InputError,
     atomic_dir,
     atomic_path,
@@ -78,7 +80,7 @@ def _georef(cfg: DictConfig) -> tuple[np.ndarray | None, int | None]:
         raise InputError(path, f"need T_E_M (4x4) and epsg: {err}") from None
 
 
-def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
+def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmResult, Frames]:
     d = _dome_entry(cfg)
     session_dir = Path(d["session"])
     if cfg.domes is not None and not session_dir.is_dir():
@@ -105,12 +107,13 @@ def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
         centre = d["centre_M"]
     if centre not in (None, "auto"):
         centre = np.asarray(list(centre), dtype=np.float64).reshape(3)
+    slam = slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
     if cfg.mode == "slam":
-        return slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
-    return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre)
+        return slam, slam.frames
+    return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre), slam.frames
 
 
-def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
+def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmResult, Frames]:
     if cfg.images is None or cfg.reference is None:
         raise InputError(cfg.images or cfg.reference,
                          "reference mode needs both images=DIR and reference=transforms.json")
@@ -121,7 +124,7 @@ def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
     reference = read_transforms_json(cfg.reference)
     if cfg.mode == "slam":
         raise InputError(cfg.reference, "mode=slam needs a dome (SLAM poses), not a reference capture")
-    return run_reference(images, reference, scfg, work, where=Path(cfg.reference))
+    return run_reference(images, reference, scfg, work, where=Path(cfg.reference)), reference
 
 
 @stage_app("sfm")
@@ -132,12 +135,13 @@ def main(cfg: DictConfig, out: Path) -> dict:
     work = out / "colmap_work"
     reference_mode = cfg.images is not None or cfg.reference is not None
     try:
-        res = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
+        res, slam = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
     finally:  # the database and raw models are scratch, kept only on request
         if not cfg.keep_work and work.exists():
             shutil.rmtree(work)
 
     write_transforms_json(out / "transforms.json", res.frames)
+    write_transforms_json(out / "transforms_slam.json", slam)  # y_k for the joint coupling
     if len(res.points):
         write_cloud(out / "sparse.ply", res.points)
     if res.model is not None and res.model.reconstruction is not None:
