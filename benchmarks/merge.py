@@ -1,6 +1,7 @@
 """Merge runtime for a hectare plot with thousands of keyframes (procedural forest, known truth).
 
     python benchmarks/merge.py [--size-m 100] [--sessions 3] [--spacing-m 1.5] [--max-candidates 50]
+    python benchmarks/merge.py --world DIR [slam.key=value ...]   # a `sapling-jax synth` world (tiny, demo, plot)
 
 A 100 × 100 m plot of trunks and bumpy ground; each session walks the rows (lawnmower, 10 m apart,
 row offsets and direction varying per session) with 1.5 m keyframe spacing, drifting odometry
@@ -8,20 +9,30 @@ row offsets and direction varying per session) with 1.5 m keyframe spacing, drif
 scans are the points within 20 m of the sensor, in the base frame, with 1 cm noise. Prints the
 time per step (descriptors, loop verification, pose graph), keyframes per second, the ATE of the
 merged trajectories against the truth (no alignment, in M1) and the accepted-false-loop count.
+
+With ``--world`` it merges a synthetic world's sessions with the merge stage's config
+(``configs/slam/default.yaml`` plus dotlist overrides) and prints the ATE (RMSE, max) of the merged
+keyframes and of the full-rate trajectories against ``T_M1_W · T_W_base`` of ``ground_truth/``, the
+error of each ``T_M1_Mk``, the false-loop count and the wall / CPU seconds (the 5 cm RMSE limit beside).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 from scipy.spatial import cKDTree
 
-from sapling_jax.geometry import make_T, se3_exp, se3_inverse, so3_exp
-from sapling_jax.io import Trajectory
-from sapling_jax.slam.keyframes import SessionScans
+from sapling_jax.geometry import interpolate_poses, make_T, se3_exp, se3_inverse, so3_angle, so3_exp
+from sapling_jax.io import Trajectory, read_cloud, read_session, read_trajectory
+from sapling_jax.slam.keyframes import SessionScans, from_session
 from sapling_jax.slam.merge import MergeConfig, merge_sessions
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "slam" / "default.yaml"
 
 
 def forest(size: float, rng: np.random.Generator) -> np.ndarray:
@@ -52,6 +63,47 @@ def session_walk(size: float, k: int, spacing: float, rng: np.random.Generator) 
     return np.concatenate(path)
 
 
+def _ate(e: np.ndarray) -> str:
+    return f"RMSE {np.sqrt(np.mean(e**2)) * 100:.1f} cm, max {e.max() * 100:.1f} cm"
+
+
+def world_merge(world: Path, overrides: list[str]) -> None:
+    """Merge a synthetic world's sessions and compare with its ground truth in ``M1``."""
+    meta = json.loads((world / "ground_truth" / "world.json").read_text())
+    names = list(meta["sessions"])
+    dotlist = OmegaConf.from_dotlist([o.removeprefix("slam.") for o in overrides])
+    cfg = MergeConfig.from_mapping(OmegaConf.merge(OmegaConf.load(CONFIG), dotlist))
+    w0, c0 = time.perf_counter(), time.process_time()
+    scans = [from_session(read_session(world / "sessions" / n), read_cloud) for n in names]
+    res = merge_sessions(scans, cfg)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    T_M1_W = np.asarray(meta["sessions"][names[0]]["T_M_W"])
+    gts = {n: read_trajectory(world / "ground_truth" / "trajectories" / f"{n}.tum") for n in names}
+
+    def truth(n: str, t_ns: np.ndarray) -> np.ndarray:
+        T_W, ok = interpolate_poses(gts[n].t_ns, gts[n].T, t_ns)
+        assert ok.all(), f"{n}: poses outside the ground truth"
+        return T_M1_W @ T_W
+
+    e_kf, e_full = [], []
+    for n in names:
+        kf, full = res.trajectories[n], res.full_trajectories[n]
+        e_kf.append(np.linalg.norm(kf.positions - truth(n, kf.t_ns)[:, :3, 3], axis=1))
+        e_full.append(np.linalg.norm(full.positions - truth(n, full.t_ns)[:, :3, 3], axis=1))
+        E = se3_inverse(T_M1_W @ se3_inverse(np.asarray(meta["sessions"][n]["T_M_W"]))) @ res.T_M1_Mk[n]
+        print(f"{n}: keyframes {_ate(e_kf[-1])}; full stream {_ate(e_full[-1])}; T_M1_Mk error "
+              f"{np.linalg.norm(E[:3, 3]) * 100:.1f} cm / {np.degrees(so3_angle(E[:3, :3])):.3f}°")
+    T_true = np.concatenate([truth(n, res.trajectories[n].t_ns) for n in names])
+    false = sum(np.linalg.norm((se3_inverse(lp.T_t_s) @ se3_inverse(T_true[lp.t]) @ T_true[lp.s])[:3, 3]) > 0.1
+                for lp in res.loops_accepted)
+    print(f"merged ATE vs truth (in M1, no alignment; limit RMSE < 5 cm): keyframes {_ate(np.concatenate(e_kf))}; "
+          f"full streams {_ate(np.concatenate(e_full))}")
+    print(f"loops: {res.n_candidates} candidates, {len(res.loops)} verified, {len(res.loops_accepted)} accepted, "
+          f"{false} false (> 10 cm from the truth)")
+    print(f"merge {wall:.1f} s wall, {cpu:.1f} s CPU; steps (wall s):",
+          {k: round(v, 1) for k, v in res.timing_s.items()})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size-m", type=float, default=100.0)
@@ -61,7 +113,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scale-error", type=float, default=0.005)
     ap.add_argument("--yaw-deg-per-m", type=float, default=0.005)
-    args = ap.parse_args()
+    ap.add_argument("--world", type=Path, default=None, help="a synthetic world to merge against its truth")
+    args, overrides = ap.parse_known_args()
+    if args.world is not None:
+        world_merge(args.world, overrides)
+        return
     rng = np.random.default_rng(args.seed)
     world = forest(args.size_m, rng)
     tree = cKDTree(world[:, :2])

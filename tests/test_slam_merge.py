@@ -23,7 +23,7 @@ def fast_cfg(**loops) -> MergeConfig:
     cfg.scan_context.max_range_m = 40.0
     cfg.scan_context.threshold = 0.35
     cfg.registration.voxel_m, cfg.registration.max_corr_m, cfg.registration.fine_corr_m = 0.3, 1.0, 0.3
-    cfg.loops.use_global, cfg.loops.intra_session, cfg.loops.max_candidates_per_pair = False, False, 8
+    cfg.loops.use_global, cfg.loops.intra_session, cfg.loops.max_loops_per_pair = False, False, 8
     cfg.loops.max_rmse_m = 0.2
     for k, v in loops.items():
         setattr(cfg.loops, k, v)
@@ -34,7 +34,8 @@ def test_tiny_world_sessions_merge_into_M1_within_5_cm(tiny_world):
     world = json.loads((tiny_world / "ground_truth" / "world.json").read_text())
     names = list(world["sessions"])
     scans = [from_session(read_session(tiny_world / "sessions" / n), read_cloud) for n in names]
-    res = merge_sessions(scans, fast_cfg())
+    cfg = fast_cfg(intra_session=True, max_loops_per_pair=4)
+    res = merge_sessions(scans, cfg)
     T_M1_W = np.asarray(world["sessions"][names[0]]["T_M_W"])
     truth = []
     for n in names:
@@ -60,6 +61,18 @@ def test_tiny_world_sessions_merge_into_M1_within_5_cm(tiny_world):
         assert np.linalg.norm(E[:3, 3]) < 0.1, lp
     cross = [lp for lp in res.loops_accepted if res.node_session[lp.s] != res.node_session[lp.t]]
     assert len(cross) >= 2
+    # verification is capped and spread: per pair ≤ max_loops_per_pair accepted, queries ≥ min_loop_spacing_m apart
+    path = {n: np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(s.trajectory.positions, axis=0), axis=1))]
+            for n, s in zip(names, scans, strict=True)}
+    pairs: dict = {}
+    for lp in res.loops_accepted:
+        pairs.setdefault((res.node_session[lp.s], res.node_session[lp.t]), []).append(
+            path[names[res.node_session[lp.s]]][res.node_index[lp.s]])
+    assert (1, 0) in pairs and any(k == m for k, m in pairs)  # loops across and within sessions
+    for d in pairs.values():
+        assert len(d) <= cfg.loops.max_loops_per_pair
+        assert np.all(np.diff(np.sort(d)) >= cfg.loops.min_loop_spacing_m)
+    assert len(res.loops) < res.n_candidates
 
 
 def _hku(first: int, last: int, stride: int):

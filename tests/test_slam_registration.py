@@ -84,3 +84,33 @@ def test_scan_context_yaw_and_distance():
     assert d_other > 0.3
     db = ScanContextDatabase(np.stack([scan_context(other, cfg), sc_c]), cfg)
     assert db.query(sc_q)[0][0] == 1
+
+
+def test_levelled_scan_context_matches_opposite_headings_of_a_pitched_device():
+    """Same place walked in opposite directions with the device pitched 12°: in the base frames the heights
+    differ by ±r·sin 12°, after levelling by the SLAM roll/pitch the descriptors match and the yaw start
+    gives the true ``R_t_s`` (to a sector)."""
+    from sapling_jax.geometry import make_T
+    from sapling_jax.slam.loops import Loop, yaw_start
+    from sapling_jax.slam.scan_context import levelling
+
+    rng = np.random.default_rng(4)
+    cfg = ScanContextConfig(max_range_m=30.0)
+    trunks = rng.uniform(-25, 25, (60, 2))
+    pts_W = np.concatenate([np.c_[np.repeat(trunks, 30, 0), rng.uniform(0.0, 8, 1800)],
+                            np.c_[rng.uniform(-28, 28, (4000, 2)), rng.normal(0.0, 0.05, 4000)]])
+    pitch = np.radians(12.0)
+
+    def pose(yaw):
+        return make_T(so3_exp(np.array([0.0, 0.0, yaw])) @ so3_exp(np.array([0.0, pitch, 0.0])), np.r_[0.3, -0.2, 1.4])
+
+    T_t, T_s = pose(np.radians(20.0)), pose(np.radians(200.0))
+    scans = [(pts_W - T[:3, 3]) @ T[:3, :3] for T in (T_t, T_s)]  # p_base = Rᵀ (p_W − t)
+    raw = sc_distance(scan_context(scans[1], cfg), scan_context(scans[0], cfg))[0]
+    lev = [scan_context(p @ levelling(T)[:3, :3].T, cfg) for p, T in zip(scans, (T_t, T_s), strict=True)]
+    d, shift = sc_distance(lev[1], lev[0])
+    assert d < 0.05 < raw
+    T_local = np.stack([T_t, T_s])
+    R0 = yaw_start(Loop(1, 0, d, shift_to_yaw(shift, cfg.sectors)), T_local)[:3, :3]
+    R_true = T_t[:3, :3].T @ T_s[:3, :3]
+    assert np.degrees(so3_angle(R0.T @ R_true)) <= 360 / cfg.sectors / 2 + 1e-6

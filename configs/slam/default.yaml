@@ -27,7 +27,10 @@ loops:
   drift_per_m: 0.02
   drift_deg_per_m: 0.1
   min_cross_loops: 2
-  max_candidates_per_pair: 50
+  max_candidates_per_pair: 50  # Scan Context candidates kept per session pair
+  max_loops_per_pair: 24       # verification stops after this many accepted loops per pair ...
+  min_loop_spacing_m: 5.0      # ... and skips queries within this path length of an accepted one
+  proximity_m: 3.0             # candidates from the odometry / verified frame hypothesis within this distance
 sigma_rot_deg: 0.05
 sigma_trans_m: 0.005
 odometry_drift: 0.01

@@ -10,6 +10,7 @@ the distance between the loops (odometry drift).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import networkx as nx
@@ -18,12 +19,19 @@ import numpy as np
 from sapling_jax.geometry import se3_inverse, so3_angle
 
 from .registration import Prepared, RegistrationConfig, register
-from .scan_context import ScanContextDatabase, shift_to_yaw
+from .scan_context import ScanContextDatabase, levelling, shift_to_yaw
 
 
 @dataclass
 class LoopConfig:
-    """Loop search and gates. ``query_stride``: every n-th keyframe queries the database."""
+    """Loop search and gates. ``query_stride``: every n-th keyframe queries the database.
+
+    ``max_loops_per_pair`` / ``min_loop_spacing_m``: per session pair, verification stops after this many
+    accepted loops and skips candidates whose query keyframe lies within this path length of an accepted
+    loop's query (a pose graph needs loops spread along the walk, not one per keyframe). ``proximity_m``:
+    once odometry (or a verified frame hypothesis) predicts where a keyframe lies in the other session,
+    its nearest keyframe within this distance is a candidate (place recognition only bootstraps).
+    """
 
     query_stride: int = 1
     intra_session: bool = True
@@ -38,18 +46,23 @@ class LoopConfig:
     min_cross_loops: int = 2
     max_candidates_per_pair: int = 50
     intra_max_dist_m: float = 10.0
+    max_loops_per_pair: int = 24
+    min_loop_spacing_m: float = 5.0
+    proximity_m: float = 3.0
 
 
 @dataclass
 class Loop:
     """A loop edge candidate and its verdict.
 
-    ``s``/``t`` are global node indices (source = query, target = match); ``T_t_s`` maps source into target.
+    ``s``/``t`` are global node indices (source = query, target = match); ``T_t_s`` maps source into target;
+    ``yaw_rad`` is the Scan Context yaw of the query's levelled frame in the match's (a start for registration).
     """
 
     s: int
     t: int
     sc_distance: float
+    yaw_rad: float = 0.0
     T_t_s: np.ndarray | None = None
     fitness: float = 0.0
     rmse_m: float = float("nan")
@@ -86,8 +99,7 @@ def find_candidates(desc: np.ndarray, session: np.ndarray, t_ns: np.ndarray, sc_
             if not hits or hits[0][1] > sc_threshold:
                 continue
             i, d, shift = hits[0]
-            loop = Loop(q, offsets[m] + i, d)
-            loop.reason = f"{shift_to_yaw(shift, desc.shape[2]):.6f}"  # yaw guess, replaced by the verdict
+            loop = Loop(q, offsets[m] + i, d, shift_to_yaw(shift, desc.shape[2]))
             per_pair.setdefault((k, m), []).append(loop)
     out: list[Loop] = []
     for lps in per_pair.values():
@@ -95,12 +107,31 @@ def find_candidates(desc: np.ndarray, session: np.ndarray, t_ns: np.ndarray, sc_
     return sorted(out, key=lambda lp: (lp.s, lp.t))
 
 
-def verify(loop: Loop, prepared: dict[int, Prepared], reg_cfg: RegistrationConfig, cfg: LoopConfig) -> Loop:
-    """Register the query submap onto the match's, from the Scan Context yaw and (optionally) FPFH+RANSAC."""
-    yaw = float(loop.reason)
-    init = np.eye(4)
-    init[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
-    res = register(prepared[loop.s], prepared[loop.t], reg_cfg, inits=[init], use_global=cfg.use_global,
+def yaw_start(loop: Loop, T_local: np.ndarray | None = None) -> np.ndarray:
+    """``T_t_s`` guess from the Scan Context yaw ψ: ``R_t_s = R_L_t⁻¹ Rz(ψ) R_L_s`` with the levelling rotations
+    of both keyframes (no translation; without ``T_local`` the descriptors were not levelled)."""
+    c, s = np.cos(loop.yaw_rad), np.sin(loop.yaw_rad)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    if T_local is not None:
+        T[:3, :3] = levelling(T_local[loop.t]).T @ T[:3, :3] @ levelling(T_local[loop.s])
+    return T
+
+
+def predicted(loop: Loop, T_local: np.ndarray, H: np.ndarray | None = None) -> np.ndarray:
+    """``T_t_s`` predicted by odometry: ``T_t⁻¹ · H · T_s`` with ``H = T_Mm_Mk`` the source session's frame in
+    the target's (identity within one session)."""
+    H = np.eye(4) if H is None else H
+    return se3_inverse(T_local[loop.t]) @ H @ T_local[loop.s]
+
+
+def verify(loop: Loop, prepared: dict[int, Prepared], reg_cfg: RegistrationConfig, cfg: LoopConfig,
+           init: np.ndarray | None = None, use_global: bool | None = None) -> Loop:
+    """Register the query submap onto the match's from ``init`` (default: the unlevelled Scan Context yaw), with
+    FPFH + RANSAC as the fallback start if ``use_global`` (default ``cfg.use_global``); gate the result."""
+    init = yaw_start(loop) if init is None else init
+    use_global = cfg.use_global if use_global is None else use_global
+    res = register(prepared[loop.s], prepared[loop.t], reg_cfg, inits=[init], use_global=use_global,
                    good=lambda r: r.fitness >= cfg.min_fitness and r.rmse_m <= cfg.max_rmse_m)
     loop.T_t_s, loop.fitness, loop.rmse_m, loop.information = res.T_target_source, res.fitness, res.rmse_m, \
         res.information
@@ -111,6 +142,76 @@ def verify(loop: Loop, prepared: dict[int, Prepared], reg_cfg: RegistrationConfi
     else:
         loop.accepted, loop.reason = True, "verified"
     return loop
+
+
+def proximity_candidates(k: int, m: int, T_local: np.ndarray, session: np.ndarray, t_ns: np.ndarray,
+                         cfg: LoopConfig, H: np.ndarray | None = None) -> list[Loop]:
+    """Per query keyframe of session ``k``, the keyframe of session ``m`` nearest to its predicted position
+    ``H · p_s`` (``H = T_Mm_Mk``; identity within a session, where only earlier keyframes outside
+    ``± exclusion_s`` count) if within ``proximity_m``; ordered along session ``k``."""
+    H = np.eye(4) if H is None else H
+    qs, ts = np.flatnonzero(session == k)[:: cfg.query_stride], np.flatnonzero(session == m)
+    p_t = T_local[ts, :3, 3]
+    out = []
+    for q in qs:
+        d = np.linalg.norm(p_t - (H[:3, :3] @ T_local[q, :3, 3] + H[:3, 3]), axis=1)
+        if k == m:
+            d[(ts >= q) | (np.abs(t_ns[ts] - t_ns[q]) < cfg.exclusion_s * 1e9)] = np.inf
+        j = int(np.argmin(d)) if len(d) else -1
+        if j >= 0 and d[j] <= cfg.proximity_m:
+            out.append(Loop(int(q), int(ts[j]), float("nan")))
+    return out
+
+
+def verify_spread(candidates: list[Loop], prepare_node: Callable[[int], Prepared], T_local: np.ndarray,
+                  path_m: np.ndarray, session: np.ndarray, t_ns: np.ndarray, reg_cfg: RegistrationConfig,
+                  cfg: LoopConfig, on_step: Callable[[], None] | None = None) -> list[Loop]:
+    """Verify loops per session pair, spread along the query session; returns the verified ones.
+
+    Between sessions ``k`` and ``m``: Scan Context candidates (best distance first) from their yaw (+
+    FPFH/RANSAC fallback) until ``min_cross_loops`` accepted loops agree on a frame hypothesis ``H``;
+    then the :func:`proximity_candidates` under ``H``, from the prediction ``T_t⁻¹ H T_s`` (ICP only).
+    Within a session: the proximity candidates by its own odometry. A pair stops at
+    ``max_loops_per_pair`` accepted loops; a candidate whose query lies within ``min_loop_spacing_m``
+    (path length) of an accepted query is skipped. ``prepare_node(n)``: node ``n``'s registration cloud.
+    """
+    prepared: dict[int, Prepared] = {}
+    by_pair: dict[tuple[int, int], list[Loop]] = {}
+    for lp in sorted(candidates, key=lambda lp: lp.sc_distance):
+        k, m = int(session[lp.s]), int(session[lp.t])
+        if k != m:
+            by_pair.setdefault((k, m), []).append(lp)
+    if cfg.intra_session:
+        for k in np.unique(session):
+            by_pair[(int(k), int(k))] = []
+    out: list[Loop] = []
+    for (k, m), sc in sorted(by_pair.items()):
+        accepted: list[Loop] = []
+        H = np.eye(4) if k == m else None
+        queue = list(sc) if k != m else proximity_candidates(k, m, T_local, session, t_ns, cfg)
+        while queue and len(accepted) < cfg.max_loops_per_pair:
+            lp = queue.pop(0)
+            if on_step is not None:
+                on_step()
+            if any(abs(path_m[lp.s] - path_m[a.s]) < cfg.min_loop_spacing_m for a in accepted):
+                continue
+            for n in (lp.s, lp.t):
+                if n not in prepared:
+                    prepared[n] = prepare_node(n)
+            if H is not None:
+                verify(lp, prepared, reg_cfg, cfg, predicted(lp, T_local, H), use_global=False)
+            else:
+                verify(lp, prepared, reg_cfg, cfg, yaw_start(lp, T_local))
+            out.append(lp)
+            if not lp.accepted:
+                continue
+            accepted.append(lp)
+            if H is None and len(accepted) >= cfg.min_cross_loops:
+                keep = consistent_set(accepted, T_local, cfg)
+                if len(keep) >= cfg.min_cross_loops:
+                    H = medoid([frame_hypothesis(accepted[j], T_local) for j in keep])
+                    queue = proximity_candidates(k, m, T_local, session, t_ns, cfg, H)
+    return sorted(out, key=lambda lp: (lp.s, lp.t))
 
 
 def _tolerance(cfg: LoopConfig, dist_m: float) -> tuple[float, float]:

@@ -1,6 +1,7 @@
 """Merge LiDAR SLAM sessions into one pose graph in session 1's map frame ``M1``.
 
-1. Keyframe submaps → Scan Context descriptors; candidates between sessions (and within one).
+1. Keyframe submaps, levelled by the SLAM roll/pitch → Scan Context descriptors; candidates between
+   sessions (and within one).
 2. Verification: FPFH + RANSAC and the Scan Context yaw as starts for point-to-plane/GICP ICP, gated on
    fitness and RMSE; same-session loops checked against odometry, cross-session loops by their
    frame hypotheses ``T_Mm_Mk`` (maximum consistent set).
@@ -24,10 +25,19 @@ from sapling_jax.io.errors import InputError
 from sapling_jax.io.trajectory import Trajectory, session_pose_id
 
 from .keyframes import SessionScans, from_session
-from .loops import Loop, LoopConfig, check_intra, consistent_set, find_candidates, frame_hypothesis, medoid, verify
+from .loops import (
+    Loop,
+    LoopConfig,
+    check_intra,
+    consistent_set,
+    find_candidates,
+    frame_hypothesis,
+    medoid,
+    verify_spread,
+)
 from .pose_graph import Edge, edge_residual, odometry_information, optimise
 from .registration import RegistrationConfig, prepare
-from .scan_context import ScanContextConfig, ScanContextDatabase, scan_context
+from .scan_context import ScanContextConfig, ScanContextDatabase, levelling, scan_context
 
 
 @dataclass
@@ -81,6 +91,7 @@ class MergeResult:
         timing_s: seconds per step.
         full_trajectories: per session, every pose of its full pose stream re-expressed in ``M1``
             (keyframe corrections interpolated), with the session's own ids.
+        n_candidates: place-recognition candidates found (``loops`` holds those verified).
     """
 
     names: list[str]
@@ -92,6 +103,7 @@ class MergeResult:
     residuals: dict
     timing_s: dict
     full_trajectories: dict[str, Trajectory] = field(default_factory=dict)
+    n_candidates: int = 0
 
     @property
     def loops_accepted(self) -> list[Loop]:
@@ -117,7 +129,8 @@ class MergeResult:
         return {
             "n_sessions": len(self.names), "sessions": self.names,
             "n_keyframes": {n: len(self.trajectories[n]) for n in self.names},
-            "loops_candidates": len(self.loops), "loops_accepted": len(self.loops_accepted),
+            "loops_candidates": self.n_candidates, "loops_verified": len(self.loops),
+            "loops_accepted": len(self.loops_accepted),
             "loops_rejected": len(self.loops_rejected), "loops_accepted_by_pair": by_pair,
             "T_M1_Mk": {n: self.T_M1_Mk[n] for n in self.names}, "residuals": self.residuals,
             "timing_s": self.timing_s,
@@ -162,19 +175,17 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
             submaps.append(s.submap(i, cfg.submap_neighbours, cfg.submap_voxel_m))
             if len(submaps[-1]) < 10:
                 raise InputError(s.source, f"session {s.name}: keyframe {i} has only {len(submaps[-1])} points")
-    desc = np.stack([scan_context(p, cfg.scan_context) for p in submaps])
+    desc = np.stack([scan_context(p @ levelling(T).T, cfg.scan_context) for p, T in zip(submaps, T_local, strict=True)])
     dbs = {k: ScanContextDatabase(desc[offsets[k]:offsets[k] + len(s)], cfg.scan_context) for k, s in enumerate(scans)}
     timing["descriptors"] = time.perf_counter() - t0
 
     # 2. candidates and verification
     t1 = time.perf_counter()
-    loops = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets, cfg.loops, T_local)
-    prepared: dict[int, object] = {}
-    for lp in tqdm(loops, desc="verify loops", disable=not cfg.progress, leave=False):
-        for n in (lp.s, lp.t):
-            if n not in prepared:
-                prepared[n] = prepare(submaps[n], cfg.registration, features=False)
-        verify(lp, prepared, cfg.registration, cfg.loops)
+    candidates = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets, cfg.loops,
+                                 T_local)
+    with tqdm(total=len(candidates), desc="verify loops", disable=not cfg.progress, leave=False) as bar:
+        loops = verify_spread(candidates, lambda n: prepare(submaps[n], cfg.registration, features=False), T_local,
+                              path_m, node_session, t_ns, cfg.registration, cfg.loops, bar.update)
     timing["loops"] = time.perf_counter() - t1
 
     # 3. consistency, initial frames
@@ -201,10 +212,11 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
     for k in range(1, len(scans)):
         opts = [(len(cross.get((k, m), [])), m) for m in range(k) if (k, m) in hyp and m in T_M1_Mk0]
         if not opts:
-            mine = [lp for lp in loops if node_session[lp.s] == k and node_session[lp.t] < k]
-            n_ok = sum(lp.reason not in ("",) and not lp.reason.startswith(("fitness", "ICP")) for lp in mine)
+            n_cand = sum(node_session[lp.s] == k and node_session[lp.t] < k for lp in candidates)
+            n_ok = sum(node_session[lp.s] == k and node_session[lp.t] < k and lp.reason != ""
+                       and not lp.reason.startswith(("fitness", "ICP")) for lp in loops)
             raise InputError(scans[k].source, f"session {scans[k].name}: no consistent verified loop closure to "
-                                              f"{names[:k]} ({len(mine)} place-recognition candidates, {n_ok} "
+                                              f"{names[:k]} ({n_cand} place-recognition candidates, {n_ok} "
                                               f"passed registration, {cfg.loops.min_cross_loops} consistent "
                                               f"needed) — it cannot be placed in M1")
         _, m = max(opts)
@@ -263,7 +275,8 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
         "mean_icp_rmse_m": float(np.mean([lp.rmse_m for lp in acc])) if acc else None,
     }
     timing["total"] = time.perf_counter() - t0
-    return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing, full)
+    return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing, full,
+                       len(candidates))
 
 
 def reexpress(full: Trajectory, kf_t_ns: np.ndarray, C: np.ndarray) -> Trajectory:

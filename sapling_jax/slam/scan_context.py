@@ -4,7 +4,10 @@
 (azimuth bin), heights offset by ``z_offset`` so occupied bins are positive and empty ones zero.
 Two descriptors are compared by the column-wise cosine distance minimised over column shifts;
 the best shift is the relative yaw. Candidates come from a KD-tree over the rotation-invariant
-ring keys (row occupancy).
+ring keys (row occupancy). Heights are only comparable between visits in a gravity-levelled frame (a
+handheld device is pitched: a 12° pitch moves a point 40 m ahead by 8 m in the base frame's z, and
+differently for opposite walking directions), so submaps are levelled first with the SLAM roll and
+pitch, :func:`levelling`.
 """
 
 from __future__ import annotations
@@ -37,6 +40,15 @@ def scan_context(xyz: np.ndarray, cfg: ScanContextConfig) -> np.ndarray:
     sc = np.zeros(cfg.rings * cfg.sectors)
     np.maximum.at(sc, ring * cfg.sectors + sector, np.maximum(xyz[:, 2] + cfg.z_offset_m, 0.0))
     return sc.reshape(cfg.rings, cfg.sectors)
+
+
+def levelling(T_M_base: np.ndarray) -> np.ndarray:
+    """``R_L_base`` (3×3): the base rotation with its yaw removed, ``R_L_base = Rz(−ψ) R_M_base`` (the map frame
+    is gravity-aligned, so ``L`` is the base frame levelled: z up, x along the base's heading)."""
+    R = np.asarray(T_M_base, np.float64)[:3, :3]
+    psi = np.arctan2(R[1, 0], R[0, 0])
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
 
 
 def ring_key(sc: np.ndarray) -> np.ndarray:
