@@ -21,5 +21,7 @@ stage_overrides:
   change: []
   compare: []
 traits:
+  accurate:             # demo s01-07 NeRF cloud (75.7k points): 26.7 vs 45.2 s CPU, 69 vs 139 bifurcations (truth 30)
+    max_points: 30000   # the accurate skeleton's voxel grows (8 mm -> ~18 mm) until at most this many are contracted
   segmentation:
     max_points: 30000   # the over-skeleton's voxel grows until at most this many points are contracted (CPU budget)
