@@ -10,6 +10,7 @@ height:
   min_cluster: 10            # clusters smaller than this are outliers
 pruning_curve_m: [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12]
 leaf:
+  rule: tip-radius           # the paper's rule; "subtree": see traits/subtree.yaml
   radius_m: 0.012            # the paper's tip radius; "data" or null: data-derived (extent of each tip's points)
   extent_quantile: 0.9       # data radius: median over tips of this quantile of tip-to-point distances
   sweep_m: [0.004, 0.008, 0.012, 0.02, 0.03, 0.04, 0.06, 0.08, 0.12, 0.15]

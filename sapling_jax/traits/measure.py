@@ -1,8 +1,9 @@
 """``measure_traits(cloud, cfg) -> Traits``: every trait of one sapling cloud.
 
 Height from the full cloud; bifurcations from the accurate skeleton (``down_sample`` 0.008 m, then
-twigs shorter than ``prune_length_m`` pruned); leaf/wood from the tips of the over-skeletonised graph
-(``down_sample`` 0.001 m); the vertical profile of the leaf points. Coordinates are re-centred on the
+twigs shorter than ``prune_length_m`` pruned; ``auto``: ``prune_voxels`` × the voxel the contraction
+used); leaf/wood from the over-skeletonised graph (``down_sample`` 0.001 m) by the paper's tip-radius rule
+or the terminal-subtree rule (``leaf.rule``); the vertical profile of the leaf points. Coordinates are re-centred on the
 cloud's centroid first (float64 offset kept), so UTM-sized clouds give the same answer as local ones.
 """
 
@@ -20,7 +21,7 @@ from sapling_jax.io.errors import InputError
 from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bifurcations, pruning_curve
 from sapling_jax.traits.height import Height, stem_height
 from sapling_jax.traits.profile import Profile, vertical_profile
-from sapling_jax.traits.segmentation import LeafWood, radius_sweep, segment_leaves, wood_scores
+from sapling_jax.traits.segmentation import LeafWood, radius_sweep, segment_leaves, segment_subtrees, wood_scores
 from sapling_jax.traits.skeleton import Contraction, LbcParams, contract
 from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collapse, farthest_point_sample, prune
 
@@ -40,6 +41,7 @@ class Skeleton:
     bifurcations: Bifurcations
     pruning: PruningCurve
     prune_length_m: float
+    prune_length_method: str = "given"
 
 
 @dataclass
@@ -70,11 +72,13 @@ class Traits:
             "bifurcations_sum": acc.bifurcations.sum,
             "tips": acc.bifurcations.tips,
             "prune_length_m": acc.prune_length_m,
+            "prune_length_method": acc.prune_length_method,
             "pruning_curve": {"length_m": acc.pruning.length_m, "deg3": acc.pruning.deg3,
                               "sum": acc.pruning.sum, "tips": acc.pruning.tips},
             "n_leaf": self.leaf_wood.n_leaf,
             "n_wood": self.leaf_wood.n_wood,
             "lwr": self.leaf_wood.lwr,
+            "leaf_rule": self.leaf_wood.rule,
             "leaf_radius_m": self.leaf_wood.radius_m,
             "leaf_radius_method": self.leaf_wood.radius_method,
             "leaf_radius_sweep": self.sweep,
@@ -102,7 +106,7 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     """:class:`LbcParams` from a config mapping (unknown keys rejected, missing ones default)."""
     cfg = dict(cfg or {})
     names = {f.name for f in fields(LbcParams)}
-    unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m"}
+    unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
@@ -115,9 +119,17 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     nodes = farthest_point_sample(c.contracted, cfg.get("fps_fraction", 0.1), cfg.get("fps_min", 15))
     tree = build_tree(nodes, cfg.get("knn", 15))
     curve = pruning_curve(tree, pruning_lengths)
-    length = float(cfg.get("prune_length_m", 0.0))
+    length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m)
     pruned = prune(tree, length)
-    return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned), curve, length)
+    return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned), curve, length, method)
+
+
+def prune_length(value, voxels: float, voxel_m: float) -> tuple[float, str]:
+    """The twig pruning length: ``value`` m, or for ``"auto"`` ``voxels`` × the contraction's voxel (a twig
+    of a few voxels cannot be told from contraction noise; the voxel grows when ``max_points`` caps it)."""
+    if value == "auto":
+        return voxels * voxel_m, f"auto: {voxels:g} x the {voxel_m * 1e3:.1f} mm contraction voxel"
+    return float(value or 0.0), "given"
 
 
 def finite_points(cloud: Cloud) -> tuple[Cloud, int]:
@@ -166,10 +178,16 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
 
     t = time.perf_counter()
     lcfg = dict(cfg.get("leaf", {}))
-    radius = lcfg.get("radius_m", 0.012)
-    leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
-                               (over.contraction.points, over.contraction.contracted),
-                               float(lcfg.get("extent_quantile", 0.9)))
+    contraction = (over.contraction.points, over.contraction.contracted)
+    rule = lcfg.get("rule", "tip-radius")
+    if rule == "subtree":
+        leaf_wood = segment_subtrees(xyz, over.tree, contraction, float(lcfg.get("subtree_length_m", 0.2)))
+    elif rule == "tip-radius":
+        radius = lcfg.get("radius_m", 0.012)
+        leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
+                                   contraction, float(lcfg.get("extent_quantile", 0.9)))
+    else:
+        raise ValueError(f"unknown leaf rule {rule!r} (tip-radius or subtree)")
     labels = cloud.labels
     sweep = radius_sweep(leaf_wood, lcfg.get("sweep_m", [0.004, 0.008, 0.012, 0.02, 0.04, 0.08]), labels)
     seconds["segmentation"] = time.perf_counter() - t

@@ -1,8 +1,13 @@
-"""Leaf/wood split by the paper's tip-radius rule: leaf ``L`` = points within ``r`` of a terminal node of
-the over-skeletonised graph, wood ``W`` = the rest, ``LWR = |L| / |W|``.
+"""Leaf/wood split, ``LWR = |L| / |W|``, by one of two rules on the over-skeletonised graph.
 
+``tip-radius`` (the paper): leaf ``L`` = points within ``r`` of a terminal node, wood ``W`` = the rest.
 One KD-tree query gives every point's distance to its nearest tip, so the rule for any radius (and the
 whole sensitivity sweep) is a comparison; the paper's pipeline ran one radius search per point in Python.
+
+``subtree``: leaf = points whose over-skeleton node lies on a terminal subtree shorter than ``ℓ``
+(the node's reach, its longest path down to a tip, is at most ``ℓ``). On leafy clouds the contraction
+pulls the leaves into the twigs, so a leaf is rarely a tip of its own and the tip rule calls ~all points
+wood; the subtree rule labels the whole leaf-bearing end of each twig instead.
 """
 
 from __future__ import annotations
@@ -17,11 +22,12 @@ from sapling_jax.traits.topology import TreeGraph
 
 @dataclass
 class LeafWood:
-    leaf: np.ndarray  # (N,) bool
-    radius_m: float
+    leaf: np.ndarray  # (N,) bool: score <= radius_m
+    radius_m: float  # threshold on ``score``: the tip radius r, or the subtree length ℓ
     radius_method: str
     tips: np.ndarray  # (T, 3) terminal nodes used
-    tip_distance: np.ndarray  # (N,) distance of each point to its nearest tip
+    score: np.ndarray  # (N,) distance to the nearest tip (tip-radius) or reach of the point's node (subtree)
+    rule: str = "tip-radius"
 
     @property
     def n_leaf(self) -> int:
@@ -91,6 +97,32 @@ def segment_leaves(xyz: np.ndarray, tree: TreeGraph, radius_m: float | None = 0.
     return LeafWood(d <= r, r, method, tips, d)
 
 
+def subtree_reach(tree: TreeGraph) -> np.ndarray:
+    """(K,) longest path length from each node down to a tip of its subtree (0 at tips)."""
+    length = tree.edge_length
+    reach = np.zeros(len(tree.nodes))
+    for u in tree.order()[::-1]:  # children before parents
+        p = tree.parent[u]
+        if p >= 0:
+            reach[p] = max(reach[p], reach[u] + length[u])
+    return reach
+
+
+def point_nodes(xyz: np.ndarray, tree: TreeGraph, points: np.ndarray, contracted: np.ndarray) -> np.ndarray:
+    """(N,) tree node of each point of ``xyz``: the node nearest to the contracted position of the nearest
+    contracted sample (``points[i]`` contracts to ``contracted[i]``)."""
+    _, sample = cKDTree(points).query(xyz, k=1, workers=-1)
+    _, node = cKDTree(tree.nodes).query(contracted, k=1, workers=-1)
+    return node[sample]
+
+
+def segment_subtrees(xyz: np.ndarray, tree: TreeGraph, contraction: tuple[np.ndarray, np.ndarray],
+                     length_m: float) -> LeafWood:
+    """Leaf = points of ``xyz`` (N, 3) whose over-skeleton node has a reach of at most ``length_m``."""
+    score = subtree_reach(tree)[point_nodes(xyz, tree, *contraction)]
+    return LeafWood(score <= length_m, float(length_m), "given", tree.nodes[tree.tips()], score, "subtree")
+
+
 def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1) -> dict:
     """Wood-class precision/recall/F1/IoU and balanced accuracy against labels (others ignored)."""
     labelled = (labels == wood_label) | (labels == leaf_label)
@@ -110,10 +142,11 @@ def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, 
 
 
 def radius_sweep(leaf_wood: LeafWood, radii_m, labels: np.ndarray | None = None) -> list[dict]:
-    """n_leaf, n_wood, LWR (and wood scores when ``labels`` are given) for each radius."""
+    """n_leaf, n_wood, LWR (and wood scores when ``labels`` are given) for each threshold of the rule
+    (tip radius or subtree length)."""
     rows = []
     for r in np.asarray(radii_m, dtype=np.float64):
-        leaf = leaf_wood.tip_distance <= r
+        leaf = leaf_wood.score <= r
         n_leaf = int(leaf.sum())
         row = {"radius_m": float(r), "n_leaf": n_leaf, "n_wood": len(leaf) - n_leaf,
                "lwr": leaf_wood_ratio(n_leaf, len(leaf) - n_leaf)}

@@ -15,4 +15,5 @@ max_points: 200000         # the voxel grows until at most this many points are 
 fps_fraction: 0.1          # skeleton nodes: farthest-point samples of the contracted cloud
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
-prune_length_m: 0.03       # twigs shorter than this (~4 voxels: contraction noise, leaves) are pruned
+prune_length_m: auto       # twigs shorter than prune_voxels x the voxel used (contraction noise, leaves) are pruned
+prune_voxels: 4.0
