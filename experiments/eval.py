@@ -87,16 +87,16 @@ def _plot_per_image(path: Path, per_image: list[dict]) -> None:
 
 def evaluate(tf: TrainedField, frames_test, images, cfg: DictConfig, out: Path) -> dict:
     from sapling_jax.eval.image_metrics import Lpips, psnr, ssim
-    from sapling_jax.nerf.pose_refine import refine_pose
+    from sapling_jax.nerf.pose_refine import refine_poses
 
     lpips = Lpips(str(cfg.lpips_net))
     per_image = []
-    for i, (cam, T, gt, path) in enumerate(zip(frames_test.cameras, frames_test.T_frame_cam, images,
-                                               frames_test.image_paths, strict=True)):
-        if bool(cfg.refine_poses):
-            T, _ = refine_pose(tf.model, tf.params, tf.grid, tf.scene.eval_render(),
-                               pixel_directions(cam), gt.reshape(-1, 3), T, int(cfg.refine_steps),
-                               float(cfg.refine_lr), seed=i)
+    T_test = frames_test.T_frame_cam
+    if bool(cfg.refine_poses):
+        T_test, _ = refine_poses(tf.model, tf.params, tf.grid, tf.scene.eval_render(), T_test,
+                                 [pixel_directions(c) for c in frames_test.cameras], [g.reshape(-1, 3) for g in images],
+                                 int(cfg.refine_steps), float(cfg.refine_lr))
+    for cam, T, gt, path in zip(frames_test.cameras, T_test, images, frames_test.image_paths, strict=True):
         r = render_view(tf, cam, T, int(cfg.chunk))
         img = np.clip(r["rgb"], 0, 1)
         rec = {"name": path.name, "psnr": psnr(img, gt), "ssim": ssim(img, gt), "lpips": float(lpips(img, gt))}

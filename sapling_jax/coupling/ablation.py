@@ -10,7 +10,7 @@ synthetic world's truth; the map frame M is the world frame W). The simulated in
    (scale × (1 ± f), rotation α about the dome centre) into ``S0``, the start of every SfM-based mode.
 
 Then the NeRF is trained with the mode's :class:`.JointCoupling` plug-in, the test views' poses are
-refined with the field frozen (:func:`.evaluate.refine_poses_frozen`), and PSNR/SSIM/LPIPS, pose errors
+refined with the field frozen (:func:`sapling_jax.nerf.pose_refine.refine_poses`), and PSNR/SSIM/LPIPS, pose errors
 vs truth and the exported cloud's accuracy/completeness/F-score are measured.
 """
 
@@ -26,7 +26,7 @@ from sapling_jax.eval.image_metrics import Lpips, psnr, ssim
 from sapling_jax.geometry import sim3_matrix, umeyama
 from sapling_jax.io.frames import Frames
 
-from .evaluate import pose_errors, refine_poses_frozen, registration_cloud_metrics, sim3_errors
+from .evaluate import pose_errors, registration_cloud_metrics, sim3_errors
 from .joint import CouplingConfig, JointCoupling
 from .simulate import noisy_poses, perturb_sim3, random_sim3, sfm_from_truth
 
@@ -117,6 +117,7 @@ def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_t
                   eval_cfg) -> tuple[dict, list[np.ndarray]]:
     """Metrics of a trained case; ``frames_test`` has the (downscaled) test cameras, ``images_test`` the truth."""
     from sapling_jax.nerf.export import density_cloud, remove_outliers, to_frame
+    from sapling_jax.nerf.pose_refine import refine_poses
     from sapling_jax.nerf.rays import pixel_directions
 
     out: dict = {}
@@ -138,8 +139,9 @@ def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_t
     T0_local[:, :3, 3] -= offset
     d_cam = [pixel_directions(c) for c in frames_test.cameras]
     rgb = [im.reshape(-1, 3) for im in images_test]
-    T_ref = refine_poses_frozen(result, T0_local, d_cam, rgb, int(eval_cfg.refine_steps), float(eval_cfg.refine_lr),
-                                float(eval_cfg.refine_lr_final), int(eval_cfg.refine_rays), int(eval_cfg.seed))
+    T_ref, _ = refine_poses(result.model, result.params, result.grid, result.scene.eval_render(), T0_local, d_cam,
+                            rgb, int(eval_cfg.refine_steps), float(eval_cfg.refine_lr), float(eval_cfg.refine_lr_final),
+                            int(eval_cfg.refine_rays), int(eval_cfg.seed))
     lp = Lpips(str(eval_cfg.lpips_net))
     renders0 = render_views(result, T0_local, frames_test.cameras)
     renders = render_views(result, T_ref, frames_test.cameras)

@@ -1,10 +1,9 @@
-"""Fair evaluation of a coupling: test poses refined with the field frozen, pose errors vs truth.
+"""Fair evaluation of a coupling: pose and Sim(3) errors vs truth, and what the frame error does to a cloud.
 
 Refining training poses lowers held-out PSNR unless the test views' poses get the same chance, so
 every method's test views start from its own estimate (``N(S·z_k)`` for SfM-based couplings, the SLAM
-pose for ``slam_only``) and get the same budget: ``steps`` Adam steps on per-view corrections
-``T_k·exp(ξ_k)`` minimising the photometric L2 of ``n_rays`` random pixels, the radiance field, the
-occupancy grid and the mean appearance embedding frozen (BARF evaluates the same way, 100 steps).
+pose for ``slam_only``) and get the same budget of frozen-field refinement
+(:func:`sapling_jax.nerf.pose_refine.refine_poses`; BARF evaluates the same way, 100 steps).
 
 Pose errors are given in the map frame as estimated (absolute: the map is metric and fixed by SLAM)
 and after a Sim(3) Umeyama alignment of the camera centres to truth (the usual BARF/CamP protocol).
@@ -12,64 +11,9 @@ and after a Sim(3) Umeyama alignment of the camera centres to truth (the usual B
 
 from __future__ import annotations
 
-from functools import partial
-
-import jax
-import jax.numpy as jnp
 import numpy as np
-import optax
 
 from sapling_jax.geometry import se3_inverse, se3_log, sim3_decompose, umeyama
-from sapling_jax.geometry.lie_jax import se3_exp
-from sapling_jax.nerf.rays import rays_from_poses
-from sapling_jax.nerf.renderer import render_rays
-
-
-def refine_poses_frozen(result, T_local: np.ndarray, d_cam: list[np.ndarray], rgb: list[np.ndarray],
-                        steps: int = 100, lr: float = 1e-3, lr_final: float = 1e-4, n_rays: int = 512,
-                        seed: int = 0) -> np.ndarray:
-    """Refined ``T_local (M, 4, 4)`` of M test views given their pixels' camera-frame directions
-    ``d_cam[k] (P_k, 3)`` and colours ``rgb[k] (P_k, 3)``; ``result`` is the trainer's ``TrainResult``.
-    ``steps = 0`` returns the poses unchanged."""
-    T_local = np.asarray(T_local, np.float64)
-    if steps <= 0:
-        return T_local.copy()
-    cam = np.concatenate([np.full(len(d), k, np.int32) for k, d in enumerate(d_cam)])
-    d_all = jnp.asarray(np.concatenate(d_cam).astype(np.float32))
-    rgb_all = jnp.asarray(np.concatenate(rgb).astype(np.float32))
-    cam_all = jnp.asarray(cam)
-    R0 = jnp.asarray(T_local[:, :3, :3], jnp.float32)
-    t0 = jnp.asarray(T_local[:, :3, 3], jnp.float32)
-    spec = result.scene.render
-    model, field, grid = result.model, result.params, result.grid
-    tx = optax.adam(optax.exponential_decay(lr, steps, lr_final / lr))
-
-    def loss_fn(xi, key):
-        k_idx, k_march = jax.random.split(key)
-        idx = jax.random.randint(k_idx, (n_rays,), 0, d_all.shape[0])
-        c = cam_all[idx]
-        D = se3_exp(xi)[c]
-        R = R0[c] @ D[:, :3, :3]
-        t = jnp.einsum("bij,bj->bi", R0[c], D[:, :3, 3]) + t0[c]
-        o, d = rays_from_poses(R, t, d_all[idx])
-        out = render_rays(model, field, o, d, jnp.full((n_rays,), -1, jnp.int32), grid, spec, key=k_march)
-        m = out["ray_complete"].astype(jnp.float32)
-        se = jnp.sum((out["rgb"] - rgb_all[idx]) ** 2, axis=-1)
-        return jnp.sum(se * m) / jnp.maximum(jnp.sum(m), 1.0)
-
-    @partial(jax.jit, donate_argnums=(0, 1))
-    def step(xi, state, key):
-        g = jax.grad(loss_fn)(xi, key)
-        upd, state = tx.update(g, state, xi)
-        return optax.apply_updates(xi, upd), state
-
-    xi = jnp.zeros((len(T_local), 6), jnp.float32)
-    state = tx.init(xi)
-    key = jax.random.PRNGKey(seed)
-    for k in range(steps):
-        xi, state = step(xi, state, jax.random.fold_in(key, k))
-    D = np.asarray(se3_exp(jnp.asarray(xi, jnp.float32)), np.float64)
-    return T_local @ D
 
 
 def rotation_angle_deg(R: np.ndarray) -> np.ndarray:

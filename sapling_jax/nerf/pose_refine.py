@@ -1,7 +1,11 @@
 """Test-view pose refinement with the field frozen (fair evaluation of pose-refined models, BARF/CamP).
 
-The pose is ``T = T_0 · exp(ξ^)`` with a camera-frame twist ``ξ = (ρ, φ)`` (``lie_jax.se3_exp``),
-optimised by Adam on the photometric loss of random pixels of the view; field and grid stay fixed.
+View ``k``'s pose is ``T_k = T0_k · exp(ξ_k^)`` with a camera-frame twist ``ξ_k = (ρ, φ)``
+(``lie_jax.se3_exp``); all views' twists are optimised together by Adam (learning rate ``lr`` decaying
+exponentially to ``lr_final``) on the photometric L2 of ``n_rays`` random pixels *per view* per step.
+The field, the occupancy grid and the mean appearance embedding stay fixed, so a view cannot change the
+scene, only where it looks from. The one refiner of the codebase: ``sapling-jax eval refine_poses=true``
+and the coupling ablation both call :func:`refine_poses`.
 """
 
 from __future__ import annotations
@@ -22,36 +26,53 @@ from .rays import rays_from_poses
 from .renderer import RenderSpec, render_rays
 
 
-def refine_pose(model: RadianceField, params, grid: OccupancyGrid, spec: RenderSpec, d_cam: np.ndarray,
-                rgb: np.ndarray, T0: np.ndarray, steps: int = 100, lr: float = 1e-3, n_rays: int = 1024,
-                seed: int = 0) -> tuple[np.ndarray, list[float]]:
-    """``(T_local_cam (4, 4), losses)`` refined from ``T0`` on the pixels ``d_cam (P, 3)``/``rgb (P, 3)``."""
-    tx = optax.adam(lr)
-    xi = jnp.zeros(6, jnp.float32)
-    opt = tx.init(xi)
-    T0j = jnp.asarray(T0, jnp.float32)
-    d_all, c_all = jnp.asarray(d_cam), jnp.asarray(rgb)
+def refine_poses(model: RadianceField, params, grid: OccupancyGrid, spec: RenderSpec, T0: np.ndarray,
+                 d_cam: list[np.ndarray], rgb: list[np.ndarray], steps: int = 100, lr: float = 1e-3,
+                 lr_final: float | None = None, n_rays: int = 1024, seed: int = 0
+                 ) -> tuple[np.ndarray, list[float]]:
+    """Refined ``T_local_cam (M, 4, 4)`` from ``T0 (M, 4, 4)`` and the loss per step.
+
+    ``d_cam[k] (P_k, 3)`` / ``rgb[k] (P_k, 3)``: camera-frame directions and colours of view ``k``'s
+    pixels (views may differ in size); ``lr_final`` None = constant ``lr``; ``steps = 0`` returns ``T0``."""
+    T0 = np.asarray(T0, np.float64).reshape(-1, 4, 4)
+    m = len(T0)
+    if len(d_cam) != m or len(rgb) != m:
+        raise ValueError(f"{m} poses but {len(d_cam)} direction sets and {len(rgb)} colour sets")
+    if steps <= 0:
+        return T0.copy(), []
+    sizes = np.array([len(d) for d in d_cam], np.int64)
+    starts = jnp.asarray(np.concatenate([[0], np.cumsum(sizes)[:-1]]), jnp.int32)
+    sizes_j = jnp.asarray(sizes, jnp.float32)
+    d_all = jnp.asarray(np.concatenate(d_cam).astype(np.float32))
+    c_all = jnp.asarray(np.concatenate(rgb).astype(np.float32))
+    R0 = jnp.asarray(T0[:, :3, :3], jnp.float32)
+    t0 = jnp.asarray(T0[:, :3, 3], jnp.float32)
+    view = jnp.repeat(jnp.arange(m, dtype=jnp.int32), n_rays)
+    tx = optax.adam(lr if lr_final is None else optax.exponential_decay(lr, steps, lr_final / lr))
+
+    def loss_fn(xi, key):
+        k_idx, k_march = jax.random.split(key)
+        # stratified by view: n_rays uniform pixels of every view
+        idx = starts[view] + (jax.random.uniform(k_idx, view.shape) * sizes_j[view]).astype(jnp.int32)
+        idx = jnp.minimum(idx, starts[view] + sizes_j[view].astype(jnp.int32) - 1)
+        D = se3_exp(xi)[view]
+        R = R0[view] @ D[:, :3, :3]
+        t = jnp.einsum("bij,bj->bi", R0[view], D[:, :3, 3]) + t0[view]
+        o, d = rays_from_poses(R, t, d_all[idx])
+        out = render_rays(model, params, o, d, jnp.full(view.shape, -1, jnp.int32), grid, spec, key=k_march)
+        return photometric(out["rgb"], c_all[idx], out["ray_complete"], "l2")
 
     @partial(jax.jit, donate_argnums=(0, 1))
     def step(xi, opt, key):
-        k_idx, k_march = jax.random.split(key)
-        idx = jax.random.randint(k_idx, (n_rays,), 0, d_all.shape[0])
-
-        def loss_fn(xi):
-            T = T0j @ se3_exp(xi)
-            o, d = rays_from_poses(jnp.broadcast_to(T[:3, :3], (n_rays, 3, 3)),
-                                   jnp.broadcast_to(T[:3, 3], (n_rays, 3)), d_all[idx])
-            out = render_rays(model, params, o, d, jnp.full(n_rays, -1, jnp.int32), grid, spec, key=k_march)
-            return photometric(out["rgb"], c_all[idx], out["ray_complete"], "l2")
-
-        loss, g = jax.value_and_grad(loss_fn)(xi)
+        loss, g = jax.value_and_grad(loss_fn)(xi, key)
         upd, opt = tx.update(g, opt, xi)
         return optax.apply_updates(xi, upd), opt, loss
 
+    xi = jnp.zeros((m, 6), jnp.float32)
+    opt = tx.init(xi)
     key = jax.random.PRNGKey(seed)
     losses = []
     for k in range(steps):
         xi, opt, loss = step(xi, opt, jax.random.fold_in(key, k))
         losses.append(float(loss))
-    T = np.asarray(T0, np.float64) @ np.asarray(se3_exp(xi), np.float64)
-    return T, losses
+    return T0 @ np.asarray(se3_exp(jnp.asarray(xi)), np.float64), losses
