@@ -21,8 +21,8 @@ API other stages use:
   ``result.scene.eval_render()``; ``image_idx = -1`` is the mean appearance); ``rgb, depth, depth_median,
   acc, ray_complete`` per ray, ``weights``/``t`` per packed sample (B,), not (R, S);
   ``renderer.render_camera_rays(...)`` renders a whole view in chunks.
-- ``pose_refine.refine_pose(model, params, grid, spec, d_cam, rgb, T0, steps, lr)`` — a test view's pose
-  with the field frozen.
+- ``pose_refine.refine_poses(model, params, grid, spec, T0 (M,4,4), d_cam [M], rgb [M], steps, lr, lr_final,
+  n_rays) -> (T, losses)`` — test views' poses with the field frozen (eval and the coupling ablation).
 - ``trained.load_trained(run_dir) -> TrainedField``; ``export.density_cloud / depth_cloud /
   remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud`` back-projects the median
   depth by default; ``sapling-jax export`` defaults to it with ``acc_threshold=0.9``).
