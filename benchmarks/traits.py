@@ -10,6 +10,14 @@ the radius sweep). Peers: PC-Skeletor ≈ 1.1–1.7 ms per point on 2 cores (REF
 faster, segmentation ≤ 10 s per 10⁶ points. Wall and CPU seconds are both printed (a shared machine
 inflates wall time).
 
+``clouds``: labelled clouds (the synthetic world's ``ground_truth/saplings/<id>/<season>/cloud.ply`` with
+its ``traits.json``, or the real palm ``pytlidar_tree_1.las`` against a geometric reference: trunk below
+4.5 m = wood, fronds beyond 0.5 m of the trunk axis above 5 m = leaf, the rest ignored) measured with the
+traits configs named by ``--configs`` (e.g. ``default subtree``): wood F1, LWR and bifurcations vs truth,
+wall and CPU seconds of the whole traits measurement.
+
+    python benchmarks/traits.py clouds PATH... [--configs default subtree] [--override traits.accurate.max_points=30000]
+
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
 height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
 branch found and located, winter LWR ≈ 0.
@@ -125,9 +133,56 @@ def truth(seeds: list[int], density: float, fast: bool = False) -> None:
               f"dLWR {ch.deltas['delta_lwr']:+.2f}", flush=True)
 
 
+def palm_reference(xyz: np.ndarray) -> np.ndarray:
+    """Reference labels of the real palm by geometry (not by any trait code): 0 trunk, 1 frond, 2 ignored."""
+    z = xyz[:, 2] - xyz[:, 2].min()
+    axis = np.median(xyz[z < 4.5, :2], axis=0)
+    off_axis = np.linalg.norm(xyz[:, :2] - axis, axis=1) > 0.5
+    return np.where(z < 4.5, 0, np.where((z >= 5.0) & off_axis, 1, 2)).astype(np.int32)
+
+
+def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
+    import json
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from sapling_jax.io import read_cloud
+
+    cfgs = {}
+    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "configs"), version_base=None):
+        for name in configs:
+            c = compose("traits", overrides=["cloud=x", f"traits={name}", *overrides])
+            cfgs[name] = OmegaConf.to_container(c.traits, resolve=True)
+    for path in map(Path, paths):
+        cloud = read_cloud(path)
+        truth_file = path.parent / "traits.json"
+        truth = json.loads(truth_file.read_text()) if truth_file.exists() else {}
+        labels = cloud.labels if truth else palm_reference(cloud.xyz)
+        cloud = Cloud(cloud.xyz, labels=labels)
+        wood, leaf = int((labels == 0).sum()), int((labels == 1).sum())
+        t_lwr = leaf / max(wood, 1)
+        tag = "/".join(path.parts[-3:-1]) if truth else path.name
+        for name, cfg in cfgs.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            tr = measure_traits(cloud, cfg)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            sc = wood_scores(tr.leaf_wood.leaf, labels)
+            b, tb = tr.accurate.bifurcations.deg3, truth.get("bifurcations_deg3")
+            bif = f"bif {b} truth {tb} ({100 * (b - tb) / tb:+.0f} %)" if tb else f"bif {b} (no truth)"
+            print(f"{tag:<22} {name:<8} n={len(cloud):>6} | wood F1 {sc['wood_f1']:.2f} "
+                  f"(P {sc['wood_precision']:.2f} R {sc['wood_recall']:.2f}) LWR {tr.leaf_wood.lwr:6.2f} "
+                  f"truth {t_lwr:5.2f} ({100 * (tr.leaf_wood.lwr - t_lwr) / t_lwr:+.0f} %) | {bif} "
+                  f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["speed", "truth"])
+    ap.add_argument("what", choices=["speed", "truth", "clouds"])
+    ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
+    ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
+    ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
     ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
     ap.add_argument("--stages", nargs="+", default=list(STAGES), choices=list(STAGES))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
@@ -136,6 +191,8 @@ def main() -> None:
     a = ap.parse_args()
     if a.what == "speed":
         speed(a.sizes, a.stages)
+    elif a.what == "clouds":
+        clouds(a.paths, a.configs, a.override)
     else:
         truth(a.seeds, a.density, a.fast)
 
