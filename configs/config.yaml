@@ -7,6 +7,7 @@ defaults:
   - georef: default
   - sfm: default
   - nerf: cpu
+  - coupling: loose
   - traits: default
   - _self_
 

@@ -2,6 +2,7 @@
 defaults:
   - pipeline/stage@_here_
   - nerf: default
+  - coupling: loose
   - _self_
 data:
   path: ???               # transforms.json, or an LLFF folder (poses_bounds.npy); `data=PATH` sets this
@@ -10,6 +11,7 @@ data:
   white_background: false # RGBA images composited on white
   aabb: null              # [[min], [max]] local box; null = the transforms' aabb or one fitted to the cameras
   box_scale: 0.5          # fitted box half side / median camera distance
+  slam: null              # SLAM camera poses for coupling=joint|slam_only; null = transforms_slam.json beside path
 train:
   max_steps: 30000
   max_seconds: null       # stop at whichever of max_steps / max_seconds comes first

@@ -4,6 +4,13 @@
 same as ``data.path=PATH``; ``data.downscale``, ``data.holdout_every`` and ``data.white_background``
 set the images. Every ``data.holdout_every``-th image is held out (used by ``sapling-jax eval``).
 Writes ``config.yaml``, ``checkpoints/``, ``tb/`` and ``train.json`` into ``out=``.
+
+``coupling=joint`` (or ``slam_only``) learns the poses with the field (:mod:`sapling_jax.coupling`): it
+needs the images' SLAM camera poses ``y_k``, ``data.slam`` (default ``transforms_slam.json`` beside the
+data, as ``sapling-jax sfm`` writes it). Such a run also writes ``transforms.json`` (every frame at its
+coupled pose; the run's ``config.yaml`` names it as ``data.path``, so eval and export use those poses,
+the input is kept as ``data.input_path``) and ``coupling.json`` (learned Sim(3) correction, camera changes,
+residuals to SLAM). ``coupling=loose`` (the default) trains on the data's poses as they are.
 """
 
 from __future__ import annotations
@@ -11,9 +18,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from omegaconf import DictConfig
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
 
-from sapling_jax.io import InputError, read_llff, read_transforms_json
+from sapling_jax.io import InputError, read_llff, read_transforms_json, write_json, write_transforms_json
 from sapling_jax.io.frames import Frames
 from sapling_jax.nerf.data import check_frames, holdout_split, scene_box
 from sapling_jax.nerf.train import TrainingDiverged, train
@@ -49,6 +57,43 @@ def enable_compile_cache(path: str | None) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def load_coupling(cfg: DictConfig, frames: Frames):
+    """The pose plug-in of ``cfg.coupling`` for the capture ``frames`` (None for ``loose``: fixed poses)."""
+    from sapling_jax.coupling import CouplingConfig
+    from sapling_jax.coupling.posed import joint_from_frames, match_poses
+
+    if cfg.get("coupling") is None:
+        return None
+    d = OmegaConf.to_container(cfg.coupling, resolve=True)
+    d["max_steps"] = int(cfg.train.max_steps)  # the pose schedules span the whole run
+    try:
+        ccfg = CouplingConfig.from_dict(d)
+    except ValueError as err:
+        raise InputError(None, f"coupling: {err}") from None
+    if ccfg.mode == "loose":
+        return None
+    data = Path(cfg.data.path)
+    slam_path = Path(cfg.data.slam) if cfg.data.get("slam") else (data if data.is_dir() else data.parent) / (
+        "transforms_slam.json")
+    if not slam_path.is_file():
+        raise InputError(slam_path, f"coupling={ccfg.mode} needs the SLAM camera poses of the images (written by "
+                                    "sapling-jax sfm; or set data.slam=PATH)")
+    y, missing = match_poses(frames, read_transforms_json(slam_path, check_images=False))
+    if missing:
+        raise InputError(slam_path, f"no SLAM pose for {len(missing)} of {len(frames)} images, e.g. {missing[0]}")
+    return joint_from_frames(ccfg, frames, y)
+
+
+def write_coupling(out: Path, coupling, pose_params, frames: Frames, frames_train: Frames) -> None:
+    """``transforms.json`` at the coupled poses and ``coupling.json`` (see the module docstring)."""
+    from sapling_jax.coupling.posed import absolute_poses, coupled_frames, coupling_summary
+
+    pp = {"sim3": {k: np.asarray(v) for k, v in pose_params["sim3"].items()}, "delta": np.asarray(pose_params["delta"])}
+    write_transforms_json(out / "transforms.json", coupled_frames(coupling, pp, frames))
+    write_json(out / "coupling.json", {**coupling_summary(coupling, pp, absolute_poses(frames_train)),
+                                       "config": coupling.cfg.as_dict()})
+
+
 def rewrite_data_override(argv: list[str]) -> list[str]:
     """``data=PATH`` → ``data.path=PATH`` (``data`` is also the node of ``data.downscale`` etc.)."""
     return [f"data.path={a[len('data='):]}" if a.startswith("data=") else a for a in argv]
@@ -64,11 +109,18 @@ def _app():
         if frames.aabb is None and cfg.data.aabb is None:  # one box for the train and the test views
             frames.aabb = scene_box(frames, float(cfg.data.box_scale))
         frames_train, frames_test = split_frames(frames, int(cfg.data.holdout_every))
+        coupling = load_coupling(cfg, frames)
+        if coupling is not None:  # the run's config.yaml points eval/export at the coupled poses
+            cfg = cfg.copy()
+            OmegaConf.set_struct(cfg, False)
+            cfg.data.input_path, cfg.data.path = str(cfg.data.path), str(out / "transforms.json")
         try:
-            res = train(frames_train, cfg, out, frames_val=frames_test if len(frames_test) else None)
+            res = train(frames_train, cfg, out, coupling=coupling, frames_val=frames_test if len(frames_test) else None)
         except TrainingDiverged as err:
             print(f"sapling-jax train: error: {err}", file=sys.stderr)
             sys.exit(3)
+        if coupling is not None:
+            write_coupling(out, coupling, res.pose_params, frames, frames_train)
         print(f"trained {res.steps} steps in {res.seconds:.1f} s ({res.samples_per_second / 1e6:.3f} M samples/s), "
               f"batch PSNR {res.final_psnr:.2f} dB -> {out}")
 

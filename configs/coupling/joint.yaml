@@ -16,4 +16,6 @@ lr_sim3_final: 1.0e-4
 lr_delta: 1.0e-3         # Adam on δ_k (BARF-like 1e-3 → 1e-5)
 lr_delta_final: 1.0e-5
 delay_frac: 0.1          # pose updates wait this fraction of training (the field forms first)
-max_steps: ${train.max_steps}
+c2f_start_frac: 0.0      # BARF coarse-to-fine: hash level l fades in while training progress passes
+c2f_end_frac: 0.4        #   start + (end - start)·[l, l+1]/L (all levels from c2f_end_frac on); end <= start: off
+max_steps: ${oc.select:train.max_steps,2000}  # the train stage always sets train.max_steps

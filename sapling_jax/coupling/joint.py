@@ -33,7 +33,7 @@ import optax
 from sapling_jax.geometry.lie_jax import se3_exp
 from sapling_jax.io.frames import Frames
 
-from .schedule import pose_lr_schedule
+from .schedule import c2f_level_weights, pose_lr_schedule
 from .sim3_param import sim3_apply_params, sim3_params_zero, sim3_split
 from .tie import KERNELS, delta_prior, tie_loss
 
@@ -60,6 +60,8 @@ class CouplingConfig:
     lr_delta: float = 1e-3
     lr_delta_final: float = 1e-5
     delay_frac: float = 0.0
+    c2f_start_frac: float = 0.0
+    c2f_end_frac: float = 0.0
     max_steps: int = 2000
 
     def __post_init__(self) -> None:
@@ -70,6 +72,9 @@ class CouplingConfig:
         for k in ("slam_sigma_t_m", "slam_sigma_r_deg", "delta_sigma_t_m", "delta_sigma_r_deg", "kernel_scale"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"coupling.{k} must be > 0, got {getattr(self, k)}")
+        if not 0.0 <= self.c2f_start_frac <= 1.0 or not 0.0 <= self.c2f_end_frac <= 1.0:
+            raise ValueError(f"coupling.c2f_start_frac/c2f_end_frac must be in [0, 1], got "
+                             f"{self.c2f_start_frac}, {self.c2f_end_frac}")
 
     @classmethod
     def from_dict(cls, d: dict) -> CouplingConfig:
@@ -191,6 +196,14 @@ class JointCoupling:
         txs = {"sim3": adam(cfg.lr_sim3, cfg.lr_sim3_final) if learn_s else optax.set_to_zero(),
                "delta": adam(cfg.lr_delta, cfg.lr_delta_final) if learn_d else optax.set_to_zero()}
         return optax.multi_transform(txs, {"sim3": "sim3", "delta": "delta"})
+
+    def level_weights(self, step: Any, n_levels: int) -> jnp.ndarray | None:
+        """BARF coarse-to-fine weights of the hash levels while poses are learned (None: all levels on,
+        always in ``loose`` mode and when ``c2f_end_frac <= c2f_start_frac``)."""
+        cfg = self.cfg
+        if cfg.mode == "loose" or cfg.c2f_end_frac <= cfg.c2f_start_frac:
+            return None
+        return c2f_level_weights(step, cfg.max_steps, n_levels, cfg.c2f_start_frac, cfg.c2f_end_frac)
 
     # --- results on the host ----------------------------------------------------------------------
     def T_M_cam(self, params: dict) -> np.ndarray:
