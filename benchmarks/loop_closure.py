@@ -3,6 +3,7 @@ within 3 m; Recall@1 and the precision–recall curve of Scan Context over its d
 the verified loops of the full merge).
 
     python benchmarks/loop_closure.py --world DIR   # a `sapling-jax synth` world (default: demo in a tmp dir)
+    python benchmarks/loop_closure.py --world DIR --unlevelled   # descriptors in the (pitched) base frame
 
 Prints, per Scan Context threshold, the candidates' precision and recall, F1max and Recall@1, and for
 the merge (ICP gates + consistency + robust graph) the accepted loops' precision (the false-loop count).
@@ -22,7 +23,7 @@ from sapling_jax.geometry import interpolate_poses, se3_inverse
 from sapling_jax.io import read_cloud, read_session, read_trajectory
 from sapling_jax.slam.keyframes import from_session
 from sapling_jax.slam.merge import MergeConfig, merge_sessions
-from sapling_jax.slam.scan_context import ScanContextConfig, ScanContextDatabase, scan_context
+from sapling_jax.slam.scan_context import ScanContextConfig, ScanContextDatabase, levelling, scan_context
 
 
 def main() -> None:
@@ -31,6 +32,7 @@ def main() -> None:
     ap.add_argument("--preset", default="demo")
     ap.add_argument("--revisit-m", type=float, default=3.0)
     ap.add_argument("--max-candidates", type=int, default=30)
+    ap.add_argument("--unlevelled", action="store_true", help="Scan Context without the SLAM roll/pitch levelling")
     args = ap.parse_args()
     world = args.world
     if world is None:
@@ -49,7 +51,10 @@ def main() -> None:
     cfg = MergeConfig(progress=False)
     sc_cfg = ScanContextConfig(max_range_m=40.0)
     t0 = time.perf_counter()
-    desc = [np.stack([scan_context(s.submap(i, cfg.submap_neighbours, cfg.submap_voxel_m), sc_cfg)
+    def level(s, i):
+        return np.eye(3) if args.unlevelled else levelling(s.trajectory.T[i])
+
+    desc = [np.stack([scan_context(s.submap(i, cfg.submap_neighbours, cfg.submap_voxel_m) @ level(s, i).T, sc_cfg)
                       for i in range(len(s))]) for s in scans]
     t_desc = (time.perf_counter() - t0) / sum(len(s) for s in scans)
     db = ScanContextDatabase(desc[0], sc_cfg)
@@ -88,8 +93,8 @@ def main() -> None:
         E = se3_inverse(lp.T_t_s) @ se3_inverse(T_W[lp.t]) @ T_W[lp.s]
         false += int(np.linalg.norm(E[:3, 3]) > 0.3)
     ver = [lp for lp in res.loops if lp.reason == "verified" or lp.accepted]
-    print(f"merge ({time.perf_counter() - t0:.0f} s): candidates {len(res.loops)}, accepted "
-          f"{len(res.loops_accepted)}, rejected {len(res.loops_rejected)}, accepted false loops (> 0.3 m from "
+    print(f"merge ({time.perf_counter() - t0:.0f} s): candidates {res.n_candidates}, verified {len(res.loops)}, "
+          f"accepted {len(res.loops_accepted)}, rejected {len(res.loops_rejected)}, accepted false loops (> 0.3 m from "
           f"truth) {false} → precision {1 - false / max(len(res.loops_accepted), 1):.3f} (peer: zero false loops); "
           f"passed the ICP gates {len(ver)}")
 

@@ -30,7 +30,7 @@ loops:
   max_candidates_per_pair: 50  # Scan Context candidates kept per session pair
   max_loops_per_pair: 24       # verification stops after this many accepted loops per pair ...
   min_loop_spacing_m: 5.0      # ... and skips queries within this path length of an accepted one
-  proximity_m: 3.0             # candidates from the odometry / verified frame hypothesis within this distance
+  proximity_m: 8.0             # candidates from the odometry / verified frame hypothesis within this distance
 sigma_rot_deg: 0.05
 sigma_trans_m: 0.005
 odometry_drift: 0.01

@@ -48,7 +48,7 @@ class LoopConfig:
     intra_max_dist_m: float = 10.0
     max_loops_per_pair: int = 24
     min_loop_spacing_m: float = 5.0
-    proximity_m: float = 3.0
+    proximity_m: float = 8.0
 
 
 @dataclass

@@ -2,8 +2,11 @@
 
 1. Keyframe submaps, levelled by the SLAM roll/pitch → Scan Context descriptors; candidates between
    sessions (and within one).
-2. Verification: FPFH + RANSAC and the Scan Context yaw as starts for point-to-plane/GICP ICP, gated on
-   fitness and RMSE; same-session loops checked against odometry, cross-session loops by their
+2. Verification (:func:`.loops.verify_spread`), point-to-plane/GICP ICP gated on fitness and RMSE:
+   between two sessions from the Scan Context yaw (FPFH + RANSAC fallback) until two loops agree on
+   ``T_Mm_Mk``, then from that prediction for the keyframes it brings within ``proximity_m``; within a
+   session from its odometry. Per pair at most ``max_loops_per_pair``, ``min_loop_spacing_m`` apart
+   along the walk. Same-session loops are checked against odometry, cross-session loops by their
    frame hypotheses ``T_Mm_Mk`` (maximum consistent set).
 3. Initial ``T_M1_Mk`` from the consistent loops; pose graph with per-session odometry edges and robust
    loop edges, node 0 (session 1's first keyframe) anchored; open3d LM; loops the robust kernel
