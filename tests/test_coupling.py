@@ -281,3 +281,30 @@ def test_random_rotation_is_a_rotation():
     R = random_rotation(np.random.default_rng(0))
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_coarse_to_fine_weights_reach_the_encoding_only_while_poses_are_learned():
+    """``level_weights``: None for ``loose`` (and c2f off), BARF weights otherwise; the encoding scales level ``l``'s
+    block of the unweighted features by ``w_l`` and the trainer passes them as the field's ``c2f`` variables."""
+    from sapling_jax.nerf.hash_encoding import HashGridSpec, encode, init_tables
+    from sapling_jax.nerf.poses import FixedPoses, field_variables
+
+    T = dome(6)
+    joint = JointCoupling(CouplingConfig(mode="joint", c2f_start_frac=0.1, c2f_end_frac=0.5, max_steps=100), T, T,
+                          np.eye(4))
+    loose = JointCoupling(CouplingConfig(mode="loose", c2f_start_frac=0.1, c2f_end_frac=0.5, max_steps=100), T, T,
+                          np.eye(4))
+    assert loose.level_weights(30, 4) is None and FixedPoses().level_weights(30, 4) is None
+    # progress 0.3: α = 4·(0.3 − 0.1)/0.4 = 2 → levels 0, 1 on, 2 and 3 off; progress 0.2: α = 1 → level 1 off
+    assert np.allclose(joint.level_weights(30, 4), [1, 1, 0, 0])
+    assert np.allclose(joint.level_weights(20, 4), [1, 0, 0, 0])
+    assert np.allclose(joint.level_weights(25, 4), [1, 0.5, 0, 0], atol=1e-6)
+    spec = HashGridSpec(4, 2, 10, 4, 32)
+    tables = init_tables(jax.random.PRNGKey(0), spec, scale=1.0)
+    x = jax.random.uniform(jax.random.PRNGKey(1), (7, 3))
+    w = jnp.array([1.0, 0.5, 0.25, 0.0])
+    assert np.allclose(encode(tables, x, spec, w), encode(tables, x, spec) * np.repeat(w, 2), atol=1e-6)
+    params = {"params": {"a": 1}}
+    assert field_variables(params, loose, 30, 4) is params
+    fv = field_variables(params, joint, 30, 4)
+    assert fv["params"] is params["params"] and np.allclose(fv["c2f"]["level_weights"], [1, 1, 0, 0])
