@@ -24,33 +24,37 @@ from pathlib import Path
 LIMIT_S = 15 * 60
 
 
-def stage_seconds(out: Path) -> dict[str, list[float]]:
+def stage_seconds(out: Path, key: str = "seconds") -> dict[str, list[float]]:
     """``{stage: [seconds of each of its folders]}`` of a demo folder, from each folder's stamp, so a stage
-    cached from an earlier invocation (e.g. a resumed demo) still counts with the seconds it took."""
+    cached from an earlier invocation (e.g. a resumed demo) still counts with the seconds it took.
+    ``key="cpu_seconds"``: the CPU time instead (stamps that predate it count 0)."""
     per: dict[str, list[float]] = defaultdict(list)
     folders = ["world", *dict.fromkeys(s["folder"] for s in json.loads((out / "run.json").read_text())["stages"])]
     for folder in folders:
         stamp = out / folder / ".stage.json"
         if stamp.exists():
             s = json.loads(stamp.read_text())
-            per[s["stage"]].append(float(s["seconds"]))
+            per[s["stage"]].append(float(s.get(key, 0.0)))
     return dict(per)
 
 
 def report(out: Path, before: Path | None = None) -> float:
     """Print the per-stage table (and the before column); returns the total of the stages."""
-    now = stage_seconds(out)
+    now, cpu = stage_seconds(out), stage_seconds(out, "cpu_seconds")
     old = stage_seconds(before) if before else {}
     names = list(dict.fromkeys([*now, *old]))
-    print(f"{'stage':<12} {'runs':>4} {'seconds (each)':<34} {'total':>7}" + ("   before total" if old else ""))
+    print(f"{'stage':<12} {'runs':>4} {'seconds (each)':<34} {'total':>7} {'CPU':>7}"
+          + ("   before total" if old else ""))
     for name in names:
         each = now.get(name, [])
-        line = f"{name:<12} {len(each):>4} {' '.join(f'{s:.0f}' for s in each):<34} {sum(each):>7.0f}"
+        line = (f"{name:<12} {len(each):>4} {' '.join(f'{s:.0f}' for s in each):<34} {sum(each):>7.0f} "
+                f"{sum(cpu.get(name, [])):>7.0f}")
         if old:
             line += f"   {sum(old.get(name, [])):>7.0f}  ({' '.join(f'{s:.0f}' for s in old.get(name, []))})"
         print(line)
     total = sum(sum(v) for v in now.values())
-    print(f"{'all stages':<12} {'':>4} {'':<34} {total:>7.0f}   limit {LIMIT_S} s"
+    print(f"{'all stages':<12} {'':>4} {'':<34} {total:>7.0f} {sum(sum(v) for v in cpu.values()):>7.0f}"
+          f"   limit {LIMIT_S} s"
           + (f"   before {sum(sum(v) for v in old.values()):.0f} s" if old else ""))
     run = json.loads((out / "run.json").read_text())
     print(f"reconstructions {run['n_reconstructions']} of {run['n_saplings']} saplings, "

@@ -58,3 +58,19 @@ def test_non_atomic_stage_without_stamp_is_rerun(tmp_path):
     run_cached("train", out, "k", lambda f: seen.append((f / "checkpoint").read_text()) or {}, atomic=False,
                log=lambda _: None)
     assert seen == ["step 50"] and read_stamp(out)["key"] == "k"
+
+
+def test_stamp_records_wall_and_cpu_seconds_of_the_work(tmp_path):
+    import time
+
+    def spin(folder):  # ~0.2 s of CPU work, then 0.2 s asleep (wall, not CPU)
+        t = time.process_time()
+        while time.process_time() - t < 0.2:
+            pass
+        time.sleep(0.2)
+
+    r = run_cached("s", tmp_path / "s", "k", spin, log=lambda _: None)
+    stamp = read_stamp(tmp_path / "s")
+    assert stamp["cpu_seconds"] == pytest.approx(r.cpu_seconds)
+    assert 0.2 <= r.cpu_seconds < r.seconds and r.seconds >= 0.4
+    assert run_cached("s", tmp_path / "s", "k", spin, log=lambda _: None).cpu_seconds == 0.0  # cached: no work

@@ -43,6 +43,7 @@ class StageOutcome:
     seconds: float
     error: str | None = None
     result: dict | None = None
+    cpu_seconds: float = 0.0  # process CPU time (all threads) the stage took: a load-robust figure beside ``seconds``
 
 
 def read_stamp(folder: Path) -> dict | None:
@@ -68,22 +69,22 @@ def run_cached(name: str, folder: Path, key: str, fn: Callable[[Path], dict | No
         return StageOutcome(name, folder, key, "cached", 0.0, result=stamp.get("result"))
     for stale in folder.parent.glob(f".{folder.name}.*.tmp"):  # left by a run that was killed here
         shutil.rmtree(stale, ignore_errors=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     why = "forced" if force and stamp else ("new" if stamp is None else f"config changed: {stamp.get('key')} → {key}")
     log(f"[{name}] running → {folder} ({why})")
-    def finish(where: Path) -> tuple[dict, float]:
+    def finish(where: Path) -> tuple[dict, float, float]:
         result = fn(where) or {}
-        seconds = time.perf_counter() - t0
-        write_json(where / STAMP, {"stage": name, "key": key, "seconds": seconds, "result": result,
-                                   "finished_unix": time.time()})
-        return result, seconds
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        write_json(where / STAMP, {"stage": name, "key": key, "seconds": seconds, "cpu_seconds": cpu,
+                                   "result": result, "finished_unix": time.time()})
+        return result, seconds, cpu
 
     if atomic:
         with atomic_dir(folder) as tmp:
-            result, seconds = finish(tmp)
+            result, seconds, cpu = finish(tmp)
     else:
         folder.mkdir(parents=True, exist_ok=True)
         (folder / STAMP).unlink(missing_ok=True)
-        result, seconds = finish(folder)
-    log(f"[{name}] done in {seconds:.1f} s")
-    return StageOutcome(name, folder, key, "done", seconds, result=result)
+        result, seconds, cpu = finish(folder)
+    log(f"[{name}] done in {seconds:.1f} s (CPU {cpu:.1f} s)")
+    return StageOutcome(name, folder, key, "done", seconds, result=result, cpu_seconds=cpu)

@@ -129,7 +129,8 @@ class PlotRun:
         return {
             "plot": str(self.cfg.plot), "seconds": seconds,
             "stages": [{"stage": o.name, "folder": str(o.folder.relative_to(self.out)), "status": o.status,
-                        "seconds": round(o.seconds, 2)} for o in self.outcomes],
+                        "seconds": round(o.seconds, 2), "cpu_seconds": round(o.cpu_seconds, 2)}
+                       for o in self.outcomes],
             "n_done": sum(o.status == "done" for o in self.outcomes),
             "n_cached": sum(o.status == "cached" for o in self.outcomes),
             "failures": self.failures,
