@@ -109,3 +109,12 @@ def test_compare_takes_measured_traits_instead_of_measuring_again(measured, tmp_
     with pytest.raises(InputError, match="not a traits.json record") as err:
         compare_main.run(_compare_cfg(d, cloud_traits=str(bad)), out)
     assert str(bad) in str(err.value)
+
+
+def test_sapling_centre_is_its_first_sessions_dome():
+    from sapling_jax.pipeline.run import sapling_centres
+
+    domes = [{"sapling_id": "s01", "session": "2026-08", "t_start_ns": 5, "centre_M": [1.1, 0.0, 0.0]},
+             {"sapling_id": "s02", "session": "2026-07", "t_start_ns": 9, "centre_M": [9.0, 9.0, 0.0]},
+             {"sapling_id": "s01", "session": "2026-07", "t_start_ns": 7, "centre_M": [1.0, 0.0, 0.0]}]
+    assert sapling_centres(domes) == {"s01": [1.0, 0.0, 0.0], "s02": [9.0, 9.0, 0.0]}
