@@ -12,6 +12,9 @@ Layout of ``out``::
     map/georef/<session>/   georef.json, trajectory_E.*, georef.png      (level 3)
     map/merge/              merged_poses.csv, map.ply, merge.json          (level 2)
     map/domes/              domes.json                                     (dome windows y_ij)
+    map/tls_M1/<id>/        tls.ply: the sapling's TLS scan in M1 (when the plot has one)
+    map/tls_column/<id>/    tls.ply: that scan cut to the column about the sapling (tls_column)
+    map/tls_traits/<id>/    traits.json …: the TLS traits, measured once per sapling for every session's compare
     saplings/<id>/<session>/{sfm,nerf,eval,export,traits,compare_tls}/     (level 1)
     saplings/<id>/change_<a>__<b>/                                         (across sessions)
     saplings.geojson, report/ (tables, plots, report.html), run.json
