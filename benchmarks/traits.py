@@ -169,11 +169,14 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
             tr = measure_traits(cloud, cfg)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             sc = wood_scores(tr.leaf_wood.leaf, labels)
+            known = (labels == 0) | (labels == 1)  # the palm's ignored points count on neither side
+            lwr = tr.leaf_wood.leaf[known].sum() / max((~tr.leaf_wood.leaf[known]).sum(), 1)
             b, tb = tr.accurate.bifurcations.deg3, truth.get("bifurcations_deg3")
             bif = f"bif {b} truth {tb} ({100 * (b - tb) / tb:+.0f} %)" if tb else f"bif {b} (no truth)"
             print(f"{tag:<22} {name:<8} n={len(cloud):>6} | wood F1 {sc['wood_f1']:.2f} "
-                  f"(P {sc['wood_precision']:.2f} R {sc['wood_recall']:.2f}) LWR {tr.leaf_wood.lwr:6.2f} "
-                  f"truth {t_lwr:5.2f} ({100 * (tr.leaf_wood.lwr - t_lwr) / t_lwr:+.0f} %) | {bif} "
+                  f"(P {sc['wood_precision']:.2f} R {sc['wood_recall']:.2f}) LWR {lwr:6.2f} "
+                  f"truth {t_lwr:5.2f} ({100 * (lwr - t_lwr) / t_lwr:+.0f} %) "
+                  f"[threshold {tr.leaf_wood.radius_m:.3f} m] | {bif} "
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 

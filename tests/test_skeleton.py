@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import yaml
 from test_traits import TREE_BIFURCATIONS, analytic_tree
 
 from sapling_jax.traits.measure import skeletonize
 
-ACCURATE = yaml.safe_load(open("configs/traits/skeleton/accurate.yaml"))
+ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
 
 
 def test_auto_pruning_is_voxels_times_the_voxel_used_and_counts_the_true_bifurcations():
