@@ -93,7 +93,9 @@ def coupling_summary(coupling: JointCoupling, params: dict, T_in: np.ndarray) ->
                                                                         axis=1).mean()))}}
     if coupling.cfg.mode != "slam_only":
         S = coupling.S_M_F_learned(params)
-        s, R, _ = sim3_split(S @ np.linalg.inv(coupling.S_M_F))
-        out["sim3_correction"] = {"S": S @ np.linalg.inv(coupling.S_M_F), "scale": s,
-                                  "rot_deg": float(rotation_angle_deg(R))}
+        dS = S @ np.linalg.inv(coupling.S_M_F)
+        s, R, _ = sim3_split(dS)
+        c = T_in[:, :3, 3].mean(axis=0)  # (S's translation alone is about the far map origin)
+        out["sim3_correction"] = {"S": dS, "scale": s, "rot_deg": float(rotation_angle_deg(R)),
+                                  "centroid_shift_m": float(np.linalg.norm(dS[:3, :3] @ c + dS[:3, 3] - c))}
     return out

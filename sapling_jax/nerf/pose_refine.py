@@ -50,7 +50,7 @@ def refine_poses(model: RadianceField, params, grid: OccupancyGrid, spec: Render
     view = jnp.repeat(jnp.arange(m, dtype=jnp.int32), n_rays)
     tx = optax.adam(lr if lr_final is None else optax.exponential_decay(lr, steps, lr_final / lr))
 
-    def loss_fn(xi, key):
+    def loss_fn(xi, key, params, grid):
         k_idx, k_march = jax.random.split(key)
         # stratified by view: n_rays uniform pixels of every view
         idx = starts[view] + (jax.random.uniform(k_idx, view.shape) * sizes_j[view]).astype(jnp.int32)
@@ -63,8 +63,8 @@ def refine_poses(model: RadianceField, params, grid: OccupancyGrid, spec: Render
         return photometric(out["rgb"], c_all[idx], out["ray_complete"], "l2")
 
     @partial(jax.jit, donate_argnums=(0, 1))
-    def step(xi, opt, key):
-        loss, g = jax.value_and_grad(loss_fn)(xi, key)
+    def step(xi, opt, key, params, grid):  # field and grid as arguments: restored runs hold numpy leaves
+        loss, g = jax.value_and_grad(loss_fn)(xi, key, params, grid)
         upd, opt = tx.update(g, opt, xi)
         return optax.apply_updates(xi, upd), opt, loss
 
@@ -73,6 +73,6 @@ def refine_poses(model: RadianceField, params, grid: OccupancyGrid, spec: Render
     key = jax.random.PRNGKey(seed)
     losses = []
     for k in range(steps):
-        xi, opt, loss = step(xi, opt, jax.random.fold_in(key, k))
+        xi, opt, loss = step(xi, opt, jax.random.fold_in(key, k), params, grid)
         losses.append(float(loss))
     return T0 @ np.asarray(se3_exp(jnp.asarray(xi)), np.float64), losses
