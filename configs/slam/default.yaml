@@ -3,7 +3,7 @@ submap_neighbours: 2          # keyframe submap = scans i-n .. i+n by the sessio
 submap_voxel_m: 0.1
 scan_context: {rings: 20, sectors: 60, max_range_m: 40.0, z_offset_m: 2.0, n_candidates: 10, threshold: 0.3}
 registration:
-  voxel_m: 0.25
+  voxel_m: 0.35               # loop translation error vs truth on demo 1.30 cm (0.25 m: 1.38 cm) at 0.6x the ICP time
   max_corr_m: 1.0
   fine_corr_m: 0.3
   method: point_to_plane      # point_to_plane | gicp
@@ -14,6 +14,7 @@ registration:
   normal_knn: 30
   fpfh_radius_factor: 5.0
   seed: 0
+  full_res_coarse_pass: false # the coarse levels suffice from the odometry / frame-hypothesis predictions
 loops:
   query_stride: 1
   intra_session: true

@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 import numpy as np
 import open3d as o3d
@@ -94,7 +94,7 @@ class MergeResult:
         timing_s: seconds per step.
         full_trajectories: per session, every pose of its full pose stream re-expressed in ``M1``
             (keyframe corrections interpolated), with the session's own ids.
-        n_candidates: place-recognition candidates found (``loops`` holds those verified).
+        n_candidates: place-recognition candidates found between sessions (``loops`` holds those verified).
     """
 
     names: list[str]
@@ -184,8 +184,9 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
 
     # 2. candidates and verification
     t1 = time.perf_counter()
-    candidates = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets, cfg.loops,
-                                 T_local)
+    # place recognition between sessions only: within one, odometry proposes the candidates (verify_spread)
+    candidates = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets,
+                                 replace(cfg.loops, intra_session=False), T_local)
     with tqdm(total=len(candidates), desc="verify loops", disable=not cfg.progress, leave=False) as bar:
         loops = verify_spread(candidates, lambda n: prepare(submaps[n], cfg.registration, features=False), T_local,
                               path_m, node_session, t_ns, cfg.registration, cfg.loops, bar.update)

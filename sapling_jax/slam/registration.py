@@ -18,7 +18,9 @@ reg = o3d.pipelines.registration
 
 @dataclass
 class RegistrationConfig:
-    """Registration parameters (metres). ``method``: ``"point_to_plane"`` or ``"gicp"``."""
+    """Registration parameters (metres). ``method``: ``"point_to_plane"`` or ``"gicp"``; ``full_res_coarse_pass``:
+    a full-resolution pass at ``max_corr_m`` between the coarse levels and the fine pass (needed from poor
+    starts only: the coarse levels already bring a start from an odometry prediction within the fine radius)."""
 
     voxel_m: float = 0.3
     max_corr_m: float = 0.6
@@ -31,6 +33,7 @@ class RegistrationConfig:
     normal_knn: int = 30
     fpfh_radius_factor: float = 5.0
     seed: int = 0
+    full_res_coarse_pass: bool = True
 
 
 @dataclass
@@ -87,8 +90,8 @@ def global_registration(source: Prepared, target: Prepared, cfg: RegistrationCon
 
 def refine(source: Prepared, target: Prepared, init: np.ndarray, cfg: RegistrationConfig) -> Registration:
     """Coarse-to-fine ICP from ``init``: clouds at ``coarse_factors × voxel`` with correspondence
-    distance ``max_corr_m × factor`` (pulls in starts metres off), then ``max_corr_m`` and ``fine_corr_m``
-    at full resolution."""
+    distance ``max_corr_m × factor`` (pulls in starts metres off), then ``max_corr_m`` (if
+    ``full_res_coarse_pass``) and ``fine_corr_m`` at full resolution."""
     if cfg.method == "gicp":
         est = reg.TransformationEstimationForGeneralizedICP()
         run = reg.registration_generalized_icp
@@ -102,7 +105,7 @@ def refine(source: Prepared, target: Prepared, init: np.ndarray, cfg: Registrati
     for f in cfg.coarse_factors:
         src, tgt = _coarse(source, cfg.voxel_m * f), _coarse(target, cfg.voxel_m * f)
         T = np.asarray(run(src, tgt, cfg.max_corr_m * f, T, est, crit).transformation).copy()
-    for d in (cfg.max_corr_m, cfg.fine_corr_m):
+    for d in (cfg.max_corr_m, cfg.fine_corr_m) if cfg.full_res_coarse_pass else (cfg.fine_corr_m,):
         res = run(source.pcd, target.pcd, d, T, est, crit)
         T = np.asarray(res.transformation).copy()
     info = reg.get_information_matrix_from_point_clouds(source.pcd, target.pcd, cfg.fine_corr_m, T)
