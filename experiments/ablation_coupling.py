@@ -162,7 +162,42 @@ def collect(sweep: Path) -> list[Path]:
                                    "density export is empty); reg_fscore: the true surface moved by the cameras' "
                                    "Sim(3) frame error, vs itself (the coupling's effect alone).")
     write_json(Path(sweep) / "ablation_rows.json", rows)
-    return write_table(table, Path(sweep) / "ablation")
+    paths = write_table(table, Path(sweep) / "ablation")
+    _plot_rows(Path(sweep) / "ablation.png", rows)
+    return paths
+
+
+PLOT_METRICS = (("psnr", "held-out PSNR (dB)"), ("fscore@0.02", "F-score @ 2 cm"),
+                ("scale_err_pct", "|scale error| (%)"), ("centre_mean_cm", "camera centre error (cm)"))
+
+
+def _plot_rows(path: Path, rows: list[dict]) -> None:
+    """Bars of the mean (± std over seeds) per noise level, one bar per coupling, for the headline metrics."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sapling_jax.io import atomic_path
+
+    noises = sorted({r["noise"] for r in rows})
+    modes = [m for m in ("loose", "joint", "slam_only") if any(r["coupling"] == m for r in rows)]
+    fig, axes = plt.subplots(1, len(PLOT_METRICS), figsize=(3.2 * len(PLOT_METRICS), 3.0))
+    width = 0.8 / max(len(modes), 1)
+    for ax, (key, label) in zip(axes, PLOT_METRICS, strict=True):
+        for j, mode in enumerate(modes):
+            vals = [[r[key] for r in rows if r["noise"] == n and r["coupling"] == mode and r.get(key) is not None]
+                    for n in noises]
+            mean = [np.mean(v) if v else np.nan for v in vals]
+            std = [np.std(v) if v else 0.0 for v in vals]
+            ax.bar(np.arange(len(noises)) + j * width, mean, width, yerr=std, label=mode)
+        ax.set_xticks(np.arange(len(noises)) + width * (len(modes) - 1) / 2, noises)
+        ax.set_title(label, fontsize=9)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
 
 
 class AblationTable(Callback):

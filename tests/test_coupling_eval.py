@@ -90,6 +90,7 @@ def test_collect_table(tmp_path):
     md = (tmp_path / "ablation.md").read_text()
     assert {p.suffix for p in paths} == {".csv", ".md", ".tex"}
     assert "21 ± 1.4" in md and "23 ± 0" in md
+    assert (tmp_path / "ablation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_delta_twist_round_trip():
