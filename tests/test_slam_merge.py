@@ -43,10 +43,10 @@ def test_tiny_world_sessions_merge_into_M1_within_5_cm(tiny_world):
         T_W, ok = interpolate_poses(gt.t_ns, gt.T, res.trajectories[n].t_ns)
         assert ok.all()
         truth.append(T_M1_W @ T_W)
-        # the session's frame in M1 against the truth T_M1_W · T_Mk_W⁻¹
+        # the session's map frame in M1 against the truth T_M1_W · T_Mk_W⁻¹ (identity for session 1)
         T_true = T_M1_W @ se3_inverse(np.asarray(world["sessions"][n]["T_M_W"]))
         E = se3_inverse(T_true) @ res.T_M1_Mk[n]
-        assert np.linalg.norm(E[:3, 3]) < 0.15 and np.degrees(so3_angle(E[:3, :3])) < 1.0
+        assert np.linalg.norm(E[:3, 3]) < 0.1 and np.degrees(so3_angle(E[:3, :3])) < 0.75
     truth = np.concatenate(truth)
     est = res.merged_trajectory()
     e = np.linalg.norm(est.positions - truth[:, :3, 3], axis=1)

@@ -22,7 +22,7 @@ import numpy as np
 import open3d as o3d
 from tqdm import tqdm
 
-from sapling_jax.geometry import DegenerateError, interpolate_poses, make_T, se3_inverse, umeyama
+from sapling_jax.geometry import interpolate_poses, se3_inverse
 from sapling_jax.georef.checks import check_trajectory
 from sapling_jax.io.errors import InputError
 from sapling_jax.io.trajectory import Trajectory, session_pose_id
@@ -86,8 +86,10 @@ class MergeResult:
     Attributes:
         names: session names in order (session ``k = 1 … K`` is ``names[k−1]``).
         trajectories: per session, the optimised keyframe poses ``T_M1_base`` with ids ``1000·k + i``.
-        T_M1_Mk: per session, the rigid transform from its map frame to ``M1`` (SE(3) fit of its
-            optimised keyframes to its own poses).
+        T_M1_Mk: per session, its map frame in ``M1``: ``T_M1_b0 · T_Mk_b0⁻¹`` at its first keyframe (a SLAM
+            map starts at its first pose; a rigid fit over the whole walk would absorb the drift — 10–26 cm
+            off the truth on ``demo``). Apply it to single poses near the start only; the merged
+            trajectories carry the drift-corrected poses.
         loops: every verified candidate with its verdict (``accepted``, ``reason``); node indices global.
         node_session, node_index: session (0-based) and keyframe index of each global node.
         residuals: loop/odometry residual statistics after optimisation.
@@ -261,11 +263,7 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
         trajectories[s.name] = Trajectory(s.trajectory.t_ns.copy(), T_opt[sl], ids, "M1", {"session": s.name})
         if s.full_trajectory is not None:
             full[s.name] = reexpress(s.full_trajectory, s.trajectory.t_ns, T_opt[sl] @ se3_inverse(T_local[sl]))
-        try:
-            R, t, _ = umeyama(T_local[sl, :3, 3], T_opt[sl, :3, 3], with_scale=False)
-            T_M1_Mk[s.name] = make_T(R, t)
-        except DegenerateError:  # a (nearly) straight or static walk: keep the loop-based estimate
-            T_M1_Mk[s.name] = T_opt[offsets[k]] @ se3_inverse(T_local[offsets[k]])
+        T_M1_Mk[s.name] = T_opt[offsets[k]] @ se3_inverse(T_local[offsets[k]])
     acc = [lp for lp in loops if lp.accepted]
     loop_res = np.array([edge_residual(T_opt, Edge(lp.s, lp.t, lp.T_t_s, lp.information, True)) for lp in acc])
     odo_res = np.array([edge_residual(T_opt, e) for e in odo]) if odo else np.zeros((0, 2))
