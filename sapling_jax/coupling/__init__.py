@@ -1,8 +1,11 @@
 """Joint coupling of SfM and SLAM poses inside NeRF training (issue 7), as the trainer's pose plug-in.
 
 ``JointCoupling(CouplingConfig(mode=...), T_M_cam_slam, T_F_cam, S_M_F)`` is passed as
-``sapling_jax.nerf.train.train(..., coupling=...)``; :mod:`.evaluate` refines test poses with the field
-frozen and measures pose errors after a Sim(3) alignment to truth.
+``sapling_jax.nerf.train.train(..., coupling=...)``; :mod:`.posed` builds it for a posed capture (the
+train stage: ``sapling-jax train data=… coupling=joint``, SLAM poses from sfm's ``transforms_slam.json``)
+and writes every frame's coupled pose back; :mod:`.evaluate` measures pose errors after a Sim(3)
+alignment to truth (test poses are refined with the field frozen by ``nerf.pose_refine.refine_poses``).
+The plug-in's ``level_weights`` fades the hash levels in coarse-to-fine (BARF) while poses are learned.
 """
 
 from sapling_jax.coupling.joint import MODES, CouplingConfig, JointCoupling
