@@ -73,3 +73,12 @@ def test_accurate_bifurcations_within_25_percent_of_the_branch_graph(summer):
         print(f"bifurcations {b} truth {truth} ({100 * (b - truth) / truth:+.0f} %), "
               f"pruned at {t.accurate.prune_length_m * 100:.1f} cm ({t.accurate.prune_length_method})")
         assert abs(b - truth) <= 0.25 * truth
+
+
+def test_subtree_rule_detects_leaf_off_winter_saplings():
+    for seed in (0, 1):
+        xyz, labels, _ = sapling_cloud(seed, "winter")
+        assert (labels == 1).sum() == 0  # the truth: bare twigs only
+        t = measure_traits(Cloud(xyz, labels=labels), TRAITS)
+        assert t.leaf_wood.lwr < 0.05
+        assert "leaf-off" in t.leaf_wood.radius_method

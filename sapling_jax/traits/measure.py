@@ -184,9 +184,11 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         length = lcfg.get("subtree_length_m", 0.2)
         fraction = float(lcfg.get("subtree_height_fraction", 0.24))
         leaf_wood = segment_subtrees(xyz, over.tree, contraction,
-                                     fraction * height.height_m if length in (None, "height") else float(length))
+                                     fraction * height.height_m if length in (None, "height") else float(length),
+                                     float(lcfg.get("min_bushiness", 1.6)))
         if length in (None, "height"):
-            leaf_wood.radius_method = f"height: {fraction:g} x the {height.height_m:.3f} m height"
+            leaf_wood.radius_method = leaf_wood.radius_method.replace(
+                "given", f"height: {fraction:g} x the {height.height_m:.3f} m height")
     elif rule == "tip-radius":
         radius = lcfg.get("radius_m", 0.012)
         leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),

@@ -116,11 +116,38 @@ def point_nodes(xyz: np.ndarray, tree: TreeGraph, points: np.ndarray, contracted
     return node[sample]
 
 
+def terminal_bushiness(tree: TreeGraph, reach: np.ndarray, length_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per node: the root of its maximal terminal subtree (reach <= ``length_m``; −1 outside) and that
+    subtree's bushiness = total edge length / reach (1 for an unbranched twig; leaves make it bushy)."""
+    top = np.where(reach <= length_m, np.arange(len(reach)), -1)
+    for u in tree.order():  # parents first: a node joins its parent's subtree when the parent is terminal too
+        p = tree.parent[u]
+        if p >= 0 and top[u] >= 0 and top[p] >= 0:
+            top[u] = top[p]
+    inside = top >= 0
+    total = np.bincount(top[inside], weights=tree.edge_length[inside], minlength=len(reach))
+    return top, total / np.maximum(reach, 1e-9)
+
+
 def segment_subtrees(xyz: np.ndarray, tree: TreeGraph, contraction: tuple[np.ndarray, np.ndarray],
-                     length_m: float) -> LeafWood:
-    """Leaf = points of ``xyz`` (N, 3) whose over-skeleton node has a reach of at most ``length_m``."""
-    score = subtree_reach(tree)[point_nodes(xyz, tree, *contraction)]
-    return LeafWood(score <= length_m, float(length_m), "given", tree.nodes[tree.tips()], score, "subtree")
+                     length_m: float, min_bushiness: float = 1.6) -> LeafWood:
+    """Leaf = points of ``xyz`` (N, 3) whose over-skeleton node has a reach of at most ``length_m``.
+
+    Leaf-off check: where the point-weighted median bushiness of the terminal subtrees is below
+    ``min_bushiness`` the twig ends are bare (synthetic winter saplings: 1.3–1.4, summer: 2.4–2.8) and
+    no point is leaf; ``radius_method`` says so.
+    """
+    reach = subtree_reach(tree)
+    node = point_nodes(xyz, tree, *contraction)
+    score = reach[node]
+    leaf = score <= length_m
+    top, bush = terminal_bushiness(tree, reach, length_m)
+    median = float(np.median(bush[top[node[leaf]]])) if leaf.any() else 0.0
+    method = f"given; terminal-subtree bushiness {median:.2f}"
+    if median < min_bushiness:
+        leaf = np.zeros(len(xyz), dtype=bool)
+        method = f"leaf-off: terminal-subtree bushiness {median:.2f} < {min_bushiness:g} (bare twigs), no leaf"
+    return LeafWood(leaf, float(length_m), method, tree.nodes[tree.tips()], score, "subtree")
 
 
 def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1) -> dict:
