@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from sapling_jax.geometry import interpolate_poses, se3_inverse
 from sapling_jax.io import read_cloud, read_session, read_trajectory
@@ -48,7 +49,9 @@ def main() -> None:
     for n, s in zip(names, scans, strict=True):
         gt = read_trajectory(world / "ground_truth" / "trajectories" / f"{n}.tum")
         p_W.append(interpolate_poses(gt.t_ns, gt.T, s.trajectory.t_ns)[0][:, :3, 3])
-    cfg = MergeConfig(progress=False)
+    # the merge stage's configuration (configs/slam/default.yaml)
+    cfg = MergeConfig.from_mapping(OmegaConf.load(Path(__file__).resolve().parents[1] / "configs/slam/default.yaml"))
+    cfg.progress = False
     sc_cfg = ScanContextConfig(max_range_m=40.0)
     t0 = time.perf_counter()
     def level(s, i):

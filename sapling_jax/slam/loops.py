@@ -173,7 +173,8 @@ def verify_spread(candidates: list[Loop], prepare_node: Callable[[int], Prepared
     then the :func:`proximity_candidates` under ``H``, from the prediction ``T_t⁻¹ H T_s`` (ICP only).
     Within a session: the proximity candidates by its own odometry. A pair stops at
     ``max_loops_per_pair`` accepted loops; a candidate whose query lies within ``min_loop_spacing_m``
-    (path length) of an accepted query is skipped. ``prepare_node(n)``: node ``n``'s registration cloud.
+    (path length) of an accepted query — or, in the prediction phase, of any tried one — is skipped.
+    ``prepare_node(n)``: node ``n``'s registration cloud.
     """
     prepared: dict[int, Prepared] = {}
     by_pair: dict[tuple[int, int], list[Loop]] = {}
@@ -187,19 +188,21 @@ def verify_spread(candidates: list[Loop], prepare_node: Callable[[int], Prepared
     out: list[Loop] = []
     for (k, m), sc in sorted(by_pair.items()):
         accepted: list[Loop] = []
+        tried: list[Loop] = []  # queries of the prediction phase, accepted or not
         H = np.eye(4) if k == m else None
         queue = list(sc) if k != m else proximity_candidates(k, m, T_local, session, t_ns, cfg)
         while queue and len(accepted) < cfg.max_loops_per_pair:
             lp = queue.pop(0)
             if on_step is not None:
                 on_step()
-            if any(abs(path_m[lp.s] - path_m[a.s]) < cfg.min_loop_spacing_m for a in accepted):
+            if any(abs(path_m[lp.s] - path_m[a.s]) < cfg.min_loop_spacing_m for a in accepted + tried):
                 continue
             for n in (lp.s, lp.t):
                 if n not in prepared:
                     prepared[n] = prepare_node(n)
             if H is not None:
                 verify(lp, prepared, reg_cfg, cfg, predicted(lp, T_local, H), use_global=False)
+                tried.append(lp)
             else:
                 verify(lp, prepared, reg_cfg, cfg, yaw_start(lp, T_local))
             out.append(lp)

@@ -189,7 +189,7 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
     # place recognition between sessions only: within one, odometry proposes the candidates (verify_spread)
     candidates = find_candidates(desc, node_session, t_ns, cfg.scan_context.threshold, dbs, offsets,
                                  replace(cfg.loops, intra_session=False), T_local)
-    with tqdm(total=len(candidates), desc="verify loops", disable=not cfg.progress, leave=False) as bar:
+    with tqdm(desc="verify loops", unit="candidate", disable=not cfg.progress, leave=False) as bar:
         loops = verify_spread(candidates, lambda n: prepare(submaps[n], cfg.registration, features=False), T_local,
                               path_m, node_session, t_ns, cfg.registration, cfg.loops, bar.update)
     timing["loops"] = time.perf_counter() - t1
