@@ -6,6 +6,10 @@ against each other: within a session against the session's own odometry (``T_t�
 between sessions ``k`` and ``m`` by pairwise consistency of their frame hypotheses
 ``H = T_Mm_t · T_t_s · T_Mk_s⁻¹`` (a maximum clique, as PCM), with a tolerance that grows with
 the distance between the loops (odometry drift).
+
+Verification is the expensive step, so :func:`verify_spread` verifies few loops, spread along each walk:
+place recognition only bootstraps a session pair; once two loops agree on the pair's frames, the
+frame hypothesis (or, within a session, the odometry) proposes the candidates and their ICP starts.
 """
 
 from __future__ import annotations
