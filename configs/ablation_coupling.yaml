@@ -1,4 +1,7 @@
-# sapling-jax ablation -m coupling=loose,joint,slam_only noise=exact,realistic seed=0,1 out=DIR
+# sapling-jax ablation -m coupling=loose,joint,slam_only noise=exact,realistic seed=0,1 out=DIR [world=DIR]
+# Defaults: the demo preset's sapling s01 (192×144 images, 42 train / 6 held-out views) for 500 steps — a field forms
+# (density export F@2cm ≈ 0.4, held-out PSNR ≈ 20.5 dB); the tiny preset's 64×48 dome does not. ~17 min a job on
+# 2 shared cores (about 6 min training, the rest test-pose refinement, renders, LPIPS and the cloud export).
 # Loose vs joint coupling on the synthetic world; each job writes out/<n>/ablation.json, the multirun's end
 # writes out/ablation.{csv,md,tex} (mean ± std over seeds). `collect=DIR` only rebuilds the table of DIR.
 defaults:
@@ -7,10 +10,10 @@ defaults:
   - nerf: cpu
   - _self_
 world: null              # a synth output folder; null = synthesize `preset` into ${out}/world once
-preset: tiny
+preset: demo
 world_seed: 0
-sapling: null            # sapling id; null = the first with a dome
-session: null            # session name; null = the first dome's
+sapling: s01             # sapling id; null = the first with a dome
+session: 2026-07         # session name; null = the first dome's
 seed: 0                  # noise draw (shared by all couplings) and training seed
 noise: realistic         # a key of noise_levels
 noise_levels:
@@ -35,11 +38,11 @@ nerf:                    # nerf=cpu, made smaller still: the ablation runs many 
     sample_budget: 16384
     max_rays: 2048
 train:
-  max_steps: 250
+  max_steps: 500
   max_seconds: null
   seed: ${seed}
   fused_step: false
-  log_every: 100
+  log_every: 50
   checkpoint_every: 0
   val_every: 0
   val_downscale: 1
