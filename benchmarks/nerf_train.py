@@ -1,12 +1,14 @@
 """NeRF throughput on a fixed synthetic scene (an exactly rendered sphere, 24 views of 64×64 px).
 
 Prints, for the ``cpu`` config (or ``--config default``): compile time of the train step, steady-state
-train samples/s for the split (grad; Adam) and the fused (grad+Adam) step, render rays/s, and the
-time to reach a held-out PSNR target. Runs on whatever JAX backend is present (CPU, or a CUDA GPU).
+train samples/s for the split (grad; Adam) and the fused (grad+Adam) step — per wall second and per
+CPU second of this process (all threads; the figure that survives a loaded shared machine) — render
+rays/s, and the time to reach a held-out PSNR target. ``--quick``: the split step only. ``--data``: a
+``transforms.json`` (e.g. a demo sapling) instead of the sphere. Runs on whatever JAX backend is present.
 Peers (REFERENCES.md): pure-JAX hash grid on a 2-core CPU ≈ 0.1–0.4 M samples/s for a full train
 step; instant-ngp ≈ 35 M samples/s on an RTX 3090-class GPU.
 
-    python benchmarks/nerf_train.py [--config cpu] [--steps 100] [--psnr 25]
+    python benchmarks/nerf_train.py [--config cpu] [--steps 100] [--psnr 25] [--quick] [--data transforms.json]
 """
 
 from __future__ import annotations
@@ -43,10 +45,21 @@ def scene(n: int = 24, size: int = 64) -> tuple[Frames, list[np.ndarray], Frames
     return mk(poses[:n]), imgs[:n], mk(poses[n:]), imgs[n:]
 
 
+def demo_scene(path: str) -> tuple[Frames, list[np.ndarray], Frames, list[np.ndarray]]:
+    """The training and held-out views of a ``transforms.json`` (every 8th held out) and their images."""
+    from experiments.train import load_frames, split_frames
+    from sapling_jax.nerf.data import load_images
+
+    frames, test = split_frames(load_frames(path), 8)
+    return frames, load_images(frames, 1, False), test, load_images(test, 1, False)
+
+
+SPHERE = ["nerf.model.background=white", "nerf.model.appearance_dim=0"]  # the sphere: white, one appearance
+
+
 def cfg_for(config: str, out: str, *extra: str):
     with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
-        return compose("train", overrides=[f"nerf={config}", "data.path=unused", f"out={out}",
-                                           "nerf.model.background=white", "nerf.model.appearance_dim=0",
+        return compose("train", overrides=[f"nerf={config}", "data.path=unused", f"out={out}", *SPHERE,
                                            "train.tensorboard=false", "train.progress=false",
                                            "train.checkpoint_every=0", "train.log_every=10", *extra])
 
@@ -66,24 +79,36 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--psnr", type=float, default=25.0)
     ap.add_argument("--max-seconds", type=float, default=120.0)
+    ap.add_argument("--quick", action="store_true", help="split-step throughput only")
+    ap.add_argument("--data", default=None, help="a transforms.json to train on instead of the sphere")
     a = ap.parse_args()
-    print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind}), config nerf={a.config}")
-    frames, imgs, test, test_imgs = scene()
+    print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind} x{jax.device_count()}), "
+          f"config nerf={a.config}, repo {REPO}")
+    frames, imgs, test, test_imgs = scene() if a.data is None else demo_scene(a.data)
+    if a.data is not None:
+        SPHERE.clear()  # the config's own background and appearance embedding
     with tempfile.TemporaryDirectory() as tmp:
-        for fused in (False, True):
-            t0 = time.perf_counter()
+        for fused in (False,) if a.quick else (False, True):
+            t0, c0 = time.perf_counter(), time.process_time()
             warm = train(frames, cfg_for(a.config, tmp, "train.max_steps=2", f"train.fused_step={fused}",
                                          "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
-            compile_s = time.perf_counter() - t0
+            compile_s, compile_cpu = time.perf_counter() - t0, time.process_time() - c0
+            c0 = time.process_time()
             res = train(frames, cfg_for(a.config, tmp, f"train.max_steps={a.steps}", f"train.fused_step={fused}",
                                         "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
+            cpu_step = (time.process_time() - c0 - compile_cpu) / (res.steps - 2)  # both runs compile once
             steady = [h for h in res.history if h["step"] > 10]
-            dt = (steady[-1]["seconds"] - steady[0]["seconds"]) / max(steady[-1]["step"] - steady[0]["step"], 1)
+            n = max(steady[-1]["step"] - steady[0]["step"], 1)
+            dt = (steady[-1]["seconds"] - steady[0]["seconds"]) / n
             spr = np.mean([h["samples_per_ray"] for h in steady])
-            sps = min(spr * res.history[-1]["n_rays"], res.scene.render.budget) / dt
+            samples = min(spr * res.history[-1]["n_rays"], res.scene.render.budget)
+            cpu = f", CPU {cpu_step * 1e3:.0f} ms/step = {samples / cpu_step / 1e6:.3f} M samples/CPU-s"
             print(f"{'fused' if fused else 'split'} step: first 2 steps (compile) {compile_s:.1f} s, "
-                  f"{dt * 1e3:.0f} ms/step, {sps / 1e6:.3f} M train samples/s (peer CPU 0.1-0.4, GPU 35)")
+                  f"{dt * 1e3:.0f} ms/step, {samples / dt / 1e6:.3f} M train samples/s (peer CPU 0.1-0.4, GPU 35)"
+                  f"{cpu}, {samples:.0f} samples/step")
             del warm
+        if a.quick:
+            return
         t0 = time.perf_counter()
         held_out_psnr(res, test, test_imgs)
         first = time.perf_counter() - t0

@@ -56,36 +56,47 @@ def init_tables(key: jax.Array, spec: HashGridSpec, scale: float = 1e-4) -> jax.
     return jax.random.uniform(key, (spec.n_levels, spec.table_size, spec.n_features), jnp.float32, -scale, scale)
 
 
-def corner_indices(corners: jax.Array, resolution: int, dense: bool, table_size: int) -> jax.Array:
-    """Table index of integer grid corners ``(..., 3)`` of one level (one-to-one or hashed)."""
-    c = corners.astype(jnp.uint32)
-    if dense:
-        n = np.uint32(resolution + 1)
-        return (c[..., 0] + c[..., 1] * n + c[..., 2] * n * n).astype(jnp.int32)
-    h = (c[..., 0] * np.uint32(PRIMES[0])) ^ (c[..., 1] * np.uint32(PRIMES[1])) ^ (c[..., 2] * np.uint32(PRIMES[2]))
-    return (h % np.uint32(table_size)).astype(jnp.int32)
-
-
 _OFFSETS = np.array([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=np.int32)  # (8, 3)
+
+
+def _level_corners(pos: jax.Array, resolution: int, dense: bool, table_size: int
+                   ) -> tuple[list[jax.Array], list[jax.Array]]:
+    """The 8 corners' table indices and trilinear weights ``(B,)`` each, for points ``pos = x·N_l (B, 3)``.
+
+    Index terms are separable per axis (``i·s_x + j·s_y + k·s_z``, or ``⊕`` of ``i·π_x`` … when hashed),
+    so each corner costs one add/xor instead of three multiplies; ``mod T`` is ``& (T − 1)``."""
+    base = jnp.clip(jnp.floor(pos), 0, resolution - 1)
+    frac = pos - base
+    b = base.astype(jnp.uint32)
+    mult = [(resolution + 1) ** a for a in range(3)] if dense else list(PRIMES)
+    terms = [(b[:, a] * np.uint32(mult[a]), (b[:, a] + np.uint32(1)) * np.uint32(mult[a])) for a in range(3)]
+    weights = [(1.0 - frac[:, a], frac[:, a]) for a in range(3)]
+    idx, w = [], []
+    for i, j, k in _OFFSETS:
+        h = terms[0][i] + terms[1][j] + terms[2][k] if dense else (terms[0][i] ^ terms[1][j] ^ terms[2][k]) & \
+            np.uint32(table_size - 1)
+        idx.append(h.astype(jnp.int32))
+        w.append(weights[0][i] * weights[1][j] * weights[2][k])
+    return idx, w
 
 
 def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec, level_weights: jax.Array | None = None) -> jax.Array:
     """Features ``(..., L·F)`` of points ``x (..., 3)`` in the unit cube (clamped to it).
 
     ``level_weights (L,)`` scales level ``l``'s features by ``w_l`` (BARF-style coarse-to-fine during pose
-    refinement, :func:`sapling_jax.coupling.schedule.c2f_level_weights`); None = all levels on."""
+    refinement, :func:`sapling_jax.coupling.schedule.c2f_level_weights`); None = all levels on.
+
+    ``f_l(x) = Σ_c w_c(x) θ_l[h_l(c)]`` over the 8 corners ``c``. On XLA:CPU the 8-term sum is written out
+    as a fused multiply-add chain over the corner-major ``(8, B, F)`` gather: a reduction over the corner axis
+    of ``(B, 8, F)`` compiles to a slow strided reduce (profiled: the forward pass 5-10x slower)."""
     batch_shape = x.shape[:-1]
     x = jnp.clip(x.reshape(-1, 3), 0.0, 1.0)
     feats = []
     for level, (res, dense) in enumerate(zip(spec.resolutions, spec.dense_levels, strict=True)):
-        pos = x * res
-        base = jnp.clip(jnp.floor(pos), 0, res - 1)
-        frac = pos - base  # in [0, 1] (== 1 only on the upper face)
-        corners = base.astype(jnp.int32)[:, None, :] + _OFFSETS[None]  # (B, 8, 3)
-        idx = corner_indices(corners, res, dense, spec.table_size)  # (B, 8)
-        w = jnp.prod(jnp.where(_OFFSETS[None] == 1, frac[:, None, :], 1.0 - frac[:, None, :]), axis=-1)  # (B, 8)
-        f = tables[level][idx]  # (B, 8, F)
-        feats.append(jnp.sum(w[..., None] * f, axis=1))
-        if level_weights is not None:
-            feats[-1] = feats[-1] * level_weights[level]
+        idx, w = _level_corners(x * res, res, dense, spec.table_size)
+        corners = tables[level][jnp.stack(idx)]  # (8, B, F): one gather (one scatter-add in the gradient)
+        f = w[0][:, None] * corners[0]
+        for c in range(1, 8):
+            f = f + w[c][:, None] * corners[c]
+        feats.append(f if level_weights is None else f * level_weights[level])
     return jnp.concatenate(feats, axis=-1).reshape(*batch_shape, spec.out_dim)

@@ -54,20 +54,22 @@ def background_color(model: RadianceField, params, dirs: jax.Array, spec: Render
 
 def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: jax.Array, image_idx: jax.Array,
                 grid: OccupancyGrid, spec: RenderSpec, key: jax.Array | None = None,
-                background: jax.Array | None = None, active: jax.Array | None = None) -> dict[str, jax.Array]:
+                background: jax.Array | None = None, active: jax.Array | None = None,
+                jitter: jax.Array | None = None) -> dict[str, jax.Array]:
     """Render ``R`` rays: ``rgb (R, 3)``, ``depth (R,)`` (mean), ``depth_median (R,)``, ``acc (R,)``,
     ``ray_complete (R,)``, ``n_valid``, and the packed samples ``weights``/``t``/``segment``/``first``
     (B,) (``segment`` = ray, ``R`` on padding).
 
     ``background (R, 3)`` overrides the spec's background colour; rays with ``active (R,)`` False get no
-    samples (a fixed ray-array shape serving a varying number of rays without recompiling)."""
+    samples (a fixed ray-array shape serving a varying number of rays without recompiling); ``jitter (R, 1)``
+    replaces the marching offsets drawn from ``key``."""
     r = origins.shape[0]
     aabb = jnp.asarray(spec.aabb, jnp.float32)
     near, far = ray_box(origins, dirs, aabb, spec.near_min)
     if active is not None:
         far = jnp.where(active, far, near)
     s = march(key, origins, dirs, near, far, grid, jnp.asarray(spec.grid_box, jnp.float32), spec.n_steps,
-              spec.budget, spec.step)
+              spec.budget, spec.step, jitter)
     sigma, rgb = model.apply(field_params, s.x01, dirs[s.ray], image_idx[s.ray])
     tau = jnp.where(s.mask, sigma * spec.step, 0.0)
     first = segment_starts(s.ray, s.mask)

@@ -34,10 +34,15 @@ class Samples:
 
 
 def march(key: jax.Array | None, origins: jax.Array, dirs: jax.Array, near: jax.Array, far: jax.Array,
-          grid: OccupancyGrid, grid_box: jax.Array, n_steps: int, budget: int, step: float) -> Samples:
-    """Samples of rays ``(R, 3)`` inside ``[near, far)``; ``key=None`` puts them at cell centres (``u = ½``)."""
+          grid: OccupancyGrid, grid_box: jax.Array, n_steps: int, budget: int, step: float,
+          jitter: jax.Array | None = None) -> Samples:
+    """Samples of rays ``(R, 3)`` inside ``[near, far)``; ``key=None`` puts them at cell centres (``u = ½``);
+    ``jitter (R, 1)`` gives the offsets ``u`` directly (drawn once for a batch split across devices)."""
     r = origins.shape[0]
-    u = jnp.full((r, 1), 0.5) if key is None else jax.random.uniform(key, (r, 1))
+    if jitter is not None:
+        u = jitter
+    else:
+        u = jnp.full((r, 1), 0.5) if key is None else jax.random.uniform(key, (r, 1))
     t = near[:, None] + (jnp.arange(n_steps)[None, :] + u) * step  # (R, S)
     x = origins[:, None, :] + t[..., None] * dirs[:, None, :]
     x01 = (x - grid_box[0]) / (grid_box[1] - grid_box[0])

@@ -41,9 +41,10 @@ from .field import RadianceField, init_field
 from .losses import depth_l1, masked_mean, opacity_entropy, packed_distortion, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
+from .parallel import batch_mesh, check_divisible, render_sharded, replicate
 from .poses import FixedPoses, PosePlugin, field_variables
 from .rays import rays_from_poses
-from .renderer import render_camera_rays, render_rays
+from .renderer import render_camera_rays
 from .scene import SceneSetup, scene_setup, shape_config
 
 log = logging.getLogger("sapling_jax.nerf")
@@ -106,10 +107,16 @@ def diagnose(step: int, params, grads, aux: dict) -> TrainingDiverged:
 
 
 def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, loss_cfg, n_pixels: int,
-                 max_rays: int):
+                 max_rays: int, mesh=None):
     """``loss_fn(params, pose_params, grid, rays, key, step, n_rays)``: ``n_rays ≤ max_rays`` is traced
-    (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles."""
+    (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles.
+
+    With a device ``mesh`` (:mod:`.parallel`) the rays are rendered ``max_rays/n`` per device; the active
+    rays are the first ``n_rays/n`` of every device's share, so each device gets the same load."""
     spec = scene.render
+    n_dev = 1 if mesh is None else mesh.size
+    check_divisible(max_rays, spec.budget, mesh)
+    share = jnp.arange(max_rays) % (max_rays // n_dev)  # position of each ray in its device's share
 
     def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
         k_idx, k_march, k_bg = jax.random.split(key, 3)
@@ -117,10 +124,10 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         cam, target = rays["cam"][idx], rays["rgb"][idx]
         R, t = coupling.camera_poses(pose_params, cam)
         o, d = rays_from_poses(R, t, rays["d_cam"][idx])
-        active = jnp.arange(max_rays) < n_rays
+        active = share < n_rays // n_dev
         bg = jax.random.uniform(k_bg, (max_rays, 3)) if spec.background == "random" else None
         fvars = field_variables(params, coupling, step, scene.field.grid.n_levels)  # + c2f level weights
-        out = render_rays(model, fvars, o, d, cam, grid, spec, key=k_march, background=bg, active=active)
+        out = render_sharded(model, fvars, o, d, cam, grid, spec, mesh, key=k_march, background=bg, active=active)
         mask = out["ray_complete"] & active
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
         loss = l_rgb + coupling.loss(pose_params, step)
@@ -197,10 +204,15 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
             state = restore_checkpoint(info, state, fp)
             log.info("resumed %s at step %d", info["path"], int(state["step"]))
 
-    rays_dev = _device_rays(rays)
+    mesh = batch_mesh()  # None on one device
+    if mesh is not None:
+        log.info("data parallel: the ray batch is split over %d devices", mesh.size)
+        for k in ("params", "opt_state", "pose_params", "pose_opt_state", "ema", "grid"):
+            state[k] = replicate(state[k], mesh)
+    rays_dev = replicate(_device_rays(rays), mesh)
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
-    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb), max_rays)
+    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb), max_rays, mesh)
     grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True))
 
     def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
@@ -239,7 +251,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
                                                    "ema", "grid"))
     total_samples, last = 0, {}
     meta = {"fingerprint": fp, "config": shape_config(cfg)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()  # wall and this process's CPU time (all threads)
     bar = tqdm(total=max_steps, initial=step, desc="train", unit="step", disable=not bool(tcfg.progress),
                mininterval=1.0)
     while step < max_steps and time.perf_counter() - t0 < max_seconds:
@@ -269,6 +281,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
         if step % int(tcfg.log_every) == 0 or step == max_steps:
             last["occupancy_fraction"] = float(grid.fraction())
             last["seconds"] = time.perf_counter() - t0
+            last["cpu_seconds"] = time.process_time() - c0
             history.append(dict(last))
             bar.set_postfix(loss=f"{last['loss']:.4f}", psnr=f"{last['psnr']:.2f}", rays=n_rays)
             if writer is not None:
@@ -282,18 +295,20 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
         if int(tcfg.checkpoint_every) > 0 and step % int(tcfg.checkpoint_every) == 0:
             save_checkpoint(out_dir, step, _state(p, o, pp, po, ema, grid, step, n_rays), meta)
     bar.close()
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     save_checkpoint(out_dir, step, _state(p, o, pp, po, ema, grid, step, n_rays), meta)
     if writer is not None:
         writer.close()
     sps = total_samples / seconds if seconds > 0 else 0.0
     summary = {"steps": step, "steps_this_run": step - step0, "train_seconds": seconds,
+               "train_cpu_seconds": cpu_seconds,
                "samples_per_second": sps, "final_loss": last.get("loss"), "final_psnr_batch": last.get("psnr"),
                "n_rays": n_rays, "occupancy_fraction": float(grid.fraction()), "n_train_images": len(frames),
                "image_size": [frames.cameras[0].width, frames.cameras[0].height], "fingerprint": fp,
                "aabb": scene.aabb, "grid_box": scene.grid_box, "offset": frames_train.offset,
                "frame": frames_train.frame, "epsg": frames_train.epsg, "T_E_frame": frames_train.T_E_frame,
-               "hash_max_resolution": scene.field.grid.max_resolution, "history": history}
+               "hash_max_resolution": scene.field.grid.max_resolution, "devices": 1 if mesh is None else mesh.size,
+               "history": history}
     write_json(out_dir / "train.json", summary)
     return TrainResult(model, _inference_params(p, ema, ema_decay), grid, scene, pp, coupling, step, seconds, sps,
                        float(last.get("loss", float("nan"))), float(last.get("psnr", float("nan"))), out_dir,
