@@ -6,7 +6,8 @@ box intersection), ``occupancy`` (grid + bitfield), ``sampling`` (static-shape m
 ``render`` (volume-rendering weights, dense and on the packed sample buffer), ``renderer``
 (``render_rays``, whole cameras), ``losses``,
 ``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays, LiDAR depth maps),
-``scene`` (specs from the config), ``train``, ``checkpoint``, ``trained`` (loading a run),
+``scene`` (specs from the config), ``parallel`` (the ray batch split over devices), ``train``,
+``checkpoint``, ``trained`` (loading a run),
 ``pose_refine`` (test-view poses with the field frozen), ``export`` (metric point clouds).
 
 API other stages use:
@@ -16,6 +17,8 @@ API other stages use:
   ``cfg`` is the ``configs/train.yaml`` app config (``nerf.*``, ``data.*``, ``train.*``). Poses come from
   ``coupling.camera_poses(pose_params, cam_idx)`` inside the jitted step (``poses.FixedPoses`` when None),
   pose parameters get ``coupling.optimizer()``, ``coupling.loss(params, step)`` is added to the loss.
+  With several devices (``jax.device_count() > 1``) the step splits the ray batch over them
+  (``parallel.render_sharded``; parameters replicated) with no change to the call.
 - ``renderer.render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None,
   background=None, active=None)`` — pure, jit/grad-safe (``spec = result.scene.render`` or
   ``result.scene.eval_render()``; ``image_idx = -1`` is the mean appearance); ``rgb, depth, depth_median,
