@@ -21,7 +21,8 @@ stage_overrides:
   change: []
   compare: []
 traits:
-  accurate:             # demo s01-07 NeRF cloud (75.7k points): 26.7 vs 45.2 s CPU, 69 vs 139 bifurcations (truth 30)
+  accurate:             # demo NeRF clouds, CPU per traits and bifurcations vs the default cap: s01-07 26.7 vs 45.2 s,
+                        #   69 vs 139 (truth 30); s02-08 25.3 vs 45.5 s, 47 vs 127 (truth 45)
     max_points: 30000   # the accurate skeleton's voxel grows (8 mm -> ~18 mm) until at most this many are contracted
   segmentation:
     max_points: 30000   # the over-skeleton's voxel grows until at most this many points are contracted (CPU budget)
