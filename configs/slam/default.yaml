@@ -29,8 +29,8 @@ loops:
   drift_deg_per_m: 0.1
   min_cross_loops: 2
   max_candidates_per_pair: 50  # Scan Context candidates kept per session pair
-  max_loops_per_pair: 24       # verification stops after this many accepted loops per pair ...
-  min_loop_spacing_m: 5.0      # ... and skips queries within this path length of an accepted one
+  max_loops_per_pair: 30       # verification stops after this many accepted loops per pair (null: no cap) ...
+  min_loop_spacing_m: 5.0      # ... and skips queries within max(this, walk / cap) of an accepted one
   proximity_m: 8.0             # candidates from the odometry / verified frame hypothesis within this distance
 sigma_rot_deg: 0.05
 sigma_trans_m: 0.005

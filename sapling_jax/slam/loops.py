@@ -31,8 +31,9 @@ class LoopConfig:
     """Loop search and gates. ``query_stride``: every n-th keyframe queries the database.
 
     ``max_loops_per_pair`` / ``min_loop_spacing_m``: per session pair, verification stops after this many
-    accepted loops and skips candidates whose query keyframe lies within this path length of an accepted
-    loop's query (a pose graph needs loops spread along the walk, not one per keyframe). ``proximity_m``:
+    accepted loops (``None``: no cap) and skips candidates whose query keyframe lies within
+    ``max(min_loop_spacing_m, walk length / max_loops_per_pair)`` of an accepted loop's query (a pose graph
+    needs loops spread along the whole walk, not one per keyframe). ``proximity_m``:
     once odometry (or a verified frame hypothesis) predicts where a keyframe lies in the other session,
     its nearest keyframe within this distance is a candidate (place recognition only bootstraps).
     """
@@ -50,7 +51,7 @@ class LoopConfig:
     min_cross_loops: int = 2
     max_candidates_per_pair: int = 50
     intra_max_dist_m: float = 10.0
-    max_loops_per_pair: int = 24
+    max_loops_per_pair: int | None = 30
     min_loop_spacing_m: float = 5.0
     proximity_m: float = 8.0
 
@@ -176,8 +177,8 @@ def verify_spread(candidates: list[Loop], prepare_node: Callable[[int], Prepared
     FPFH/RANSAC fallback) until ``min_cross_loops`` accepted loops agree on a frame hypothesis ``H``;
     then the :func:`proximity_candidates` under ``H``, from the prediction ``T_t⁻¹ H T_s`` (ICP only).
     Within a session: the proximity candidates by its own odometry. A pair stops at
-    ``max_loops_per_pair`` accepted loops; a candidate whose query lies within ``min_loop_spacing_m``
-    (path length) of an accepted query — or, in the prediction phase, of any tried one — is skipped.
+    ``max_loops_per_pair`` accepted loops; a candidate whose query lies within the spacing (path length,
+    see :class:`LoopConfig`) of an accepted query — or, in the prediction phase, of any tried one — is skipped.
     ``prepare_node(n)``: node ``n``'s registration cloud.
     """
     prepared: dict[int, Prepared] = {}
@@ -195,11 +196,14 @@ def verify_spread(candidates: list[Loop], prepare_node: Callable[[int], Prepared
         tried: list[Loop] = []  # queries of the prediction phase, accepted or not
         H = np.eye(4) if k == m else None
         queue = list(sc) if k != m else proximity_candidates(k, m, T_local, session, t_ns, cfg)
-        while queue and len(accepted) < cfg.max_loops_per_pair:
+        cap = cfg.max_loops_per_pair
+        walk = float(np.ptp(path_m[session == k]))
+        spacing = max(cfg.min_loop_spacing_m, walk / cap if cap else 0.0)
+        while queue and (cap is None or len(accepted) < cap):
             lp = queue.pop(0)
             if on_step is not None:
                 on_step()
-            if any(abs(path_m[lp.s] - path_m[a.s]) < cfg.min_loop_spacing_m for a in accepted + tried):
+            if any(abs(path_m[lp.s] - path_m[a.s]) < spacing for a in accepted + tried):
                 continue
             for n in (lp.s, lp.t):
                 if n not in prepared:
