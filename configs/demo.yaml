@@ -2,6 +2,7 @@
 # level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
 defaults:
   - config
+  - override traits: subtree   # the terminal-subtree leaf rule: LWR near the truth (the paper's tip rule gives ~0.05)
   - _self_
 
 out: demo_out
@@ -14,7 +15,7 @@ stage_overrides:
   merge: []
   domes: []
   sfm: []
-  train: [train.max_seconds=75, train.max_steps=3000, train.val_every=0, train.checkpoint_every=500]
+  train: [train.max_seconds=65, train.max_steps=3000, train.val_every=0, train.checkpoint_every=500]
   eval: [orbit_frames=12]
   export: []
   traits: []
