@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from sapling_jax.coupling.ablation import NoiseLevel, evaluate_case, make_coupling, simulate, with_poses
 from sapling_jax.coupling.joint import CouplingConfig
-from sapling_jax.io import Cloud, InputError, read_cloud, read_transforms_json, write_cloud, write_json
+from sapling_jax.io import Cloud, InputError, read_cloud, read_transforms_json, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.pipeline.tables import mean_std_table, write_table
 
@@ -127,8 +127,6 @@ def _plot_views(path: Path, renders, truth, metrics: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sapling_jax.io import atomic_path
-
     n = len(renders)
     if n == 0:
         return
@@ -142,9 +140,7 @@ def _plot_views(path: Path, renders, truth, metrics: dict) -> None:
     ax[0, 0].set_title("truth", fontsize=8, loc="left")
     fig.suptitle(f"held-out views after frozen-field pose refinement: PSNR {metrics['test']['psnr']:.2f} dB")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    write_figure(path, fig, dpi=100)
 
 
 def collect(sweep: Path) -> list[Path]:
@@ -178,8 +174,6 @@ def _plot_rows(path: Path, rows: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sapling_jax.io import atomic_path
-
     noises = sorted({r["noise"] for r in rows})
     modes = [m for m in ("loose", "joint", "slam_only") if any(r["coupling"] == m for r in rows)]
     fig, axes = plt.subplots(1, len(PLOT_METRICS), figsize=(3.2 * len(PLOT_METRICS), 3.0))
@@ -195,9 +189,7 @@ def _plot_rows(path: Path, rows: list[dict]) -> None:
         ax.set_title(label, fontsize=9)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    write_figure(path, fig, dpi=100)
 
 
 class AblationTable(Callback):

@@ -13,7 +13,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from experiments.traits import measure_file
-from sapling_jax.io import atomic_path, write_json
+from sapling_jax.io import write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.change import ChangeParams, detect_change
 from sapling_jax.traits.plots import change_figure
@@ -32,8 +32,7 @@ def main(cfg: DictConfig, out: Path) -> dict:
     after_in_B = ca.transformed(ch.T_B_A).xyz
     fig = change_figure(cb.xyz, after_in_B, [b.base_xyz for b in ch.lost], [b.base_xyz for b in ch.new],
                         f"{name}: {len(ch.lost)} lost, {len(ch.new)} new branches")
-    with atomic_path(out / f"change-{name}.png") as tmp:
-        fig.savefig(tmp)
+    write_figure(out / f"change-{name}.png", fig)
     write_json(out / "traits-before.json", tb.summary())
     write_json(out / "traits-after.json", ta.summary())
     summary = {"before": str(before_path), "after": str(after_path), **ch.summary(),

@@ -23,7 +23,7 @@ from omegaconf import DictConfig  # noqa: E402
 
 from experiments.traits import write_traits  # noqa: E402
 from sapling_jax.eval.cloud_metrics import threshold_key  # noqa: E402
-from sapling_jax.io import InputError, atomic_path, read_cloud, write_json  # noqa: E402
+from sapling_jax.io import InputError, read_cloud, write_figure, write_json  # noqa: E402
 from sapling_jax.pipeline.app import stage_app, to_container  # noqa: E402
 from sapling_jax.traits.compare import TABLE_KEYS, compare_geometry, crop, sapling_box  # noqa: E402
 from sapling_jax.traits.measure import measure_traits  # noqa: E402
@@ -88,8 +88,7 @@ def main(cfg: DictConfig, out: Path) -> dict:
     ax.legend()
     ax.set_title(f"{name}\nchamfer {metrics['chamfer_m'] * 100:.2f} cm", fontsize=9)
     fig.tight_layout()
-    with atomic_path(out / f"compare-{name}.png") as tmp:
-        fig.savefig(tmp)
+    write_figure(out / f"compare-{name}.png", fig)
     write_json(out / "compare.json", summary)
     log.info("%s: F-score@2cm %.3f, chamfer %.4f m", name, metrics.get("fscore@0.02", float("nan")),
              metrics["chamfer_m"])

@@ -17,7 +17,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from sapling_jax.geometry import se3_inverse
-from sapling_jax.io import InputError, atomic_path, read_session, read_trajectory, write_json
+from sapling_jax.io import InputError, read_session, read_trajectory, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.slam.domes import DomeConfig, find_domes
 from sapling_jax.slam.plot import domes_top_view
@@ -78,8 +78,7 @@ def run(cfg: DictConfig, out: Path) -> dict:
                "config": to_container(cfg.domes)}
     fig = domes_top_view(trajectories, domes)
     out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "domes.png") as tmp:
-        fig.savefig(tmp)
+    write_figure(out / "domes.png", fig)
     write_json(out / "domes.json", summary)
     return summary
 

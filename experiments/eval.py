@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from sapling_jax.io import InputError, atomic_path, write_image, write_json
+from sapling_jax.io import InputError, atomic_path, write_figure, write_image, write_json
 from sapling_jax.nerf.data import load_images, scaled_frames
 from sapling_jax.nerf.rays import pixel_directions
 from sapling_jax.nerf.renderer import render_camera_rays
@@ -80,9 +80,7 @@ def _plot_per_image(path: Path, per_image: list[dict]) -> None:
     ax.set_ylabel("PSNR (dB)")
     ax.set_title("per-view PSNR")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    write_figure(path, fig, dpi=100)
 
 
 def evaluate(tf: TrainedField, frames_test, images, cfg: DictConfig, out: Path) -> dict:

@@ -15,7 +15,7 @@ from omegaconf import DictConfig
 
 from sapling_jax.georef import GeorefConfig, GeorefResult, fit_session
 from sapling_jax.georef.plot import top_view
-from sapling_jax.io import atomic_path, read_session, to_json, write_json, write_text, write_trajectory
+from sapling_jax.io import read_session, to_json, write_figure, write_json, write_text, write_trajectory
 from sapling_jax.pipeline.app import stage_app, to_container
 
 
@@ -53,8 +53,7 @@ def run(cfg: DictConfig, out: Path) -> dict:
     write_text(out / "georef_residuals.csv", products["csv"])
     write_trajectory(out / "trajectory_E.csv", res.trajectory_E, "vilens")
     write_text(out / "trajectory_E.geojson", products["geojson"])
-    with atomic_path(out / "georef.png") as tmp:
-        products["fig"].savefig(tmp)
+    write_figure(out / "georef.png", products["fig"])
     write_json(out / "georef.json", summary)
     return summary
 

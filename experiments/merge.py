@@ -23,9 +23,9 @@ from sapling_jax.io import (
     GnssFixes,
     InputError,
     Trajectory,
-    atomic_path,
     read_session,
     write_cloud,
+    write_figure,
     write_json,
     write_text,
     write_trajectory,
@@ -84,8 +84,7 @@ def run(cfg: DictConfig, out: Path) -> dict:
         write_trajectory(out / "trajectories" / f"{name}.csv", traj, "vilens")
     write_cloud(out / "merged_map.ply", Cloud(xyz))
     write_text(out / "loops.csv", text)
-    with atomic_path(out / "merge.png") as tmp:
-        fig.savefig(tmp)
+    write_figure(out / "merge.png", fig)
     if geo is not None:
         write_json(out / "merged_georef.json", geo)
         summary["T_E_M1"], summary["epsg"] = geo["T_E_M"], geo["epsg"]

@@ -20,11 +20,11 @@ from sapling_jax.io import (
     Frames,
     InputError,
     atomic_dir,
-    atomic_path,
     read_session,
     read_trajectory,
     read_transforms_json,
     write_cloud,
+    write_figure,
     write_json,
     write_transforms_json,
 )
@@ -148,8 +148,7 @@ def main(cfg: DictConfig, out: Path) -> dict:
         with atomic_dir(out / "colmap") as tmp:
             aligned_reconstruction(res.model.reconstruction, res.S_M_F).write(tmp)
     fig = plot_dome(res, title=str(res.frames.meta.get("sapling_id") or Path(cfg.images or "").name))
-    with atomic_path(out / "sfm_dome.png") as tmp:
-        fig.savefig(tmp, dpi=110)
+    write_figure(out / "sfm_dome.png", fig, dpi=110)
     summary = {**res.stats, "config": to_container(cfg)}
     write_json(out / "sfm.json", summary)  # last: its presence marks a finished stage
     log.info("sfm: %d/%d registered, RMSE %.4g -> %s", res.stats["n_registered"], res.stats["n_images"],

@@ -15,7 +15,7 @@ import numpy as np
 import open3d as o3d
 from omegaconf import DictConfig
 
-from sapling_jax.io import Cloud, InputError, atomic_path, read_cloud, write_cloud, write_json
+from sapling_jax.io import Cloud, InputError, atomic_path, read_cloud, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.measure import Traits, measure_traits
 from sapling_jax.traits.plots import kde_figure, three_panel_figure
@@ -51,9 +51,7 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     for fname, fig in ((f"leaf-density-kde-{name}.png", kde_figure(traits.profile, name)),
                        (f"traits-{name}.png", three_panel_figure(xyz, acc.topology.nodes + off,
                                                                  acc.topology.edges, lw.leaf, name))):
-        with atomic_path(out / fname) as tmp:
-            fig.savefig(tmp)
-        fig.clf()
+        write_figure(out / fname, fig)
     summary = {**traits.summary(), **(extra or {})}
     write_json(out / "traits.json", summary)
     return summary

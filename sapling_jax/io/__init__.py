@@ -14,7 +14,7 @@ Every reader raises :class:`InputError` naming the file (and line) on bad input;
 - a whole session folder in the lab layout: :func:`read_session`
 """
 
-from .atomic import atomic_dir, atomic_path, jsonable, to_json, write_bytes, write_json, write_text
+from .atomic import atomic_dir, atomic_path, jsonable, to_json, write_bytes, write_figure, write_json, write_text
 from .calibration import read_calibration, write_calibration
 from .cameras import CameraModel, RigCalibration
 from .cloud import Cloud
@@ -53,6 +53,6 @@ __all__ = [
     "read_llff", "read_nmea", "read_pose_graph", "read_session", "read_stamps", "read_trajectory",
     "read_transforms_json", "read_tum", "read_vilens_csv", "scan_file_name", "scan_name_to_ns",
     "seconds_text_to_ns", "session_pose_id", "split_pose_id", "to_json", "write_bytes", "write_calibration",
-    "write_cloud", "write_gnss_csv", "write_image", "write_json", "write_pose_graph", "write_text",
+    "write_cloud", "write_figure", "write_gnss_csv", "write_image", "write_json", "write_pose_graph", "write_text",
     "write_trajectory", "write_transforms_json",
 ]

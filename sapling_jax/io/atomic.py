@@ -113,3 +113,17 @@ def to_json(obj: Any) -> str:
 
 def write_json(path: str | Path, obj: Any) -> Path:
     return write_text(path, to_json(obj) + "\n")
+
+
+def write_figure(path: str | Path, fig, **savefig_kw) -> Path:
+    """A matplotlib figure to ``path`` (atomic, format from the suffix), then closed: ``run`` executes every
+    stage in one process, and pyplot keeps each open figure alive until it is closed."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **savefig_kw)
+    finally:
+        plt.close(fig)
+    return path
