@@ -7,10 +7,22 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 REAL_DATA = REPO.parent / "shared" / "data" / "real"
+
+
+def look_at(c: np.ndarray) -> np.ndarray:
+    """OpenCV ``T_W_cam`` of a camera at ``c`` looking at the origin, image rows pointing down (world z up)."""
+    z = -c / np.linalg.norm(c)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+    T[:3, 3] = c
+    return T
 
 
 def real_path(*parts: str) -> Path:

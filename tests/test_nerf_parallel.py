@@ -20,6 +20,7 @@ from sapling_jax.nerf.parallel import batch_mesh
 from sapling_jax.nerf.poses import FixedPoses
 from sapling_jax.nerf.scene import scene_setup
 from sapling_jax.nerf.train import _device_rays, make_loss_fn
+from tests.conftest import look_at
 
 REPO = Path(__file__).resolve().parents[1]
 MAX_RAYS, N_STEPS = 256, 64
@@ -31,14 +32,7 @@ def _views(n: int = 6, size: int = 16) -> tuple[Frames, list[np.ndarray]]:
     poses, images = [], []
     for i in range(n):
         a = 2 * np.pi * i / n
-        c = 1.6 * np.array([np.cos(a), np.sin(a), 0.3])
-        z = -c / np.linalg.norm(c)
-        x = np.cross(z, [0.0, 0.0, 1.0])
-        x /= np.linalg.norm(x)
-        T = np.eye(4)
-        T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
-        T[:3, 3] = c
-        poses.append(T)
+        poses.append(look_at(1.6 * np.array([np.cos(a), np.sin(a), 0.3])))
         v, u = np.mgrid[0:size, 0:size] / size
         images.append(np.stack([u, v, np.full_like(u, i / n)], -1).astype(np.float32))
     return Frames([f"{i}.png" for i in range(n)], [cam] * n, np.stack(poses),

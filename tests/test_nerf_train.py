@@ -22,6 +22,7 @@ from sapling_jax.nerf.export import density_cloud, depth_cloud, to_frame
 from sapling_jax.nerf.rays import pixel_directions
 from sapling_jax.nerf.renderer import render_camera_rays
 from sapling_jax.nerf.train import TrainingDiverged, train
+from tests.conftest import look_at
 
 REPO = Path(__file__).resolve().parents[1]
 RADIUS = 0.3
@@ -39,16 +40,6 @@ TINY = ["nerf=cpu", "nerf.model.grid.n_levels=6", "nerf.model.grid.log2_table=12
 def config(out: Path, *overrides: str):
     with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
         return compose("train", overrides=[*TINY, f"out={out}", *overrides])
-
-
-def look_at(c: np.ndarray) -> np.ndarray:
-    z = -c / np.linalg.norm(c)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
-    T[:3, 3] = c
-    return T
 
 
 def sphere_view(cam: CameraModel, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
