@@ -14,7 +14,7 @@ data:
   slam: null              # SLAM camera poses for coupling=joint|slam_only; null = transforms_slam.json beside path
 train:
   max_steps: 30000
-  max_seconds: null       # stop at whichever of max_steps / max_seconds comes first
+  max_seconds: null       # stop at whichever of max_steps / max_seconds comes first (seconds after the first, compiling step)
   seed: 0
   fused_step: false       # one jitted grad+Adam step (slower on XLA:CPU)
   compile_cache: ~/.cache/sapling_jax/xla  # JAX persistent compilation cache (null = off)

@@ -175,6 +175,14 @@ def test_pose_plugin_gets_gradients_and_depth_loss_runs(tmp_path, scene):
     assert "loss_depth" in res.history[-1]
 
 
+def test_max_seconds_count_from_the_end_of_the_compiling_first_step(tmp_path, scene):
+    """A 1 ms budget is shorter than any step, yet training goes past the first step (which compiles): a loaded
+    machine's compile time does not eat the budget."""
+    frames = scene[0].subset(np.arange(4))
+    res = train(frames, config(tmp_path, "train.max_steps=50", "train.max_seconds=0.001"), tmp_path)
+    assert 2 <= res.steps < 50
+
+
 def test_nan_in_training_stops_with_step_and_cause(tmp_path, scene):
     frames = scene[0]
     images = [np.full((32, 32, 3), np.nan, np.float32) for _ in range(len(frames))]

@@ -8,7 +8,8 @@ sample budget → field → compositing → loss. The gradient and the Adam upda
 fuses them); the update donates the state. The occupancy grid is refreshed by its own jitted function
 on instant-ngp's schedule. ``R`` is adapted between steps so that the budget is just filled; it is a
 traced argument over fixed ``max_rays``-sized ray arrays, so the step compiles once. Stops at
-``train.max_steps`` or ``train.max_seconds``, whichever comes first.
+``train.max_steps`` or ``train.max_seconds``, whichever comes first; the seconds count from the end of
+the run's first step, whose JIT compile takes from seconds to a minute depending on the machine's load.
 
 The run directory gets ``config.yaml``, ``checkpoints/`` (atomic, every ``train.checkpoint_every``),
 ``tb/`` (TensorBoard: losses, PSNR, lr, occupancy fraction, samples/ray, validation renders) and
@@ -254,7 +255,8 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     t0, c0 = time.perf_counter(), time.process_time()  # wall and this process's CPU time (all threads)
     bar = tqdm(total=max_steps, initial=step, desc="train", unit="step", disable=not bool(tcfg.progress),
                mininterval=1.0)
-    while step < max_steps and time.perf_counter() - t0 < max_seconds:
+    t_budget = math.inf  # max_seconds starts after the first step (its compile would eat a loaded machine's budget)
+    while step < max_steps and time.perf_counter() - t_budget < max_seconds:
         if _occupancy_due(step, occ_cfg):
             grid = occ_fn(p, grid, jax.random.fold_in(k_occ, step))
         key = jax.random.fold_in(k_steps, step)
@@ -270,6 +272,8 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
                 raise diagnose(step, p, g, aux)
             p, o, pp, po, ema = update_fn(p, o, pp, po, ema, g, pg)
         step += 1
+        if t_budget == math.inf:
+            t_budget = time.perf_counter()
         n_valid = int(aux["n_valid"])
         total_samples += min(n_valid, budget)
         last = {k: float(v) for k, v in aux.items()}
