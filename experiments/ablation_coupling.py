@@ -19,7 +19,7 @@ import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from sapling_jax.coupling.ablation import NoiseLevel, evaluate_case, make_coupling, simulate, with_poses
+from sapling_jax.coupling.ablation import NoiseLevel, evaluate_case, make_coupling, simulate
 from sapling_jax.coupling.joint import CouplingConfig
 from sapling_jax.io import Cloud, InputError, read_cloud, read_transforms_json, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
@@ -77,7 +77,7 @@ def run_case(cfg: DictConfig, out: Path) -> dict:
     train_idx, test_idx = holdout_split(len(truth), int(cfg.data.holdout_every))
     sim = simulate(T_true, train_idx, noise, int(cfg.seed))
     coupling = make_coupling(ccfg, sim, truth.image_paths)
-    frames_train = with_poses(truth.subset(train_idx), _initial(coupling, sim, train_idx))
+    frames_train = truth.subset(train_idx).with_poses(_initial(coupling, sim, train_idx))
     log.info("%s / %s / seed %d: %d train, %d test views of %s", ccfg.mode, cfg.noise, cfg.seed,
              len(train_idx), len(test_idx), tpath)
     result = train(frames_train, cfg, out / "nerf", coupling=coupling)
@@ -221,7 +221,7 @@ def rescore(job: Path) -> dict:
     train_idx, _ = holdout_split(len(truth), int(cfg.data.holdout_every))
     sim = simulate(T_true, train_idx, NoiseLevel(**to_container(cfg.noise_levels[str(cfg.noise)])), int(cfg.seed))
     coupling = make_coupling(CouplingConfig.from_dict(to_container(cfg.coupling)), sim, truth.image_paths)
-    coupling.init(with_poses(truth.subset(train_idx), _initial(coupling, sim, train_idx)))
+    coupling.init(truth.subset(train_idx).with_poses(_initial(coupling, sim, train_idx)))
     trained = load_trained(job / "nerf")
     pp = {"sim3": {k: np.asarray(v) for k, v in trained.pose_params["sim3"].items()},
           "delta": np.asarray(trained.pose_params["delta"])}

@@ -17,7 +17,6 @@ import numpy as np
 from omegaconf import DictConfig
 
 from sapling_jax.io import (
-    Frames,
     InputError,
     atomic_dir,
     read_session,
@@ -80,7 +79,7 @@ def _georef(cfg: DictConfig) -> tuple[np.ndarray | None, int | None]:
         raise InputError(path, f"need T_E_M (4x4) and epsg: {err}") from None
 
 
-def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmResult, Frames]:
+def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
     d = _dome_entry(cfg)
     session_dir = Path(d["session"])
     if cfg.domes is not None and not session_dir.is_dir():
@@ -107,13 +106,12 @@ def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmResult, 
         centre = d["centre_M"]
     if centre not in (None, "auto"):
         centre = np.asarray(list(centre), dtype=np.float64).reshape(3)
-    slam = slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
     if cfg.mode == "slam":
-        return slam, slam.frames
-    return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre), slam.frames
+        return slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
+    return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre)
 
 
-def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmResult, Frames]:
+def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
     if cfg.images is None or cfg.reference is None:
         raise InputError(cfg.images or cfg.reference,
                          "reference mode needs both images=DIR and reference=transforms.json")
@@ -124,7 +122,7 @@ def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> tuple[SfmRes
     reference = read_transforms_json(cfg.reference)
     if cfg.mode == "slam":
         raise InputError(cfg.reference, "mode=slam needs a dome (SLAM poses), not a reference capture")
-    return run_reference(images, reference, scfg, work, where=Path(cfg.reference)), reference
+    return run_reference(images, reference, scfg, work, where=Path(cfg.reference))
 
 
 @stage_app("sfm")
@@ -135,13 +133,13 @@ def main(cfg: DictConfig, out: Path) -> dict:
     work = out / "colmap_work"
     reference_mode = cfg.images is not None or cfg.reference is not None
     try:
-        res, slam = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
+        res = _run_reference(cfg, scfg, work) if reference_mode else _run_dome(cfg, scfg, work)
     finally:  # the database and raw models are scratch, kept only on request
         if not cfg.keep_work and work.exists():
             shutil.rmtree(work)
 
     write_transforms_json(out / "transforms.json", res.frames)
-    write_transforms_json(out / "transforms_slam.json", slam)  # y_k for the joint coupling
+    write_transforms_json(out / "transforms_slam.json", res.reference_frames())  # y_k for the joint coupling
     if len(res.points):
         write_cloud(out / "sparse.ply", res.points)
     if res.model is not None and res.model.reconstruction is not None:

@@ -165,3 +165,25 @@ def test_dome_centre_and_view_filter_with_side_cameras():
     cam = CameraModel(64, 48, 32.0, 32.0, 31.5, 23.5)
     sees = in_view(np.concatenate([front, side]), [cam] * 72, centre)
     assert sees[:24].all() and not sees[24:].any()
+
+
+def test_reference_frames_are_the_slam_poses_of_the_kept_images():
+    """``transforms_slam.json`` (y_k of the joint coupling) holds each kept image at its SLAM pose, absolute
+    coordinates preserved through the frames' offset; images without a SLAM pose are left out."""
+    from sapling_jax.io import Cloud, Frames
+    from sapling_jax.sfm.pipeline import SfmResult
+
+    rng = np.random.default_rng(8)
+    T_slam = _dome_poses(5, rng)
+    T_slam[:, :3, 3] += [600000.0, 5700000.0, 100.0]  # UTM-sized: the offset must carry it
+    T_slam[3] = np.nan  # no SLAM pose within the gap
+    cam = CameraModel(64, 48, 32.0, 32.0, 31.5, 23.5)
+    offset = np.array([600000.0, 5700000.0, 100.0])
+    T_local = _dome_poses(5, rng)  # the aligned SfM poses: anything
+    frames = Frames([f"{i}.jpg" for i in range(5)], [cam] * 5, T_local, np.arange(5, dtype=np.int64), offset, "M1")
+    res = SfmResult(frames, np.eye(4), Cloud(np.zeros((0, 3))), T_slam, np.ones(5, bool), {})
+    ref = res.reference_frames()
+    assert [str(p) for p in ref.image_paths] == ["0.jpg", "1.jpg", "2.jpg", "4.jpg"]
+    T_abs = ref.T_frame_cam.copy()
+    T_abs[:, :3, 3] += ref.offset
+    np.testing.assert_allclose(T_abs, T_slam[[0, 1, 2, 4]], atol=1e-9)

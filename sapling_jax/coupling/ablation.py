@@ -82,15 +82,6 @@ def initial_poses(coupling: JointCoupling, sim: SimulatedPoses, idx: np.ndarray,
     return coupling.initial_poses(sim.z[idx], S)
 
 
-def with_poses(frames: Frames, T_M_cam: np.ndarray) -> Frames:
-    """A copy of ``frames`` with poses ``T_M_cam`` (map frame) re-centred by the frames' offset."""
-    out = frames.subset(np.arange(len(frames)))
-    T = np.asarray(T_M_cam, np.float64).copy()
-    T[:, :3, 3] -= out.offset
-    out.T_frame_cam = T
-    return out
-
-
 def image_metrics(renders: list[np.ndarray], truth: list[np.ndarray], lpips: Lpips) -> dict:
     p = [psnr(r, g) for r, g in zip(renders, truth, strict=True)]
     s = [ssim(r, g) for r, g in zip(renders, truth, strict=True)]

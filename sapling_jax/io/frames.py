@@ -59,6 +59,14 @@ class Frames:
     def __len__(self) -> int:
         return len(self.image_paths)
 
+    def with_poses(self, T_abs_cam: np.ndarray) -> Frames:
+        """A copy with absolute poses ``T_abs_cam`` (N, 4, 4; the frame's coordinates before the offset)."""
+        out = self.subset(np.arange(len(self)))
+        T = np.asarray(T_abs_cam, np.float64).copy()
+        T[:, :3, 3] -= out.offset
+        out.T_frame_cam = T
+        return out
+
     def subset(self, index) -> Frames:
         index = np.asarray(index)
         if index.dtype == bool:

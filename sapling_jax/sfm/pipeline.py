@@ -84,7 +84,7 @@ class SfmResult:
             ``T_frame_cam`` re-centred by ``frames.offset``.
         S_M_F: 4×4 Sim(3) from the SfM frame to the target frame (identity without COLMAP).
         points: sparse SfM points in the target frame (absolute coordinates), empty without COLMAP.
-        centres_ref: (len(frames), 3) reference (SLAM) camera centres, NaN where none (absolute).
+        T_ref_cam: (len(frames), 4, 4) reference (SLAM) camera poses, NaN where none (absolute).
         inliers: (len(frames),) bool, images whose centre was an Umeyama inlier.
         stats: the ``sfm.json`` summary.
         model: the COLMAP model (in ``F``) or None.
@@ -93,10 +93,20 @@ class SfmResult:
     frames: Frames
     S_M_F: np.ndarray
     points: Cloud
-    centres_ref: np.ndarray
+    T_ref_cam: np.ndarray
     inliers: np.ndarray
     stats: dict
     model: SfmModel | None = None
+
+    @property
+    def centres_ref(self) -> np.ndarray:
+        """(len(frames), 3) reference camera centres, NaN where none (absolute)."""
+        return self.T_ref_cam[:, :3, 3]
+
+    def reference_frames(self) -> Frames:
+        """The frames at their reference (SLAM) poses, those without one left out: ``y_k`` of the joint coupling."""
+        ok = np.isfinite(self.T_ref_cam).all(axis=(1, 2))
+        return self.frames.subset(ok).with_poses(self.T_ref_cam[ok])
 
     @property
     def sim3(self) -> np.ndarray:
@@ -205,7 +215,7 @@ def _aligned_result(
     }
     log.info("SfM: %d/%d registered, scale %.4g, RMSE %.4g (%d inliers), rot median %.3g deg", model.n_registered,
              model.n_images, al.scale, al.rmse_m, al.n_inliers, stats["rot_median_deg"])
-    return SfmResult(frames, al.S_M_F, points, ref_centres[idx], inlier[idx], stats, model)
+    return SfmResult(frames, al.S_M_F, points, T_ref_cam[idx], inlier[idx], stats, model)
 
 
 def _flatten(images: dict[str, list[Path]], calibration: RigCalibration):
@@ -359,4 +369,5 @@ def slam_frames(
              "registration_rate": len(idx) / len(paths), "n_no_slam_pose": int((~valid).sum()),
              "n_inliers": len(idx), "scale": 1.0, "sim3": np.eye(4), "align_rmse_m": 0.0, "align_median_m": 0.0,
              "offset": offset, "frame": frames.frame, "warnings": warnings}
-    return SfmResult(frames, np.eye(4), Cloud(np.zeros((0, 3))), centres, np.ones(len(idx), bool), stats, None)
+    return SfmResult(frames, np.eye(4), Cloud(np.zeros((0, 3))), T_M_cam[idx], np.ones(len(idx), bool), stats,
+                     None)
