@@ -2,6 +2,7 @@
 
     python benchmarks/sfm.py real               # COLMAP on all 81 fruit_nerf images vs its transforms.json
     python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 192×144 world if no D)
+    python benchmarks/sfm.py synth --world D --merge RUN/map/merge  # aligned to the merged trajectory in M1
 
 Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime (wall and process
 CPU seconds: on a shared machine the wall time says little, CPU / 2 bounds the idle 2-core wall time).
@@ -11,6 +12,8 @@ Printed beside them: the SLAM camera centres' own error against the same truth (
 to SLAM inherits: drift accumulated before the dome), the SfM shape error (best Sim(3) of the SfM
 centres onto the truth) and the errors against the truth carried into the drifted SLAM frame at the dome
 (best Sim(3) truth → SLAM centres), i.e. with the SLAM's own drift removed.
+With ``--merge`` the dome is aligned to the merge stage's full-rate trajectory of its session in ``M1``
+(``trajectories/<session>.csv``, what the pipeline uses) and compared with the truth in ``M1``.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from sapling_jax.geometry import umeyama  # noqa: E402
-from sapling_jax.io import read_session, read_transforms_json  # noqa: E402
+from sapling_jax.io import read_session, read_trajectory, read_transforms_json  # noqa: E402
 from sapling_jax.sfm import SfmConfig, rotation_errors_deg, run_dome, run_reference, scene_extent  # noqa: E402
 
 
@@ -80,14 +83,18 @@ def synth(args) -> dict:
     dome = json.loads((gt / "domes.json").read_text())[args.dome]
     world = json.loads((gt / "world.json").read_text())
     T_M_W = np.asarray(world["sessions"][dome["session"]]["T_M_W"])
+    session = read_session(world_dir / "sessions" / dome["session"])
+    trajectory = session.trajectory
+    if args.merge:  # the map frame is M1, session 1's
+        T_M_W = np.asarray(world["sessions"][next(iter(world["sessions"]))]["T_M_W"])
+        trajectory = read_trajectory(Path(args.merge) / "trajectories" / f"{dome['session']}.csv")
     sap = next(s for s in world["saplings"] if s["id"] == dome["sapling_id"])
     centre_M = (T_M_W @ np.r_[np.asarray(sap["position_W"]) + [0, 0, 0.5 * sap["height_m"]], 1.0])[:3]
-    session = read_session(world_dir / "sessions" / dome["session"])
     images = {c: [p for t, p in zip(*v) if dome["t_start_ns"] <= t <= dome["t_end_ns"]]
               for c, v in session.images.items()}
     t0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as work:
-        res = run_dome(images, session.calibration, session.trajectory, SfmConfig.from_dict(json.loads(args.cfg)),
+        res = run_dome(images, session.calibration, trajectory, SfmConfig.from_dict(json.loads(args.cfg)),
                        Path(work), centre_M=centre_M)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     truth = read_transforms_json(gt / "saplings" / dome["sapling_id"] / dome["session"] / "transforms.json")
@@ -138,6 +145,7 @@ def main() -> None:
     ap.add_argument("--world", help="synth: an existing synthetic world folder")
     ap.add_argument("--width", type=int, default=192)
     ap.add_argument("--height", type=int, default=144)
+    ap.add_argument("--merge", help="synth: a merge stage's output folder (align to its trajectories in M1)")
     ap.add_argument("--dome", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cfg", default="{}", help='synth: SfmConfig overrides as JSON, e.g. \'{"colmap": {...}}\'')

@@ -44,3 +44,19 @@ def test_mean_std_matches_numpy():
     for row in t.rows:
         v = np.array([r["psnr"] for r in recs if r["lr"] == row["lr"]])
         assert row["n"] == 4 and row["psnr"] == f"{v.mean():.4g} ± {v.std(ddof=1):.2g}"
+
+
+def test_nvs_size_group_comes_from_the_tls_height(tmp_path):
+    """A NeRF cloud 1.3 m tall (floaters) of a 0.84 m sapling: the paper groups by the TLS height."""
+    from sapling_jax.pipeline.summary import table_rows
+
+    metrics = {"psnr": 21.0, "ssim": 0.6, "lpips": 0.3, "per_image": [{}, {}]}
+    with_tls = {"metrics": metrics, "traits": {"height_m": 1.3},
+                "compare": {"traits": {"height_m": {"cloud": 1.3, "reference": 0.84}}}}
+    nerf_only = {"metrics": metrics, "traits": {"height_m": 0.6}}
+    nvs, _ = table_rows(tmp_path, {("s1", "a"): with_tls, ("s2", "a"): nerf_only})
+    t = nvs_table(nvs)
+    by = {r["sapling"]: r for r in t.rows}
+    assert by["s1"]["size range"] == "0.75–1.0 m" and by["s1"]["height_source"] == "tls"
+    assert by["s1"]["height_m"] == 0.84
+    assert by["s2"]["size range"] == "0.5–0.75 m" and by["s2"]["height_source"] == "nerf"

@@ -30,12 +30,23 @@ def _truth_traits(plot: Path, res: dict) -> dict | None:
     return read_json(path) if path.exists() else None
 
 
+def _group_height(res: dict) -> tuple[float | None, str | None]:
+    """The height that puts a sapling in a size group: the TLS cloud's when there is one (the paper's
+    reference; a NeRF cloud's height carries its floaters), else the NeRF cloud's."""
+    ref = ((res.get("compare") or {}).get("traits") or {}).get("height_m") or {}
+    if isinstance(ref, dict) and ref.get("reference") is not None:
+        return ref["reference"], "tls"
+    h = (res.get("traits") or {}).get("height_m")
+    return h, ("nerf" if h is not None else None)
+
+
 def table_rows(plot: Path, per_sapling: dict) -> tuple[list[dict], list[dict]]:
     nvs, traits = [], []
     for (sid, session), res in sorted(per_sapling.items()):
         m, t = res.get("metrics", {}), res.get("traits", {})
         if m:
-            nvs.append(dict(sapling=sid, session=session, height_m=t.get("height_m"), psnr=m.get("psnr"),
+            h, source = _group_height(res)
+            nvs.append(dict(sapling=sid, session=session, height_m=h, height_source=source, psnr=m.get("psnr"),
                             ssim=m.get("ssim"), lpips=m.get("lpips"), n_test=len(m.get("per_image", []))))
         if t:
             traits.append(dict(sapling=sid, session=session, source="nerf", **{k: t.get(k) for k in TRAIT_KEYS}))

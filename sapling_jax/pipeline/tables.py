@@ -110,12 +110,13 @@ def write_table(table: Table, stem: Path) -> list[Path]:
 
 
 def nvs_table(rows: Iterable[dict], lpips_net: str = "alex") -> Table:
-    """Paper Table II from per-(sapling, session) rows with ``sapling, session, height_m, psnr, ssim, lpips``.
+    """Paper Table II from per-(sapling, session) rows with ``sapling, session, height_m, psnr, ssim, lpips``
+    (and ``height_source``: which cloud the height, hence the size group, comes from).
 
     Rows are sorted into size groups, each group followed by its mean row.
     """
     rows = list(rows)
-    table = Table(["size range", "sapling", "session", "height_m", "psnr", "ssim", "lpips", "n_test"],
+    table = Table(["size range", "sapling", "session", "height_m", "height_source", "psnr", "ssim", "lpips", "n_test"],
                   caption=f"Novel-view synthesis on held-out views (LPIPS: {lpips_net})")
     for name, _, _ in (*SIZE_RANGES, ("unknown", 0, 0)):
         group = [r for r in rows if size_range(r.get("height_m")) == name]
