@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 from sapling_jax.io import (
     InputError,
     atomic_dir,
+    read_cloud,
     read_session,
     read_trajectory,
     read_transforms_json,
@@ -29,6 +30,7 @@ from sapling_jax.io import (
 )
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.sfm import SfmConfig, SfmResult, aligned_reconstruction, run_dome, run_reference, slam_frames
+from sapling_jax.sfm.dome import scans_in_map
 from sapling_jax.sfm.plot import plot_dome
 
 log = logging.getLogger("sapling_jax.sfm")
@@ -107,7 +109,11 @@ def _run_dome(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
     if centre not in (None, "auto"):
         centre = np.asarray(list(centre), dtype=np.float64).reshape(3)
     if cfg.mode == "slam":
-        return slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre)
+        t_scan = np.asarray(session.scan_t_ns, np.int64)
+        during = np.flatnonzero((t_scan >= t0) & (t_scan <= t1))
+        scans = [read_cloud(session.scan_paths[i]).xyz for i in during]
+        points = scans_in_map(t_scan[during], scans, trajectory, int(scfg.max_gap_s * 1e9))
+        return slam_frames(images, session.calibration, trajectory, scfg, T_E_M, epsg, meta, centre, points)
     return run_dome(images, session.calibration, trajectory, scfg, work, T_E_M, epsg, meta, centre)
 
 

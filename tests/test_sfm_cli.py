@@ -77,6 +77,13 @@ def test_slam_mode_poses_match_the_synthetic_truth(tiny_world, tmp_path):
     assert err.max() < drift + 0.02, (err.max(), drift)
     assert np.median(rotation_errors_deg(ours, T_M_cam)) < 1.0
     assert frames.frame.startswith("M") and np.allclose(frames.offset, T_M_cam[:, :3, 3].mean(0), atol=drift + 0.02)
+    # the box stands on the ground (from the LiDAR scans of the dome), holds the whole sapling and no more
+    sap = next(s for s in world["saplings"] if s["id"] == dome["sapling_id"])
+    base_M = (np.asarray(world["sessions"][dome["session"]]["T_M_W"]) @ np.r_[sap["position_W"], 1.0])[:3]
+    lo, hi = frames.aabb + frames.offset
+    assert base_M[2] - 0.3 - drift < lo[2] < base_M[2] + drift, (lo[2], base_M[2])
+    assert hi[2] > base_M[2] + sap["height_m"] - drift
+    assert np.all(lo[:2] < base_M[:2]) and np.all(hi[:2] > base_M[:2])
 
 
 def test_unregistrable_dome_exits_2_with_one_line(tiny_world, tmp_path):

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sapling_jax.geometry import interpolate_poses
 from sapling_jax.io.cameras import CameraModel
+from sapling_jax.io.trajectory import Trajectory
 
 
 def in_view(T_M_cam: np.ndarray, cameras: list[CameraModel], p_M: np.ndarray, min_depth: float = 0.1) -> np.ndarray:
@@ -80,3 +82,16 @@ def object_aabb(points: np.ndarray, T_M_cam: np.ndarray, cameras: list[CameraMod
         lo = np.array([c0[0] - 0.75 * r, c0[1] - 0.75 * r, z_lo])
         hi = np.array([c0[0] + 0.75 * r, c0[1] + 0.75 * r, z_hi])
     return np.stack([lo - margin, hi + margin])
+
+
+def scans_in_map(t_scan_ns: np.ndarray, scans_base: list[np.ndarray], trajectory: Trajectory,
+                 max_gap_ns: int) -> np.ndarray:
+    """(N, 3) LiDAR points of the scans in the trajectory's map frame, ``p^M = T_M_base(t) p^base``.
+
+    Scans whose stamp has no pose within ``max_gap_ns`` are skipped. The dome's box without COLMAP takes
+    its ground from these (the view frusta alone reach far below the ground).
+    """
+    T, valid = interpolate_poses(trajectory.t_ns, trajectory.T, np.asarray(t_scan_ns, np.int64), max_gap_ns=max_gap_ns)
+    parts = [np.asarray(xyz, np.float64) @ T[i, :3, :3].T + T[i, :3, 3]
+             for i, xyz in enumerate(scans_base) if valid[i] and len(xyz)]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))

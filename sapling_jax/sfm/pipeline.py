@@ -349,8 +349,14 @@ def slam_frames(
     epsg: int | None = None,
     meta: dict | None = None,
     centre_M: np.ndarray | str | None = None,
+    points_M: np.ndarray | None = None,
 ) -> SfmResult:
-    """No COLMAP: frames posed by ``T_M_base(t) · T_base_cam`` alone (images without a SLAM pose dropped)."""
+    """No COLMAP: frames posed by ``T_M_base(t) · T_base_cam`` alone (images without a SLAM pose dropped).
+
+    ``points_M``: map points around the dome (the session's LiDAR scans, :func:`.dome.scans_in_map`) that
+    give the box its ground and crown like SfM's sparse points do; without them the box spans the
+    visible column within ``±2 r`` of the cameras' height, well below the ground.
+    """
     cfg = SfmConfig.from_dict(cfg)
     paths, groups, t_ns, T_M_cam, valid, warnings = _dome_images(images, calibration, trajectory, cfg, centre_M)
     where = paths[0].parent if paths else "<dome>"
@@ -362,7 +368,8 @@ def slam_frames(
     T_local = T_M_cam[idx].copy()
     T_local[:, :3, 3] -= offset
     cams = [calibration.cameras[groups[i]] for i in idx]
-    box = object_aabb(np.zeros((0, 3)), T_local, cams, cfg.aabb_margin_m)
+    pts = np.zeros((0, 3)) if points_M is None else np.asarray(points_M, np.float64).reshape(-1, 3) - offset
+    box = object_aabb(pts[np.isfinite(pts).all(axis=1)], T_local, cams, cfg.aabb_margin_m)
     frames = Frames([paths[i] for i in idx], cams, T_local, t_ns[idx], offset, trajectory.frame or "M", box,
                     epsg=epsg, T_E_frame=T_E_M, meta=dict(meta or {}, source="slam"))
     stats = {"mode": "slam", "n_images": len(paths), "n_registered": len(idx),
