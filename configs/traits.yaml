@@ -5,6 +5,6 @@ defaults:
   - traits: default
   - _self_
 
-cloud: ???          # .ply .pcd .xyz .las .laz
+cloud: ???          # .ply .pcd .xyz .las .laz .e57
 name: null          # file name tag (default: the cloud's file stem)
 progress: true

@@ -1,4 +1,4 @@
-"""Point clouds: the :class:`Cloud` container and its formats (PLY, PCD, XYZ, LAS/LAZ)."""
+"""Point clouds: the :class:`Cloud` container and its formats (PLY, PCD, XYZ, LAS/LAZ; E57 read only)."""
 
 from __future__ import annotations
 

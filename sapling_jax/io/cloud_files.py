@@ -1,17 +1,19 @@
-"""Cloud files by extension: ``.ply .pcd .xyz .las .laz``."""
+"""Cloud files by extension: ``.ply .pcd .xyz .las .laz`` (and ``.e57``, read only)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from .cloud import Cloud
+from .e57 import read_e57
 from .errors import InputError
 from .las import read_las, write_las
 from .pcd import read_pcd, write_pcd
 from .ply import read_ply, write_ply
 from .xyz import read_xyz, write_xyz
 
-_READERS = {".ply": read_ply, ".pcd": read_pcd, ".xyz": read_xyz, ".las": read_las, ".laz": read_las}
+_READERS = {".ply": read_ply, ".pcd": read_pcd, ".xyz": read_xyz, ".las": read_las, ".laz": read_las,
+            ".e57": read_e57}
 _WRITERS = {".ply": write_ply, ".pcd": write_pcd, ".xyz": write_xyz, ".las": write_las, ".laz": write_las}
 
 

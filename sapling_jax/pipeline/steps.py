@@ -17,7 +17,7 @@ from sapling_jax.pipeline.run import PlotRun, fingerprint, read_json
 
 log = logging.getLogger("sapling_jax.run")
 
-CLOUD_EXT = (".las", ".laz", ".ply", ".pcd", ".xyz")
+CLOUD_EXT = (".las", ".laz", ".ply", ".pcd", ".xyz", ".e57")
 
 
 def list_sessions(plot: Path, selected=None) -> list[tuple[str, Path]]:
