@@ -26,6 +26,7 @@ sampler:
   max_rays: 16384         # the ray arrays' static size (n_rays is traced: no recompiles)
   near_min: 0.05
   grid_margin: 0.0        # cube around the box: extra margin (fraction)
+  march_scale: 1.0        # march a box this many times the sapling box (room for what lies around it; export stays inside)
   eval_chunk: 4096
   eval_budget: 262144      # samples per chunk of eval_chunk rays at inference
 occupancy:

@@ -23,6 +23,7 @@ import numpy as np
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.frames import Frames
 
+from .consistency import DepthMap, support
 from .field import RadianceField
 from .occupancy import OccupancyGrid, lookup
 from .rays import pixel_directions
@@ -85,25 +86,64 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
                  normals=np.concatenate(ns).astype(np.float64) if ns else None)
 
 
-def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
-                acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True) -> Cloud:
-    """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
-    the median depth (first surface; needs ``A ≥ ½``) or, with ``median=False``, the expected depth."""
-    xs, cs = [], []
+def depth_maps(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
+               stride: int = 1, chunk: int = 4096, median: bool = True) -> tuple[list[DepthMap], list[np.ndarray]]:
+    """Every view's rendered median depth (``inf`` where ``A < ½``; the expected depth ``D`` with
+    ``median=False``) and accumulation at every ``stride``-th pixel, and its colours ``(h·w, 3)``; depths
+    are ray distances (unit directions)."""
+    maps, colours = [], []
     spec = scene.eval_render()
-    lo, hi = scene.aabb
     for cam, T in zip(frames.cameras, frames.T_frame_cam, strict=True):
-        d_cam = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::stride, ::stride].reshape(-1, 3)
-        out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam, grid, spec, chunk)
-        d = d_cam @ T[:3, :3].T
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        depth = out["depth_median"] if median else out["depth"]
-        ok = (out["acc"] > acc_threshold) & np.isfinite(depth)
-        p = T[:3, 3] + np.where(ok, depth, 0.0)[:, None] * d
-        keep = ok & np.all((p >= lo) & (p <= hi), axis=1)
+        d_cam = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::stride, ::stride]
+        h, w = d_cam.shape[:2]
+        out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam.reshape(-1, 3), grid, spec, chunk)
+        maps.append(DepthMap(cam, np.asarray(T, np.float64), stride, out["depth_median" if median else "depth"].reshape(
+            h, w).astype(np.float64), out["acc"].reshape(h, w)))
+        colours.append(out["rgb"])
+    return maps, colours
+
+
+def back_project(view: DepthMap, acc_threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``o + D·d`` (local) of the pixels with ``A > acc_threshold`` and a finite median depth, and
+    their flat pixel indices."""
+    cam, T, s = view.camera, view.T_local_cam, view.stride
+    d = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::s, ::s].reshape(-1, 3) @ T[:3, :3].T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    depth = view.depth.reshape(-1)
+    idx = np.flatnonzero((view.acc.reshape(-1) > acc_threshold) & np.isfinite(depth))
+    return T[:3, 3] + depth[idx, None] * d[idx], idx
+
+
+def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
+                acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True,
+                min_views: int = 0, tol: float = 0.01, window: int = 1) -> Cloud:
+    """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
+    the median depth (first surface; needs ``A ≥ ½``) or, with ``median=False``, the expected depth.
+
+    ``min_views > 0`` keeps only points that at least that many other views confirm
+    (:func:`~.consistency.support` with tolerance ``tol`` and neighbourhood ``window``; median depth only)."""
+    if not median and min_views > 0:
+        raise ValueError("the multi-view check needs the median depth (median=True)")
+    maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median)
+    return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window)
+
+
+def fuse_depth_maps(maps: list[DepthMap], colours: list[np.ndarray], aabb, acc_threshold: float,
+                    min_views: int = 0, tol: float = 0.01, window: int = 1) -> Cloud:
+    """The back-projected points of ``maps`` inside ``aabb`` with support ``n(p) ≥ min_views``, coloured."""
+    lo, hi = np.asarray(aabb)
+    xs, cs, src = [], [], []
+    for j, (view, rgb) in enumerate(zip(maps, colours, strict=True)):
+        p, idx = back_project(view, acc_threshold)
+        keep = np.all((p >= lo) & (p <= hi), axis=1)
         xs.append(p[keep])
-        cs.append(out["rgb"][keep])
-    return Cloud(np.concatenate(xs), np.clip(np.concatenate(cs), 0, 1))
+        cs.append(rgb[idx[keep]])
+        src.append(np.full(int(keep.sum()), j))
+    xyz, rgb, source = np.concatenate(xs), np.concatenate(cs), np.concatenate(src)
+    if min_views > 0:
+        keep = support(xyz, source, maps, tol, window) >= min_views
+        xyz, rgb = xyz[keep], rgb[keep]
+    return Cloud(xyz, np.clip(rgb, 0, 1))
 
 
 def remove_outliers(cloud: Cloud, k: int = 20, std_ratio: float = 2.0) -> Cloud:

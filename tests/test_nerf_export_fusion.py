@@ -1,0 +1,117 @@
+"""Floater removal by multi-view depth consistency, on analytic depth maps of a sphere; the marching box;
+thin-branch coverage. Ground truth is analytic (ray–sphere intersections, hand-made skeletons)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from sapling_jax.eval.branch_coverage import branch_coverage
+from sapling_jax.io import CameraModel
+from sapling_jax.nerf.consistency import DepthMap, project
+from sapling_jax.nerf.export import fuse_depth_maps
+from sapling_jax.nerf.rays import pixel_directions
+from sapling_jax.nerf.scene import scale_box, scene_setup
+from tests.conftest import look_at
+
+R_SPHERE = 0.3
+CAM = CameraModel(40, 30, 36.0, 36.0, 20.3, 14.8, "OPENCV", np.array([-0.05, 0.01, 0.001, -0.001]))
+
+
+def sphere_depth(T: np.ndarray) -> np.ndarray:
+    """Ray distance to the sphere ``|x| = R_SPHERE`` for every pixel (``inf`` where the ray misses), (H, W)."""
+    d = pixel_directions(CAM).astype(np.float64) @ T[:3, :3].T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = T[:3, 3]
+    b = d @ o
+    disc = b * b - (o @ o - R_SPHERE**2)
+    t = np.where(disc > 0, -b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+    return t.reshape(CAM.height, CAM.width)
+
+
+@pytest.fixture(scope="module")
+def views() -> list[DepthMap]:
+    out = []
+    for i in range(12):
+        a, el = 2 * np.pi * i / 12, 0.3 * (-1) ** i
+        T = look_at(1.5 * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)]))
+        depth = sphere_depth(T)
+        out.append(DepthMap(CAM, T, 1, depth, np.isfinite(depth).astype(np.float32)))
+    return out
+
+
+def with_floater(views: list[DepthMap]) -> list[DepthMap]:
+    """View 0 sees an opaque blob 0.6 m in front of it over a 6×6 pixel patch at the image centre."""
+    v = views[0]
+    depth, acc = v.depth.copy(), v.acc.copy()
+    depth[12:18, 17:23], acc[12:18, 17:23] = 0.6, 1.0
+    return [DepthMap(v.camera, v.T_local_cam, 1, depth, acc), *views[1:]]
+
+
+def colours(views):
+    return [np.full((v.depth.size, 3), 0.5, np.float32) for v in views]
+
+
+def test_projection_inverts_the_pixel_rays(views):
+    v = views[3]
+    d = pixel_directions(CAM).astype(np.float64)
+    p = d * 0.8 @ v.T_local_cam[:3, :3].T + v.T_local_cam[:3, 3]
+    uv, z = project(p, CAM, v.T_local_cam)
+    u, w = np.meshgrid(np.arange(CAM.width) + 0.5, np.arange(CAM.height) + 0.5)
+    np.testing.assert_allclose(uv, np.stack([u.ravel(), w.ravel()], 1), atol=1e-4)
+    np.testing.assert_allclose(z, 0.8)
+
+
+def test_multi_view_check_removes_the_floater_and_keeps_the_sphere(views):
+    aabb = np.array([[-1.0] * 3, [1.0] * 3])
+    maps = with_floater(views)
+    plain = fuse_depth_maps(maps, colours(maps), aabb, 0.5)
+    r_plain = np.linalg.norm(plain.xyz, axis=1)
+    assert (np.abs(r_plain - R_SPHERE) > 0.1).sum() == 36  # the floater is in the unchecked cloud
+
+    fused = fuse_depth_maps(maps, colours(maps), aabb, 0.5, min_views=2, tol=0.01)
+    r = np.linalg.norm(fused.xyz, axis=1)
+    assert np.abs(r - R_SPHERE).max() < 1e-6  # every kept point on the true surface, no floater
+    on_sphere = np.abs(r_plain - R_SPHERE) < 1e-6
+    assert len(fused) >= 0.9 * on_sphere.sum()  # the surface seen by >= 3 views survives
+
+
+def test_a_view_with_wrong_depths_adds_nothing(views):
+    aabb = np.array([[-1.0] * 3, [1.0] * 3])
+    maps = [DepthMap(v.camera, v.T_local_cam, 1, v.depth * (0.85 if j == 5 else 1.0), v.acc)
+            for j, v in enumerate(views)]  # view 5 stops 15 % short: its points float 7-18 cm before the sphere
+    fused = fuse_depth_maps(maps, colours(maps), aabb, 0.5, min_views=2, tol=0.01, window=0)
+    r = np.linalg.norm(fused.xyz, axis=1)
+    assert np.abs(r - R_SPHERE).max() < 1e-6
+    assert len(fused) > 0.8 * sum(np.isfinite(v.depth).sum() for v in views[:5] + views[6:])
+
+
+def test_march_scale_grows_the_marching_box_not_the_exported_one():
+    cfg = OmegaConf.load("configs/nerf/cpu.yaml")
+    base = OmegaConf.merge(OmegaConf.load("configs/nerf/default.yaml"), cfg)
+    aabb = np.array([[-0.2, -0.3, 0.0], [0.4, 0.3, 1.0]])
+    base.sampler.march_scale = 2.0
+    s = scene_setup(base, aabb, 4)
+    np.testing.assert_allclose(s.aabb, aabb)
+    np.testing.assert_allclose(np.asarray(s.render.aabb), [[-0.5, -0.6, -0.5], [0.7, 0.6, 1.5]])
+    assert np.all(s.grid_box[0] <= np.asarray(s.render.aabb)[0]) and np.all(s.grid_box[1] >= s.render.aabb[1])
+    with pytest.raises(ValueError, match="march_scale"):
+        scale_box(aabb, 0.5)
+
+
+def test_branch_coverage_is_the_covered_fraction_of_thin_length():
+    nodes = np.array([[0, 0, 0], [0, 0, 0.5], [0.4, 0, 0.5], [0, 0.3, 0.5]], float)
+    edges = [[0, 1], [1, 2], [1, 3]]
+    radius = [0.02, 0.004, 0.003, 0.003]  # the stem (0-1) is thick; 1-2 (0.4 m) and 1-3 (0.3 m) are thin
+    along = np.linspace(0, 0.2, 200)  # points on the first half of edge 1-2, 5 mm off its axis
+    cloud = np.stack([along, np.full_like(along, 0.005), np.full_like(along, 0.5)], 1)
+    res = branch_coverage(cloud, nodes, edges, radius, r_max=0.005, tol=0.01, spacing=0.001)
+    assert res["thin_length_m"] == pytest.approx(0.7)
+    # covered: 0.2 m of 1-2, plus what lies within 1 cm of the cloud's ends (√(1² − ½²) cm past x = 0.2 on 1-2,
+    # 0.5 + √(1² − ½²) cm of 1-3 near the fork)
+    reach = np.sqrt(0.01**2 - 0.005**2)
+    assert res["coverage"] == pytest.approx((0.2 + reach + 0.005 + reach) / 0.7, abs=0.003)
+    assert branch_coverage(np.zeros((0, 3)), nodes, edges, radius)["coverage"] == 0.0
+    with pytest.raises(ValueError, match="no edge"):
+        branch_coverage(cloud, nodes, edges, radius, r_max=0.001)
