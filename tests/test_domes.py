@@ -123,3 +123,35 @@ def test_domes_stage_writes_json_with_given_saplings(tiny_world, tmp_path):
     with pytest.raises(InputError, match="neither 'position_M' nor 'position_E'"):
         run(cfg, tmp_path / "out2")
     assert not (tmp_path / "out2").exists()
+
+
+def test_walking_up_past_a_sapling_with_a_side_camera_is_not_part_of_its_dome():
+    """The plot preset's tall saplings: the row passes 2.2 m from the sapling with a three-camera rig
+    (forward, left, right; the left one looks at the sapling all along), then a step in to a 2 m ring,
+    two turns with the forward camera looking in, and back out. The window is the ring (±2 s), not the
+    walk up to it (the sweep test alone took 5 s of the row in), and the automatic centre is the
+    sapling, not a point near the ring where the side cameras' axes (tangents) meet."""
+    c = np.zeros(2)
+    row_in = np.c_[np.linspace(-12.0, 0.0, 400), np.full(400, -2.2)]
+    step_in = np.c_[np.zeros(20), np.linspace(-2.2, -2.0, 20)]
+    ring = _circle(2.0, turns=2.0, c=c)[:, ::-1] * [1, -1]  # starts at (0, −2)
+    row_out = np.c_[np.linspace(0.0, 12.0, 400), np.full(400, -2.2)]
+    path = np.concatenate([row_in[:-1], step_in[:-1], ring, step_in[::-1][1:], row_out[1:]])
+    traj = _walk(path, "in", centre=c)
+    on_row = np.abs(traj.positions[:, 1] + 2.2) < 1e-6
+    traj.T[on_row, :3, :3] = _walk(path, "path").T[on_row, :3, :3]
+    on_ring = np.abs(np.linalg.norm(traj.positions[:, :2] - c, axis=1) - 2.0) < 0.01
+    on_ring[: np.flatnonzero(on_ring)[0]] = False
+    t_ring = traj.t_ns[on_ring]
+    cam = CameraModel(64, 48, 40.0, 40.0, 32.0, 24.0)
+    looks = {"fwd": [[0, 0, 1], [-1, 0, 0], [0, -1, 0]], "left": [[1, 0, 0], [0, 0, 1], [0, -1, 0]],
+             "right": [[-1, 0, 0], [0, 0, -1], [0, -1, 0]]}  # base axes of the OpenCV camera frame
+    rig = RigCalibration({k: cam for k in looks},
+                         {k: make_T(np.array(R, float), np.zeros(3)) for k, R in looks.items()})
+    for given in (None, {"s1": np.array([0.0, 0.0, 0.8])}):
+        domes = find_domes(traj, rig, None, given, session="x")
+        assert len(domes) == 1
+        d = domes[0]
+        assert abs(d.t_start_ns - t_ring[0]) <= 2e9 and abs(d.t_end_ns - t_ring[-1]) <= 2e9, (
+            (d.t_start_ns - t_ring[0]) * 1e-9, (d.t_end_ns - t_ring[-1]) * 1e-9)
+        assert np.linalg.norm(d.centre_M[:2] - c) < 0.3

@@ -7,6 +7,7 @@ Knows no files.
 """
 
 from sapling_jax.geometry.interpolate import interpolate_poses
+from sapling_jax.geometry.lines import nearest_point_to_lines
 from sapling_jax.geometry.quaternion import (
     R_to_quat_wxyz,
     R_to_quat_xyzw,
@@ -57,6 +58,7 @@ __all__ = [
     "hat",
     "interpolate_poses",
     "make_T",
+    "nearest_point_to_lines",
     "quat_canonical_xyzw",
     "quat_multiply_xyzw",
     "quat_normalize",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sapling_jax.geometry import interpolate_poses
+from sapling_jax.geometry import interpolate_poses, nearest_point_to_lines
 from sapling_jax.io.cameras import CameraModel
 from sapling_jax.io.trajectory import Trajectory
 
@@ -22,24 +22,11 @@ def in_view(T_M_cam: np.ndarray, cameras: list[CameraModel], p_M: np.ndarray, mi
 
 
 def dome_centre(T_M_cam: np.ndarray, scale_m: float = 0.2, iterations: int = 20) -> np.ndarray:
-    """The point the cameras look at: robust least-squares intersection of the optical axes.
-
-    Minimises ``Σ ρ(‖(I − d_i d_iᵀ)(p − c_i)‖)`` with Cauchy ``ρ`` of scale ``scale_m`` by IRLS from the
-    centroid, so the rays of cameras that look past the object (side cameras of a rig) lose weight.
-    """
+    """The point the cameras look at: robust (Cauchy, scale ``scale_m``) intersection of the optical axes
+    (:func:`~sapling_jax.geometry.nearest_point_to_lines`) from the cameras' centroid, so the rays of
+    cameras that look past the object (side cameras of a rig) lose weight."""
     c = T_M_cam[:, :3, 3]
-    d = T_M_cam[:, :3, 2]  # OpenCV optical axis (+z) in the map
-    P = np.eye(3) - d[:, :, None] * d[:, None, :]
-    p = c.mean(0)
-    for _ in range(iterations):
-        r = np.linalg.norm(np.einsum("nij,nj->ni", P, p - c), axis=1)
-        w = 1.0 / (1.0 + (r / scale_m) ** 2)
-        A = np.einsum("n,nij->ij", w, P)
-        b = np.einsum("n,nij,nj->i", w, P, c)
-        if np.linalg.cond(A) > 1e8:  # parallel rays: no intersection
-            break
-        p = np.linalg.solve(A, b)
-    return p
+    return nearest_point_to_lines(c, T_M_cam[:, :3, 2], scale_m, iterations, start=c.mean(0))  # OpenCV +z axis
 
 
 def visible_column(T_M_cam: np.ndarray, cameras: list[CameraModel], xy: np.ndarray, z_range: tuple[float, float],

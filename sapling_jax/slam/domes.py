@@ -8,7 +8,8 @@ U-turn between rows looks along the path.
 
 With sapling positions the window is the contiguous inward-looking sweep around the nearest
 approach. Without them, centres are found automatically: in sliding windows, the least-squares
-point nearest to every camera's optical axis (``argmin_c Σ ||(I − a aᵀ)(c − o)||²``); windows whose
+point nearest to the optical axes of the rig camera whose axes meet best
+(``argmin_c Σ ||(I − a aᵀ)(c − o)||²``, :func:`~sapling_jax.geometry.nearest_point_to_lines`); windows whose
 trajectory winds around that point while looking at it seed a dome, which is then grown the same way.
 A dome must wind at least ``min_winding_deg`` around its centre: anything less is not reported.
 """
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sapling_jax.geometry import nearest_point_to_lines
 from sapling_jax.georef.checks import check_trajectory
 from sapling_jax.io.cameras import RigCalibration
 from sapling_jax.io.trajectory import Trajectory
@@ -32,6 +34,7 @@ class DomeConfig:
     max_radius_m: float = 4.0
     min_tangential_speed_mps: float = 0.08
     max_radial_ratio: float = 1.5
+    end_radial_ratio: float = 0.3
     max_refine_shift_m: float = 2.0
     min_inward_cos: float = 0.7
     min_winding_deg: float = 300.0
@@ -90,8 +93,10 @@ def _smooth(x: np.ndarray, t_s: np.ndarray, width_s: float) -> np.ndarray:
     return (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
 
 
-def sweep_mask(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per pose: is it sweeping around ``c`` while looking at it?  Also returns the unwrapped bearing (rad)."""
+def sweep_mask(traj: Trajectory, axes: np.ndarray, c: np.ndarray,
+               cfg: DomeConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pose: is it sweeping around ``c`` while looking at it?  Also returns the unwrapped bearing (rad)
+    and the radial-to-tangential speed ratio ``|ḋ| / (d·|θ̇|)``."""
     p = traj.positions
     t_s = (traj.t_ns - traj.t_ns[0]) * 1e-9
     rel = p[:, :2] - c[:2]
@@ -105,7 +110,7 @@ def sweep_mask(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfi
     cos = (ax * to_c).sum(-1) / np.maximum(np.linalg.norm(ax, axis=-1) * np.linalg.norm(to_c, axis=-1), 1e-9)
     inward = _smooth(cos.max(axis=1), t_s, cfg.smooth_s) >= cfg.min_inward_cos
     circling = (v_tan >= cfg.min_tangential_speed_mps) & (v_rad <= cfg.max_radial_ratio * v_tan)
-    return (d <= cfg.max_radius_m) & circling & inward, theta
+    return (d <= cfg.max_radius_m) & circling & inward, theta, v_rad / np.maximum(v_tan, 1e-9)
 
 
 def _runs(mask: np.ndarray, t_ns: np.ndarray, max_gap_ns: int) -> list[tuple[int, int]]:
@@ -126,10 +131,19 @@ def _runs(mask: np.ndarray, t_ns: np.ndarray, max_gap_ns: int) -> list[tuple[int
 
 def dome_at(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfig) -> tuple[int, int, float] | None:
     """The sweep around ``c`` with the largest winding: ``(i_start, i_end, winding_deg)``, or None if
-    it winds less than ``min_winding_deg``."""
-    mask, theta = sweep_mask(traj, axes, c, cfg)
+    it winds less than ``min_winding_deg``.
+
+    The sweep test tolerates radial motion up to ``max_radial_ratio`` (moving between rings of a dome
+    is part of it), so walking up to the sapling past its side can join the run; its ends are trimmed
+    back to where the motion is mostly around ``c`` (ratio ≤ ``end_radial_ratio``).
+    """
+    mask, theta, ratio = sweep_mask(traj, axes, c, cfg)
     best = None
     for a, b in _runs(mask, traj.t_ns, int(cfg.max_gap_s * 1e9)):
+        while a < b and ratio[a] > cfg.end_radial_ratio:
+            a += 1
+        while b > a and ratio[b] > cfg.end_radial_ratio:
+            b -= 1
         wind = float(np.degrees(np.abs(theta[b] - theta[a])))
         if best is None or wind > best[2]:
             best = (a, b, wind)
@@ -138,36 +152,43 @@ def dome_at(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfig) 
     return best
 
 
-def nearest_axes_point(origins: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """``argmin_c Σ ||(I − a aᵀ)(c − o)||²``: the point closest to all the lines ``o + s·a``."""
-    a = axes / np.linalg.norm(axes, axis=-1, keepdims=True)
-    P = np.eye(3)[None] - a[:, :, None] * a[:, None, :]
-    A, b = P.sum(0), np.einsum("nij,nj->i", P, origins)
-    return np.linalg.lstsq(A, b, rcond=None)[0]
-
-
-def _centre(traj: Trajectory, axes: np.ndarray, sel: np.ndarray) -> np.ndarray:
-    n_cam = axes.shape[1]
-    origins = np.repeat(traj.positions[sel], n_cam, axis=0)
-    return nearest_axes_point(origins, axes[sel].reshape(-1, 3))
+def _centre(traj: Trajectory, axes: np.ndarray, sel: np.ndarray) -> tuple[np.ndarray, float]:
+    """Where the axes of the poses ``sel`` converge: the least-squares point of the rig camera whose axes
+    meet best (the one looking at the sapling; a side camera of a rig looks along the walk around it),
+    and the median distance of those axes from it."""
+    best, best_r = None, np.inf
+    for k in range(axes.shape[1]):
+        o, a = traj.positions[sel], axes[sel, k]
+        p = nearest_point_to_lines(o, a)
+        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+        v = p - o
+        r = float(np.median(np.linalg.norm(v - (v * a).sum(-1, keepdims=True) * a, axis=-1)))
+        if r < best_r:
+            best, best_r = p, r
+    return best, best_r
 
 
 def auto_centres(traj: Trajectory, axes: np.ndarray, cfg: DomeConfig) -> list[np.ndarray]:
-    """Candidate dome centres from sliding windows whose optical axes meet near a point they wind around."""
+    """Candidate dome centres from sliding windows whose optical axes meet near a point they wind around;
+    of the candidates closer than ``merge_centres_m`` the best-focused one (windows that straddle the walk
+    up to a dome seed it off-centre)."""
     t_s = (traj.t_ns - traj.t_ns[0]) * 1e-9
     seed_cfg = DomeConfig(**{**cfg.__dict__, "min_winding_deg": 0.0})
-    centres: list[np.ndarray] = []
+    candidates: list[tuple[float, np.ndarray]] = []
     for t0 in np.arange(0.0, max(t_s[-1] - cfg.window_s, 0.0) + 1e-9, cfg.window_step_s):
         sel = np.flatnonzero((t_s >= t0) & (t_s <= t0 + cfg.window_s))
         if len(sel) < 5:
             continue
-        c = _centre(traj, axes, sel)
+        c, focus = _centre(traj, axes, sel)
         if np.linalg.norm(traj.positions[sel, :2] - c[:2], axis=1).max() > cfg.max_radius_m:
             continue
         sub = traj.subset(sel)
-        mask, theta = sweep_mask(sub, axes[sel], c, seed_cfg)
+        mask, theta, _ = sweep_mask(sub, axes[sel], c, seed_cfg)
         if mask.mean() < 0.5 or np.degrees(abs(theta[-1] - theta[0])) < cfg.seed_winding_deg:
             continue
+        candidates.append((focus, c))
+    centres: list[np.ndarray] = []
+    for _, c in sorted(candidates, key=lambda fc: fc[0]):
         if all(np.linalg.norm(c[:2] - o[:2]) > cfg.merge_centres_m for o in centres):
             centres.append(c)
     return centres
@@ -210,7 +231,7 @@ def find_domes(trajectory: Trajectory, calibration: RigCalibration | None, image
         for _ in range(3):
             if found is None:
                 break
-            c_new = _centre(trajectory, axes, np.arange(found[0], found[1] + 1))
+            c_new = _centre(trajectory, axes, np.arange(found[0], found[1] + 1))[0]
             if np.linalg.norm(c_new[:2] - c0[:2]) > cfg.max_refine_shift_m:
                 break
             again = dome_at(trajectory, axes, c_new, cfg)
