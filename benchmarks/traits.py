@@ -18,6 +18,11 @@ wall and CPU seconds of the whole traits measurement.
 
     python benchmarks/traits.py clouds PATH... [--configs default subtree] [--override traits.accurate.max_points=30000]
 
+``fit``: the wood model of the ``features`` leaf rule from labelled clouds of one sapling:
+
+    python benchmarks/traits.py fit /tmp/demo_run/world/ground_truth/saplings/s01/*/cloud.ply \\
+        --out configs/traits/wood/demo_s01.yaml
+
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
 height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
 branch found and located, winter LWR ≈ 0.
@@ -180,9 +185,46 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 
+def fit(paths: list[str], out: str, ridge: float, smooth_k: int, smooth_rounds: int) -> None:
+    """Fit the wood model on the labelled clouds ``paths`` (one sapling's seasons) and write its config:
+    weights by :func:`fit_wood_model`; threshold = the smoothed P(wood) at which the pooled LWR of the clouds
+    with leaves equals their true LWR (a calibration, not a search for the best F1)."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from sapling_jax.io import read_cloud, write_text
+    from sapling_jax.traits.classifier import fit_wood_model, smooth, wood_probability
+    from sapling_jax.traits.features import feature_names
+    from sapling_jax.traits.height import stem_height
+    from sapling_jax.traits.measure import wood_features
+
+    data = []
+    for path in paths:
+        c = read_cloud(path)
+        xyz = c.xyz - c.xyz.mean(axis=0)
+        data.append((xyz, wood_features(xyz, stem_height(xyz)), c.labels == 0))
+    model = fit_wood_model(np.vstack([f for _, f, _ in data]), np.concatenate([y for _, _, y in data]),
+                           feature_names(), ridge)
+    p = np.concatenate([smooth(wood_probability(model, f), xyz, smooth_k, smooth_rounds)
+                        for xyz, f, y in data if (~y).any()])
+    y = np.concatenate([y for _, _, y in data if (~y).any()])
+    leaf_fraction = float((~y).mean())
+    threshold = float(np.quantile(p, leaf_fraction))  # P(wood) <= threshold: the true number of leaf points
+    tag = ", ".join(str(Path(q).parent) for q in paths)
+    header = (f"# Wood model (sapling_jax.traits.classifier): fitted by `python benchmarks/traits.py fit` on {tag}\n"
+              f"# (ridge {ridge:g}, {len(y)} labelled points with leaves); threshold: pooled LWR = truth there.\n")
+    cfg = {"fitted_on": tag, "threshold": threshold, "smooth_k": smooth_k, "smooth_rounds": smooth_rounds,
+           **model.as_dict()}
+    write_text(out, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
+    print(f"wrote {out}: threshold {threshold:.3f}, {len(model.weights)} weights")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["speed", "truth", "clouds"])
+    ap.add_argument("what", choices=["speed", "truth", "clouds", "fit"])
+    ap.add_argument("--out", default="configs/traits/wood/demo_s01.yaml", help="fit: the model config to write")
+    ap.add_argument("--ridge", type=float, default=10.0, help="fit: ridge weight")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -196,6 +238,8 @@ def main() -> None:
         speed(a.sizes, a.stages)
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
+    elif a.what == "fit":
+        fit(a.paths, a.out, a.ridge, 8, 2)
     else:
         truth(a.seeds, a.density, a.fast)
 

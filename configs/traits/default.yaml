@@ -1,7 +1,10 @@
-# Trait extraction (sapling_jax.traits.measure.measure_traits).
+# Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
+# (P(wood) from local geometric features, a quadratic logistic model fitted once on the demo world's sapling s01
+# by `python benchmarks/traits.py fit`); the paper's tip-radius rule: traits=paper; terminal subtrees: traits=subtree.
 defaults:
   - skeleton@accurate: accurate
-  - skeleton@segmentation: segmentation
+  - skeleton@segmentation: subtree   # light over-skeleton: only the leaf-off (bare twigs) check uses it
+  - wood@leaf.model: demo_s01
   - _self_
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base
@@ -10,10 +13,13 @@ height:
   min_cluster: 10            # clusters smaller than this are outliers
 pruning_curve_m: [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12]
 leaf:
-  rule: tip-radius           # the paper's rule; "subtree": see traits/subtree.yaml
-  radius_m: 0.012            # the paper's tip radius; "data" or null: data-derived (extent of each tip's points)
-  extent_quantile: 0.9       # data radius: median over tips of this quantile of tip-to-point distances
-  sweep_m: [0.004, 0.008, 0.012, 0.02, 0.03, 0.04, 0.06, 0.08, 0.12, 0.15]
+  rule: features             # leaf = smoothed P(wood) <= threshold
+  threshold: model           # "model": the model's calibrated threshold (pooled LWR = truth on its sapling)
+  smooth_k: 8                # P(wood) averaged over the k nearest neighbours, smooth_rounds times
+  smooth_rounds: 2
+  subtree_height_fraction: 0.24  # leaf-off check: terminal subtrees shorter than this x the height ...
+  min_bushiness: 1.6             # ... whose median bushiness is below this are bare twigs: no leaf
+  sweep_m: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]   # thresholds on P(wood) in traits.json's sweep
 profile:
   bandwidth_m: null          # null: Silverman's rule
   n_samples: 200

@@ -2,9 +2,10 @@
 
 Height from the full cloud; bifurcations from the accurate skeleton (``down_sample`` 0.008 m, then
 twigs shorter than ``prune_length_m`` pruned; ``auto``: ``prune_voxels`` × the voxel the contraction
-used); leaf/wood from the over-skeletonised graph (``down_sample`` 0.001 m) by the paper's tip-radius rule
-or the terminal-subtree rule (``leaf.rule``); the vertical profile of the leaf points. Coordinates are re-centred on the
-cloud's centroid first (float64 offset kept), so UTM-sized clouds give the same answer as local ones.
+used); leaf/wood (``leaf.rule``) by wood probability from local geometric features (``features``, the
+project's default), the paper's tip-radius rule or the terminal-subtree rule on the over-skeletonised
+graph; the vertical profile of the leaf points. Coordinates are re-centred on the cloud's centroid first
+(float64 offset kept), so UTM-sized clouds give the same answer as local ones.
 """
 
 from __future__ import annotations
@@ -19,9 +20,18 @@ import numpy as np
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.errors import InputError
 from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bifurcations, pruning_curve
+from sapling_jax.traits.classifier import model_from_config, smooth, wood_probability
+from sapling_jax.traits.features import point_features
 from sapling_jax.traits.height import Height, stem_height
 from sapling_jax.traits.profile import Profile, vertical_profile
-from sapling_jax.traits.segmentation import LeafWood, radius_sweep, segment_leaves, segment_subtrees, wood_scores
+from sapling_jax.traits.segmentation import (
+    LeafWood,
+    radius_sweep,
+    segment_features,
+    segment_leaves,
+    segment_subtrees,
+    wood_scores,
+)
 from sapling_jax.traits.skeleton import Contraction, LbcParams, contract
 from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collapse, farthest_point_sample, prune
 
@@ -151,6 +161,12 @@ def check_geometry(xyz: np.ndarray) -> None:
         raise InputError(None, "all points lie in a horizontal plane: no vertical extent, no sapling height")
 
 
+def wood_features(xyz: np.ndarray, height: Height) -> np.ndarray:
+    """:func:`point_features` with the relative height taken over the outlier-free cloud (base to top)."""
+    base = float(xyz[height.inliers, 2].min())
+    return point_features(xyz, height_m=height.top_z - base, base_z=base)
+
+
 def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud", progress: bool = False) -> Traits:
     """All traits of ``cloud`` with the ``configs/traits`` options ``cfg`` (defaults when None)."""
     cfg = dict(cfg or {})
@@ -193,8 +209,21 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         radius = lcfg.get("radius_m", 0.012)
         leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
                                    contraction, float(lcfg.get("extent_quantile", 0.9)))
+    elif rule == "features":
+        model = model_from_config(lcfg["model"])
+        features = wood_features(xyz, height)
+        if features.shape[1] != len(model.names):
+            raise ValueError(f"the wood model has {len(model.names)} features, the cloud {features.shape[1]}")
+        p_wood = smooth(wood_probability(model, features), xyz, int(lcfg.get("smooth_k", 8)),
+                        int(lcfg.get("smooth_rounds", 2)))
+        threshold = lcfg.get("threshold", "model")
+        threshold = float(lcfg["model"]["threshold"] if threshold == "model" else threshold)
+        leaf_wood = segment_features(xyz, p_wood, threshold, over.tree, contraction,
+                                     float(lcfg.get("subtree_height_fraction", 0.24)) * height.height_m,
+                                     float(lcfg.get("min_bushiness", 1.6)),
+                                     f"features: P(wood) <= {threshold:.3f}, model {lcfg['model'].get('fitted_on')}")
     else:
-        raise ValueError(f"unknown leaf rule {rule!r} (tip-radius or subtree)")
+        raise ValueError(f"unknown leaf rule {rule!r} (features, tip-radius or subtree)")
     labels = cloud.labels
     sweep = radius_sweep(leaf_wood, lcfg.get("sweep_m", [0.004, 0.008, 0.012, 0.02, 0.04, 0.08]), labels)
     seconds["segmentation"] = time.perf_counter() - t

@@ -1,8 +1,11 @@
-"""Leaf/wood split, ``LWR = |L| / |W|``, by one of two rules on the over-skeletonised graph.
+"""Leaf/wood split, ``LWR = |L| / |W|``, by one of three rules.
 
 ``tip-radius`` (the paper): leaf ``L`` = points within ``r`` of a terminal node, wood ``W`` = the rest.
 One KD-tree query gives every point's distance to its nearest tip, so the rule for any radius (and the
 whole sensitivity sweep) is a comparison; the paper's pipeline ran one radius search per point in Python.
+
+``features`` (the project's default): leaf = points whose wood probability from local geometric features
+(``features``, ``classifier``) is at most a threshold; ``score`` is that probability.
 
 ``subtree``: leaf = points whose over-skeleton node lies on a terminal subtree shorter than ``ℓ``
 (the node's reach, its longest path down to a tip, is at most ``ℓ``). On leafy clouds the contraction
@@ -26,7 +29,8 @@ class LeafWood:
     radius_m: float  # threshold on ``score``: the tip radius r, or the subtree length ℓ
     radius_method: str
     tips: np.ndarray  # (T, 3) terminal nodes used
-    score: np.ndarray  # (N,) distance to the nearest tip (tip-radius) or reach of the point's node (subtree)
+    score: np.ndarray  # (N,) distance to the nearest tip (tip-radius), reach of the point's node (subtree)
+    # or wood probability (features); leaf = score <= radius_m
     rule: str = "tip-radius"
 
     @property
@@ -129,6 +133,16 @@ def terminal_bushiness(tree: TreeGraph, reach: np.ndarray, length_m: float) -> t
     return top, total / np.maximum(reach, 1e-9)
 
 
+def median_bushiness(tree: TreeGraph, reach: np.ndarray, node: np.ndarray, length_m: float) -> float:
+    """Point-weighted median bushiness of the terminal subtrees (reach <= ``length_m``) that hold the points
+    whose tree node is ``node``; 0 when no point lies on one."""
+    on = reach[node] <= length_m
+    if not on.any():
+        return 0.0
+    top, bush = terminal_bushiness(tree, reach, length_m)
+    return float(np.median(bush[top[node[on]]]))
+
+
 def segment_subtrees(xyz: np.ndarray, tree: TreeGraph, contraction: tuple[np.ndarray, np.ndarray],
                      length_m: float, min_bushiness: float = 1.6) -> LeafWood:
     """Leaf = points of ``xyz`` (N, 3) whose over-skeleton node has a reach of at most ``length_m``.
@@ -141,13 +155,29 @@ def segment_subtrees(xyz: np.ndarray, tree: TreeGraph, contraction: tuple[np.nda
     node = point_nodes(xyz, tree, *contraction)
     score = reach[node]
     leaf = score <= length_m
-    top, bush = terminal_bushiness(tree, reach, length_m)
-    median = float(np.median(bush[top[node[leaf]]])) if leaf.any() else 0.0
+    median = median_bushiness(tree, reach, node, length_m)
     method = f"given; terminal-subtree bushiness {median:.2f}"
     if median < min_bushiness:
         leaf = np.zeros(len(xyz), dtype=bool)
         method = f"leaf-off: terminal-subtree bushiness {median:.2f} < {min_bushiness:g} (bare twigs), no leaf"
     return LeafWood(leaf, float(length_m), method, tree.nodes[tree.tips()], score, "subtree")
+
+
+def segment_features(xyz: np.ndarray, wood_p: np.ndarray, threshold: float, tree: TreeGraph,
+                     contraction: tuple[np.ndarray, np.ndarray], length_m: float, min_bushiness: float = 1.6,
+                     method: str = "features") -> LeafWood:
+    """Leaf = points whose (smoothed) wood probability ``wood_p`` is at most ``threshold``.
+
+    The same leaf-off check as :func:`segment_subtrees` (terminal subtrees of ``tree`` shorter than
+    ``length_m`` whose median bushiness is below ``min_bushiness`` are bare twigs): then no point is leaf.
+    """
+    median = median_bushiness(tree, subtree_reach(tree), point_nodes(xyz, tree, *contraction), length_m)
+    leaf = wood_p <= threshold
+    method = f"{method}; terminal-subtree bushiness {median:.2f}"
+    if median < min_bushiness:
+        leaf = np.zeros(len(xyz), dtype=bool)
+        method = f"leaf-off: terminal-subtree bushiness {median:.2f} < {min_bushiness:g} (bare twigs), no leaf"
+    return LeafWood(leaf, float(threshold), method, tree.nodes[tree.tips()], wood_p, "features")
 
 
 def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1) -> dict:

@@ -1,0 +1,81 @@
+"""Wood probability from point features: logistic regression on a quadratic expansion.
+
+With ``x̂ = (x − μ) / σ`` the standardised features (``features.point_features``) and
+``φ(x̂) = [1, x̂, x̂_i x̂_j (i ≤ j)]``, ``P(wood | x) = 1 / (1 + exp(−wᵀ φ(x̂)))``. The weights are fitted by
+ridge-regularised Newton steps (IRLS) on labelled synthetic clouds of one sapling (``benchmarks/traits.py
+fit``) and stored in ``configs/traits/wood/``. The quadratic terms let one linear model draw the curved
+boundaries a twig (thin, linear, few neighbours) and a stem (a wide cylinder) need on the same side.
+Probabilities are then averaged over each point's ``k`` nearest neighbours (``rounds`` times): a leaf
+blade or a branch is a spatially coherent patch, a single point's features are noisy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass
+class WoodModel:
+    names: list[str]  # feature names, in column order
+    mean: np.ndarray  # (F,) μ
+    scale: np.ndarray  # (F,) σ
+    weights: np.ndarray  # (1 + F + F(F+1)/2,) w over φ
+
+    def as_dict(self) -> dict:
+        return {"names": list(self.names), "mean": self.mean.tolist(), "scale": self.scale.tolist(),
+                "weights": self.weights.tolist()}
+
+
+def model_from_config(cfg: Mapping) -> WoodModel:
+    """:class:`WoodModel` from its config mapping; ValueError when the sizes do not agree."""
+    m = WoodModel(list(cfg["names"]), np.asarray(cfg["mean"], np.float64), np.asarray(cfg["scale"], np.float64),
+                  np.asarray(cfg["weights"], np.float64))
+    f = len(m.names)
+    if len(m.mean) != f or len(m.scale) != f or len(m.weights) != 1 + f + f * (f + 1) // 2:
+        raise ValueError(f"wood model sizes disagree: {f} names, {len(m.mean)} means, {len(m.scale)} scales, "
+                         f"{len(m.weights)} weights (need {1 + f + f * (f + 1) // 2})")
+    return m
+
+
+def quadratic(x: np.ndarray) -> np.ndarray:
+    """φ(x) = [1, x, x_i x_j for i ≤ j]: (N, F) → (N, 1 + F + F(F+1)/2)."""
+    i, j = np.triu_indices(x.shape[1])
+    return np.hstack([np.ones((len(x), 1)), x, x[:, i] * x[:, j]])
+
+
+def fit_wood_model(features: np.ndarray, is_wood: np.ndarray, names: list[str], ridge: float = 10.0,
+                   iterations: int = 30) -> WoodModel:
+    """Ridge-regularised logistic regression (Newton/IRLS): ``min −Σ log p(y|x) + ridge/2 ‖w‖²``."""
+    mean = features.mean(axis=0)
+    scale = features.std(axis=0) + 1e-9
+    X = quadratic((features - mean) / scale)
+    y = np.asarray(is_wood, np.float64)
+    w = np.zeros(X.shape[1])
+    for _ in range(iterations):
+        p = 1.0 / (1.0 + np.exp(-X @ w))
+        H = X.T @ (X * (p * (1 - p))[:, None]) + ridge * np.eye(len(w))
+        step = np.linalg.solve(H, X.T @ (p - y) + ridge * w)
+        w -= step
+        if np.max(np.abs(step)) < 1e-8:
+            break
+    return WoodModel(list(names), mean, scale, w)
+
+
+def wood_probability(model: WoodModel, features: np.ndarray) -> np.ndarray:
+    """(N,) P(wood) of each feature row."""
+    z = quadratic((features - model.mean) / model.scale) @ model.weights
+    return 1.0 / (1.0 + np.exp(-np.clip(z, -50, 50)))
+
+
+def smooth(values: np.ndarray, xyz: np.ndarray, k: int = 8, rounds: int = 2) -> np.ndarray:
+    """Mean of ``values`` over each point's ``k`` nearest neighbours (itself included), ``rounds`` times."""
+    if k <= 1 or rounds <= 0:
+        return values
+    _, j = cKDTree(xyz).query(xyz, k=min(k, len(xyz)), workers=-1)
+    for _ in range(rounds):
+        values = values[j].mean(axis=1)
+    return values

@@ -1,0 +1,67 @@
+"""Per-point geometric features for the leaf/wood split (xyz only: no colour, no normals).
+
+For each point ``p`` and each neighbourhood size ``k`` the covariance of its ``k`` nearest neighbours has
+eigenvalues ``λ1 ≥ λ2 ≥ λ3`` (eigenvectors ``e1, e3``); the features are the dimensionality triple
+linearity ``(λ1 − λ2)/λ1``, planarity ``(λ2 − λ3)/λ1``, sphericity ``λ3/λ1``, the verticality of the axis
+``|e1·z|`` and of the surface normal ``|e3·z|``, the neighbourhood radius over the cloud's median spacing
+``s`` (log), and the offset of ``p`` from the neighbourhood centroid over that radius. Two more: the
+line support ``max_q |{n : dist(n, line(p, q)) ≤ τ}| / k`` (``τ = line_tol · s``: a twig is a row of points
+along one line, a leaf blade a patch), and the relative height ``(z − z_min) / H``.
+Dimensionless throughout, so one classifier serves a 0.5 m and a 2.5 m sapling.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+SCALES = (8, 16, 32)
+
+
+def feature_names(scales=SCALES) -> list[str]:
+    per = ("linearity", "planarity", "sphericity", "axis_z", "normal_z", "log_radius", "offset")
+    return [f"{name}@{k}" for k in scales for name in per] + ["line_support", "height"]
+
+
+def spacing(xyz: np.ndarray, tree: cKDTree) -> float:
+    """Median nearest-neighbour distance ``s``."""
+    d, _ = tree.query(xyz, k=2, workers=-1)
+    return float(np.median(d[:, 1]))
+
+
+def _covariance_features(xyz: np.ndarray, nbr: np.ndarray, s: float) -> np.ndarray:
+    q = xyz[nbr]  # (N, k, 3)
+    centre = q.mean(axis=1)
+    dq = q - centre[:, None]
+    cov = np.einsum("nki,nkj->nij", dq, dq) / nbr.shape[1]
+    w, v = np.linalg.eigh(cov)  # ascending
+    l3, l2, l1 = (np.maximum(w[:, i], 1e-18) for i in range(3))
+    radius = np.linalg.norm(q[:, -1] - xyz, axis=1)
+    return np.stack([(l1 - l2) / l1, (l2 - l3) / l1, l3 / l1, np.abs(v[:, 2, 2]), np.abs(v[:, 2, 0]),
+                     np.log(np.maximum(radius, 1e-9) / s),
+                     np.linalg.norm(xyz - centre, axis=1) / np.maximum(radius, 1e-12)], axis=1)
+
+
+def line_support(xyz: np.ndarray, nbr: np.ndarray, tol: float) -> np.ndarray:
+    """(N,) fraction of the ``k`` neighbours within ``tol`` of the best line through ``p`` and a neighbour."""
+    d = xyz[nbr[:, 1:]] - xyz[:, None]  # (N, k-1, 3) offsets to the neighbours (self excluded)
+    u = d / np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-12)
+    along = np.einsum("nai,nbi->nab", u, d)  # (N, candidate a, neighbour b)
+    perp2 = np.einsum("nbi,nbi->nb", d, d)[:, None, :] - along**2
+    return (perp2 <= tol * tol).sum(axis=2).max(axis=1) / nbr.shape[1]
+
+
+def point_features(xyz: np.ndarray, scales=SCALES, line_k: int = 16, line_tol: float = 0.25,
+                   height_m: float | None = None, base_z: float | None = None) -> np.ndarray:
+    """(N, F) features of :func:`feature_names` for the cloud ``xyz`` (N, 3)."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    tree = cKDTree(xyz)
+    s = spacing(xyz, tree)
+    kmax = min(max(max(scales), line_k), len(xyz))
+    _, nbr = tree.query(xyz, k=kmax, workers=-1)
+    cols = [_covariance_features(xyz, nbr[:, :min(k, kmax)], s) for k in scales]
+    cols.append(line_support(xyz, nbr[:, :min(line_k, kmax)], line_tol * s)[:, None])
+    z0 = float(xyz[:, 2].min()) if base_z is None else float(base_z)
+    h = float(np.ptp(xyz[:, 2])) if height_m is None else float(height_m)
+    cols.append(((xyz[:, 2] - z0) / max(h, 1e-9))[:, None])
+    return np.concatenate(cols, axis=1)

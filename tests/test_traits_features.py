@@ -1,0 +1,110 @@
+"""Feature leaf rule: features on analytic shapes, the logistic fit against a known model, the default
+config on the ``tiny`` world's truth clouds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sapling_jax.io import read_cloud
+from sapling_jax.traits.classifier import fit_wood_model, model_from_config, smooth, wood_probability
+from sapling_jax.traits.features import feature_names, point_features
+from sapling_jax.traits.measure import measure_traits
+from sapling_jax.traits.segmentation import wood_scores
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def column(name: str) -> int:
+    return feature_names().index(name)
+
+
+def test_vertical_line_is_linear_vertical_and_line_supported():
+    rng = np.random.default_rng(0)
+    z = np.sort(rng.uniform(0, 1, 400))
+    xyz = np.stack([1e-7 * rng.normal(size=400), 1e-7 * rng.normal(size=400), z], axis=1)
+    f = point_features(xyz)
+    for k in (8, 16, 32):
+        assert np.median(f[:, column(f"linearity@{k}")]) > 0.99
+        assert np.median(f[:, column(f"axis_z@{k}")]) > 0.99
+    assert np.median(f[:, column("line_support")]) >= 15 / 16  # every other neighbour lies on the line
+    h = f[:, column("height")]
+    assert h.min() == pytest.approx(0.0) and h.max() == pytest.approx(1.0)
+
+
+def test_horizontal_plane_is_planar_with_vertical_normal():
+    rng = np.random.default_rng(1)
+    xyz = np.column_stack([rng.uniform(0, 1, (2000, 2)), 1e-5 * rng.normal(size=2000)])
+    f = point_features(xyz)
+    for k in (8, 16, 32):
+        flat = f[:, column(f"linearity@{k}")] + f[:, column(f"planarity@{k}")]  # 1 − λ3/λ1
+        assert np.median(flat) > 0.999
+        assert np.median(f[:, column(f"sphericity@{k}")]) < 1e-3
+        assert np.median(f[:, column(f"normal_z@{k}")]) > 0.999
+    assert np.median(f[:, column("planarity@32")]) > np.median(f[:, column("linearity@32")])
+    # a strip of width 2τ through a patch of k neighbours holds a small share of them
+    assert np.median(f[:, column("line_support")]) < 0.5
+
+
+def test_fit_recovers_a_known_quadratic_logistic_model():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(20_000, 2))
+    p_true = 1 / (1 + np.exp(-(0.5 + 2 * x[:, 0] - x[:, 1] + 1.5 * x[:, 0] * x[:, 1] - x[:, 1] ** 2)))
+    y = rng.random(len(x)) < p_true
+    model = fit_wood_model(x, y, ["a", "b"], ridge=1e-3)
+    test = rng.normal(size=(5000, 2))
+    p_test = 1 / (1 + np.exp(-(0.5 + 2 * test[:, 0] - test[:, 1] + 1.5 * test[:, 0] * test[:, 1] - test[:, 1] ** 2)))
+    assert np.mean(np.abs(wood_probability(model, test) - p_test)) < 0.02
+    again = model_from_config(model.as_dict())
+    assert np.allclose(wood_probability(again, test), wood_probability(model, test))
+    with pytest.raises(ValueError, match="sizes disagree"):
+        model_from_config({**model.as_dict(), "weights": model.weights[:-1].tolist()})
+
+
+def test_smoothing_is_a_neighbourhood_mean():
+    xyz = np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])
+    v = np.zeros(10)
+    v[5] = 1.0
+    s = smooth(v, xyz, k=3, rounds=1)  # neighbours of 5: 4, 5, 6
+    assert s[4] == pytest.approx(1 / 3) and s[5] == pytest.approx(1 / 3) and s[6] == pytest.approx(1 / 3)
+    assert s[2] == 0.0 and s.sum() == pytest.approx(1.0)
+    assert np.allclose(smooth(np.full(10, 0.7), xyz, k=4, rounds=3), 0.7)
+
+
+@pytest.fixture(scope="module")
+def default_cfg():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base=None):
+        c = compose("traits", overrides=["cloud=x"])
+    return OmegaConf.to_container(c.traits, resolve=True)
+
+
+def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
+    """The wood model was fitted on the demo world's s01; the tiny world's sapling (0.9 m, sparse: ~2k
+    points) is unseen. Floors sit below the measured figures (summer F1 0.61, LWR +56 %; subtree rule F1
+    0.37) so a regression to the subtree or tip-radius rule's wood F1 fails."""
+    assert default_cfg["leaf"]["rule"] == "features"
+    gt = tiny_world / "ground_truth" / "saplings"
+    seen = set()
+    for season_dir in sorted(gt.glob("*/*")):
+        if not (season_dir / "cloud.ply").exists():
+            continue
+        cloud = read_cloud(season_dir / "cloud.ply")
+        truth = json.loads((season_dir / "traits.json").read_text())
+        t = measure_traits(cloud, default_cfg)
+        scores = wood_scores(t.leaf_wood.leaf, cloud.labels)
+        seen.add(season_dir.name)
+        if truth["n_leaf"] == 0:
+            assert t.leaf_wood.lwr < 0.05 and "leaf-off" in t.leaf_wood.radius_method
+            assert scores["wood_recall"] > 0.95
+        else:
+            assert t.leaf_wood.rule == "features"
+            assert scores["wood_f1"] > 0.5, scores
+            assert abs(t.leaf_wood.lwr - truth["lwr"]) / truth["lwr"] < 0.75
+            assert 0.0 < np.mean(t.leaf_wood.score[cloud.labels == 1]) < np.mean(t.leaf_wood.score[cloud.labels == 0])
+    assert {"summer", "winter"} <= seen
