@@ -25,6 +25,7 @@ noise_levels:
   # as realistic with a poor SfM (1 cm, 1° per frame): what the per-frame corrections are for
   noisy_sfm: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.01, sfm_r_deg: 1.0,
               sim3_scale: 0.03, sim3_rot_deg: 1.0}
+match_noise_model: true  # coupling σ's = the simulated noise (Σ_SLAM, σ_δ = SfM per-frame noise); false: coupling.*
 collect: null            # DIR: only rebuild the table of the jobs below DIR
 rescore: null            # DIR: recompute registration-only cloud metrics of the finished jobs below DIR
 data:

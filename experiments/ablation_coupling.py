@@ -19,7 +19,7 @@ import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from sapling_jax.coupling.ablation import NoiseLevel, evaluate_case, make_coupling, simulate
+from sapling_jax.coupling.ablation import NoiseLevel, evaluate_case, make_coupling, matched_config, simulate
 from sapling_jax.coupling.joint import CouplingConfig
 from sapling_jax.io import Cloud, InputError, read_cloud, read_transforms_json, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
@@ -64,7 +64,7 @@ def run_case(cfg: DictConfig, out: Path) -> dict:
     if str(cfg.noise) not in cfg.noise_levels:
         raise InputError(None, f"noise={cfg.noise}: expected one of {list(cfg.noise_levels)}")
     noise = NoiseLevel(**to_container(cfg.noise_levels[str(cfg.noise)]))
-    ccfg = CouplingConfig.from_dict(to_container(cfg.coupling))
+    ccfg = coupling_config(cfg, noise)
     root = _world(cfg)
     tpath = _capture(root, cfg.sapling, cfg.session)
     truth = read_transforms_json(tpath)
@@ -97,6 +97,12 @@ def run_case(cfg: DictConfig, out: Path) -> dict:
                "config": {"coupling": ccfg.as_dict(), "train": to_container(cfg.train), "eval": to_container(cfg.eval)}}
     write_json(out / "ablation.json", summary)
     return summary
+
+
+def coupling_config(cfg: DictConfig, noise: NoiseLevel) -> CouplingConfig:
+    """The job's coupling config; ``match_noise_model=true`` sets its σ's to the simulated noise."""
+    ccfg = CouplingConfig.from_dict(to_container(cfg.coupling))
+    return matched_config(ccfg, noise) if bool(cfg.get("match_noise_model", False)) else ccfg
 
 
 def _initial(coupling, sim, idx):
@@ -219,8 +225,9 @@ def rescore(job: Path) -> dict:
     T_true = truth.T_frame_cam.copy()
     T_true[:, :3, 3] += truth.offset
     train_idx, _ = holdout_split(len(truth), int(cfg.data.holdout_every))
-    sim = simulate(T_true, train_idx, NoiseLevel(**to_container(cfg.noise_levels[str(cfg.noise)])), int(cfg.seed))
-    coupling = make_coupling(CouplingConfig.from_dict(to_container(cfg.coupling)), sim, truth.image_paths)
+    noise = NoiseLevel(**to_container(cfg.noise_levels[str(cfg.noise)]))
+    sim = simulate(T_true, train_idx, noise, int(cfg.seed))
+    coupling = make_coupling(coupling_config(cfg, noise), sim, truth.image_paths)
     coupling.init(truth.subset(train_idx).with_poses(_initial(coupling, sim, train_idx)))
     trained = load_trained(job / "nerf")
     pp = {"sim3": {k: np.asarray(v) for k, v in trained.pose_params["sim3"].items()},

@@ -16,7 +16,7 @@ vs truth and the exported cloud's accuracy/completeness/F-score are measured.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +67,21 @@ def simulate(T_true: np.ndarray, train: np.ndarray, noise: NoiseLevel, seed: int
     centre = y[train, :3, 3].mean(axis=0)
     S0 = perturb_sim3(S_U, centre, noise.sim3_scale, noise.sim3_rot_deg, rng)
     return SimulatedPoses(T_true, y, z, S_true, S_U, S0)
+
+
+def matched_config(cfg: CouplingConfig, noise: NoiseLevel, floor_t_m: float = 1e-3,
+                   floor_r_deg: float = 0.05) -> CouplingConfig:
+    """``cfg`` told the simulated sensors' noise model: ``Σ_SLAM`` = the SLAM noise and ``σ_δ`` = the SfM
+    per-frame noise (the SLAM noise in ``slam_only``, where δ corrects the SLAM pose), floored so that
+    exact poses keep finite weights.
+
+    Without the photometric term the corrections settle at the inverse-variance fusion of ``N(S·z_k)`` and
+    ``y_k``; a ``σ_δ`` larger than the SfM's error pulls accurate SfM poses toward the noisier SLAM ones
+    (``σ_δ = σ_SLAM`` moves them half way), which is what made joint's per-frame errors worse than loose's."""
+    t_d, r_d = (noise.slam_t_m, noise.slam_r_deg) if cfg.mode == "slam_only" else (noise.sfm_t_m, noise.sfm_r_deg)
+    return replace(cfg, slam_sigma_t_m=max(noise.slam_t_m, floor_t_m),
+                   slam_sigma_r_deg=max(noise.slam_r_deg, floor_r_deg), delta_sigma_t_m=max(t_d, floor_t_m),
+                   delta_sigma_r_deg=max(r_d, floor_r_deg))
 
 
 def make_coupling(cfg: CouplingConfig, sim: SimulatedPoses, names: list[Path]) -> JointCoupling:
