@@ -7,7 +7,7 @@ axis points at ``c``; walking up to the sapling, away from it or past it is most
 U-turn between rows looks along the path.
 
 With sapling positions the window is the contiguous inward-looking sweep around the nearest
-approach. Without them, centres are found automatically: in sliding windows, the least-squares
+approach (around the automatic centre nearest to a position too far off, by the drift, for that). Without them, centres are found automatically: in sliding windows, the least-squares
 point nearest to the optical axes of the rig camera whose axes meet best
 (``argmin_c Σ ||(I − a aᵀ)(c − o)||²``, :func:`~sapling_jax.geometry.nearest_point_to_lines`); windows whose
 trajectory winds around that point while looking at it seed a dome, which is then grown the same way.
@@ -36,6 +36,7 @@ class DomeConfig:
     max_radial_ratio: float = 1.5
     end_radial_ratio: float = 0.3
     max_refine_shift_m: float = 2.0
+    given_search_m: float = 3.0
     min_inward_cos: float = 0.7
     min_winding_deg: float = 300.0
     smooth_s: float = 1.0
@@ -140,16 +141,17 @@ def dome_at(traj: Trajectory, axes: np.ndarray, c: np.ndarray, cfg: DomeConfig) 
     mask, theta, ratio = sweep_mask(traj, axes, c, cfg)
     best = None
     for a, b in _runs(mask, traj.t_ns, int(cfg.max_gap_s * 1e9)):
-        while a < b and ratio[a] > cfg.end_radial_ratio:
-            a += 1
-        while b > a and ratio[b] > cfg.end_radial_ratio:
-            b -= 1
         wind = float(np.degrees(np.abs(theta[b] - theta[a])))
         if best is None or wind > best[2]:
             best = (a, b, wind)
     if best is None or best[2] < cfg.min_winding_deg:
         return None
-    return best
+    a, b, _ = best  # the winding test is on the whole run (a centre off by the drift wobbles the ratio)
+    while a < b and ratio[a] > cfg.end_radial_ratio:
+        a += 1
+    while b > a and ratio[b] > cfg.end_radial_ratio:
+        b -= 1
+    return a, b, float(np.degrees(np.abs(theta[b] - theta[a])))
 
 
 def _centre(traj: Trajectory, axes: np.ndarray, sel: np.ndarray) -> tuple[np.ndarray, float]:
@@ -219,7 +221,18 @@ def find_domes(trajectory: Trajectory, calibration: RigCalibration | None, image
     check_trajectory(trajectory, None, f"session {session} trajectory" if session else "trajectory")
     axes = optical_axes(trajectory, calibration)
     if sapling_positions is not None:
-        centres = {str(k): np.asarray(v, np.float64).reshape(3) for k, v in sapling_positions.items()}
+        # a given position is off by the session's drift (metres at the far end of a large plot before
+        # merging) and the sweep test around a point that far off fails: then the automatic centre
+        # nearest to it within given_search_m stands in for it
+        seeds = None
+        centres = {}
+        for k, v in sapling_positions.items():
+            c = np.asarray(v, np.float64).reshape(3)
+            if dome_at(trajectory, axes, c, cfg) is None:
+                seeds = auto_centres(trajectory, axes, cfg) if seeds is None else seeds
+                near = [a for a in seeds if np.linalg.norm(a[:2] - c[:2]) <= cfg.given_search_m]
+                c = min(near, key=lambda a: np.linalg.norm(a[:2] - c[:2])) if near else c
+            centres[str(k)] = c
     else:
         centres = {f"auto-{n}": c for n, c in enumerate(auto_centres(trajectory, axes, cfg))}
     domes = []
