@@ -185,16 +185,16 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 
-def fit(paths: list[str], out: str, ridge: float, smooth_k: int, smooth_rounds: int) -> None:
+def fit(paths: list[str], out: str, ridge: float, smooth_k: int, smooth_rounds: int, n_stages: int = 2) -> None:
     """Fit the wood model on the labelled clouds ``paths`` (one sapling's seasons) and write its config:
-    weights by :func:`fit_wood_model`; threshold = the smoothed P(wood) at which the pooled LWR of the clouds
-    with leaves equals their true LWR (a calibration, not a search for the best F1)."""
+    weights by :func:`fit_cascade` (``n_stages`` stages); threshold = the smoothed P(wood) at which the
+    pooled LWR of the clouds with leaves equals their true LWR (a calibration, not a search for the best F1)."""
     from pathlib import Path
 
     from omegaconf import OmegaConf
 
     from sapling_jax.io import read_cloud, write_text
-    from sapling_jax.traits.classifier import fit_wood_model, smooth, wood_probability
+    from sapling_jax.traits.classifier import cascade_probability, fit_cascade, smooth
     from sapling_jax.traits.features import feature_names
     from sapling_jax.traits.height import stem_height
     from sapling_jax.traits.measure import wood_features
@@ -203,21 +203,20 @@ def fit(paths: list[str], out: str, ridge: float, smooth_k: int, smooth_rounds: 
     for path in paths:
         c = read_cloud(path)
         xyz = c.xyz - c.xyz.mean(axis=0)
-        data.append((xyz, wood_features(xyz, stem_height(xyz)), c.labels == 0))
-    model = fit_wood_model(np.vstack([f for _, f, _ in data]), np.concatenate([y for _, _, y in data]),
-                           feature_names(), ridge)
-    p = np.concatenate([smooth(wood_probability(model, f), xyz, smooth_k, smooth_rounds)
-                        for xyz, f, y in data if (~y).any()])
-    y = np.concatenate([y for _, _, y in data if (~y).any()])
+        data.append((wood_features(xyz, stem_height(xyz)), c.labels == 0, xyz))
+    stages = fit_cascade(data, feature_names(), n_stages, ridge)
+    p = np.concatenate([smooth(cascade_probability(stages, f, xyz), xyz, smooth_k, smooth_rounds)
+                        for f, y, xyz in data if (~y).any()])
+    y = np.concatenate([y for _, y, _ in data if (~y).any()])
     leaf_fraction = float((~y).mean())
     threshold = float(np.quantile(p, leaf_fraction))  # P(wood) <= threshold: the true number of leaf points
     tag = ", ".join(str(Path(q).parent) for q in paths)
     header = (f"# Wood model (sapling_jax.traits.classifier): fitted by `python benchmarks/traits.py fit` on {tag}\n"
               f"# (ridge {ridge:g}, {len(y)} labelled points with leaves); threshold: pooled LWR = truth there.\n")
     cfg = {"fitted_on": tag, "threshold": threshold, "smooth_k": smooth_k, "smooth_rounds": smooth_rounds,
-           **model.as_dict()}
+           "stages": [m.as_dict() for m in stages]}
     write_text(out, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
-    print(f"wrote {out}: threshold {threshold:.3f}, {len(model.weights)} weights")
+    print(f"wrote {out}: threshold {threshold:.3f}, {sum(len(m.weights) for m in stages)} weights")
 
 
 def main() -> None:

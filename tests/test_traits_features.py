@@ -86,7 +86,7 @@ def default_cfg():
 
 def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
     """The wood model was fitted on the demo world's s01; the tiny world's sapling (0.9 m, sparse: ~2k
-    points) is unseen. Floors sit below the measured figures (summer F1 0.61, LWR +56 %; subtree rule F1
+    points) is unseen. Floors sit below the measured figures (summer F1 0.56, LWR +38 %; subtree rule F1
     0.37) so a regression to the subtree or tip-radius rule's wood F1 fails."""
     assert default_cfg["leaf"]["rule"] == "features"
     gt = tiny_world / "ground_truth" / "saplings"

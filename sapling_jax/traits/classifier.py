@@ -5,8 +5,10 @@ With ``x̂ = (x − μ) / σ`` the standardised features (``features.point_featu
 ridge-regularised Newton steps (IRLS) on labelled synthetic clouds of one sapling (``benchmarks/traits.py
 fit``) and stored in ``configs/traits/wood/``. The quadratic terms let one linear model draw the curved
 boundaries a twig (thin, linear, few neighbours) and a stem (a wide cylinder) need on the same side.
-Probabilities are then averaged over each point's ``k`` nearest neighbours (``rounds`` times): a leaf
-blade or a branch is a spatially coherent patch, a single point's features are noisy.
+A second stage (auto-context) sees the features again beside the first stage's ``P`` at the point and its
+mean over the 8/16/32/64 nearest neighbours (and its spread over 16): a twig point whose own neighbourhood
+looks leafy is still wood when the points along it are. The final probabilities are averaged over each
+point's ``k`` nearest neighbours (``rounds`` times): a leaf blade or a branch is a spatially coherent patch.
 """
 
 from __future__ import annotations
@@ -69,6 +71,39 @@ def wood_probability(model: WoodModel, features: np.ndarray) -> np.ndarray:
     """(N,) P(wood) of each feature row."""
     z = quadratic((features - model.mean) / model.scale) @ model.weights
     return 1.0 / (1.0 + np.exp(-np.clip(z, -50, 50)))
+
+
+CONTEXT_K = (8, 16, 32, 64)
+
+
+def context_names() -> list[str]:
+    return ["p_wood"] + [f"p_wood_mean@{k}" for k in CONTEXT_K] + ["p_wood_std@16"]
+
+
+def context_features(p: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """(N, 6) the stage's ``P`` at each point, its mean over the ``CONTEXT_K`` nearest neighbours, its std over 16."""
+    _, j = cKDTree(xyz).query(xyz, k=min(max(CONTEXT_K), len(xyz)), workers=-1)
+    cols = [p] + [p[j[:, :k]].mean(axis=1) for k in CONTEXT_K] + [p[j[:, :16]].std(axis=1)]
+    return np.stack(cols, axis=1)
+
+
+def cascade_probability(stages: list[WoodModel], features: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """(N,) P(wood) of the last stage; stage ``s > 0`` sees ``[features, context_features(P_{s−1})]``."""
+    p = wood_probability(stages[0], features)
+    for model in stages[1:]:
+        p = wood_probability(model, np.hstack([features, context_features(p, xyz)]))
+    return p
+
+
+def fit_cascade(clouds: list[tuple[np.ndarray, np.ndarray, np.ndarray]], names: list[str], n_stages: int = 2,
+                ridge: float = 10.0) -> list[WoodModel]:
+    """Stages fitted in turn on ``clouds`` = [(features, is_wood, xyz)], each on the previous one's output."""
+    y = np.concatenate([w for _, w, _ in clouds])
+    stages = [fit_wood_model(np.vstack([f for f, _, _ in clouds]), y, names, ridge)]
+    for _ in range(1, n_stages):
+        X = [np.hstack([f, context_features(cascade_probability(stages, f, xyz), xyz)]) for f, _, xyz in clouds]
+        stages.append(fit_wood_model(np.vstack(X), y, names + context_names(), ridge))
+    return stages
 
 
 def smooth(values: np.ndarray, xyz: np.ndarray, k: int = 8, rounds: int = 2) -> np.ndarray:

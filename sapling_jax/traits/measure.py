@@ -20,7 +20,7 @@ import numpy as np
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.errors import InputError
 from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bifurcations, pruning_curve
-from sapling_jax.traits.classifier import model_from_config, smooth, wood_probability
+from sapling_jax.traits.classifier import cascade_probability, model_from_config, smooth
 from sapling_jax.traits.features import point_features
 from sapling_jax.traits.height import Height, stem_height
 from sapling_jax.traits.profile import Profile, vertical_profile
@@ -210,11 +210,11 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
                                    contraction, float(lcfg.get("extent_quantile", 0.9)))
     elif rule == "features":
-        model = model_from_config(lcfg["model"])
+        stages = [model_from_config(m) for m in lcfg["model"]["stages"]]
         features = wood_features(xyz, height)
-        if features.shape[1] != len(model.names):
-            raise ValueError(f"the wood model has {len(model.names)} features, the cloud {features.shape[1]}")
-        p_wood = smooth(wood_probability(model, features), xyz, int(lcfg.get("smooth_k", 8)),
+        if features.shape[1] != len(stages[0].names):
+            raise ValueError(f"the wood model has {len(stages[0].names)} features, the cloud {features.shape[1]}")
+        p_wood = smooth(cascade_probability(stages, features, xyz), xyz, int(lcfg.get("smooth_k", 8)),
                         int(lcfg.get("smooth_rounds", 2)))
         threshold = lcfg.get("threshold", "model")
         threshold = float(lcfg["model"]["threshold"] if threshold == "model" else threshold)
