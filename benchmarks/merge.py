@@ -13,7 +13,13 @@ merged trajectories against the truth (no alignment, in M1) and the accepted-fal
 With ``--world`` it merges a synthetic world's sessions with the merge stage's config
 (``configs/slam/default.yaml`` plus dotlist overrides) and prints the ATE (RMSE, max) of the merged
 keyframes and of the full-rate trajectories against ``T_M1_W · T_W_base`` of ``ground_truth/``, the
-error of each ``T_M1_Mk``, the false-loop count and the wall / CPU seconds (the 5 cm RMSE limit beside).
+error of each ``T_M1_Mk``, the false-loop count and the wall / CPU seconds (the 5 cm RMSE limit beside),
+the keyframes' ATE after evo's SE(3) alignment (labelled; the limit is on the unaligned one), the odometry
+edge counts (scan-to-scan ICP vs SLAM fallback) and the "SLAM floor" of every dome: the camera-centre error of
+the merged poses over the dome's window in ``ground_truth/domes.json`` (``--json PATH`` writes all figures).
+
+    python benchmarks/merge.py --world /tmp/plotw slam.metric_odometry.enabled=false slam.loops.intra_proximity_m=8
+    # the merge before metric odometry / row-to-row loops
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from evo.core.geometry import umeyama_alignment
 from omegaconf import OmegaConf
 from scipy.spatial import cKDTree
 
@@ -67,14 +74,49 @@ def _ate(e: np.ndarray) -> str:
     return f"RMSE {np.sqrt(np.mean(e**2)) * 100:.1f} cm, max {e.max() * 100:.1f} cm"
 
 
-def world_merge(world: Path, overrides: list[str]) -> None:
+def _figures(e: np.ndarray) -> dict:
+    return {"rmse_m": float(np.sqrt(np.mean(e**2))), "max_m": float(e.max()), "n": int(len(e))}
+
+
+def se3_aligned_errors(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Position errors after evo's SE(3) Umeyama alignment of ``est`` (N, 3) onto ``ref`` (``evo_ape -a``)."""
+    R, t, _ = umeyama_alignment(est.T, ref.T, with_scale=False)
+    return np.linalg.norm(est @ R.T + t - ref, axis=1)
+
+
+def dome_errors(world: Path, res, truth, sessions: dict) -> list[dict]:
+    """Camera-centre error of the merged (full-rate) SLAM poses over each dome window of ``domes.json``:
+    ``c = T_M1_base(t) · T_base_cam · 0`` at every image stamp of the window, against the truth (no alignment),
+    and after an SE(3) fit over the window (the trajectory's shape error there)."""
+    out = []
+    for d in json.loads((world / "ground_truth" / "domes.json").read_text()):
+        n, s = d["session"], sessions[d["session"]]
+        full = res.full_trajectories[n]
+        est_c, ref_c = [], []
+        for cam, (t_img, _) in s.images.items():
+            t = t_img[(t_img >= d["t_start_ns"]) & (t_img <= d["t_end_ns"])]
+            T_est, ok = interpolate_poses(full.t_ns, full.T, t)
+            t = t[ok]
+            T_bc = s.calibration.T_base_cam[cam]
+            est_c.append((T_est[ok] @ T_bc)[:, :3, 3])
+            ref_c.append((truth(n, t) @ T_bc)[:, :3, 3])
+        est_c, ref_c = np.concatenate(est_c), np.concatenate(ref_c)
+        e = np.linalg.norm(est_c - ref_c, axis=1)
+        out.append({"sapling_id": d["sapling_id"], "session": n, **_figures(e),
+                    "mean_offset_m": float(np.linalg.norm((est_c - ref_c).mean(0))),
+                    "se3_aligned_rmse_m": _figures(se3_aligned_errors(est_c, ref_c))["rmse_m"]})
+    return out
+
+
+def world_merge(world: Path, overrides: list[str], json_out: Path | None = None) -> dict:
     """Merge a synthetic world's sessions and compare with its ground truth in ``M1``."""
     meta = json.loads((world / "ground_truth" / "world.json").read_text())
     names = list(meta["sessions"])
     dotlist = OmegaConf.from_dotlist([o.removeprefix("slam.") for o in overrides])
     cfg = MergeConfig.from_mapping(OmegaConf.merge(OmegaConf.load(CONFIG), dotlist))
     w0, c0 = time.perf_counter(), time.process_time()
-    scans = [from_session(read_session(world / "sessions" / n), read_cloud) for n in names]
+    sessions = {n: read_session(world / "sessions" / n) for n in names}
+    scans = [from_session(sessions[n], read_cloud) for n in names]
     res = merge_sessions(scans, cfg)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     T_M1_W = np.asarray(meta["sessions"][names[0]]["T_M_W"])
@@ -85,23 +127,52 @@ def world_merge(world: Path, overrides: list[str]) -> None:
         assert ok.all(), f"{n}: poses outside the ground truth"
         return T_M1_W @ T_W
 
-    e_kf, e_full = [], []
+    report: dict = {"world": str(world), "overrides": overrides, "sessions": {}}
+    e_kf, e_full, p_kf, r_kf = [], [], [], []
     for n in names:
         kf, full = res.trajectories[n], res.full_trajectories[n]
-        e_kf.append(np.linalg.norm(kf.positions - truth(n, kf.t_ns)[:, :3, 3], axis=1))
+        p_kf.append(kf.positions)
+        r_kf.append(truth(n, kf.t_ns)[:, :3, 3])
+        e_kf.append(np.linalg.norm(p_kf[-1] - r_kf[-1], axis=1))
         e_full.append(np.linalg.norm(full.positions - truth(n, full.t_ns)[:, :3, 3], axis=1))
         E = se3_inverse(T_M1_W @ se3_inverse(np.asarray(meta["sessions"][n]["T_M_W"]))) @ res.T_M1_Mk[n]
         print(f"{n}: keyframes {_ate(e_kf[-1])}; full stream {_ate(e_full[-1])}; T_M1_Mk error "
               f"{np.linalg.norm(E[:3, 3]) * 100:.1f} cm / {np.degrees(so3_angle(E[:3, :3])):.3f}°")
+        report["sessions"][n] = {"keyframes": _figures(e_kf[-1]), "full": _figures(e_full[-1]),
+                                 "T_M1_Mk_error_m": float(np.linalg.norm(E[:3, 3])),
+                                 "T_M1_Mk_error_deg": float(np.degrees(so3_angle(E[:3, :3])))}
     T_true = np.concatenate([truth(n, res.trajectories[n].t_ns) for n in names])
     false = sum(np.linalg.norm((se3_inverse(lp.T_t_s) @ se3_inverse(T_true[lp.t]) @ T_true[lp.s])[:3, 3]) > 0.1
                 for lp in res.loops_accepted)
+    intra = sum(res.node_session[lp.s] == res.node_session[lp.t] for lp in res.loops_accepted)
+    e_al = se3_aligned_errors(np.concatenate(p_kf), np.concatenate(r_kf))
     print(f"merged ATE vs truth (in M1, no alignment; limit RMSE < 5 cm): keyframes {_ate(np.concatenate(e_kf))}; "
           f"full streams {_ate(np.concatenate(e_full))}")
-    print(f"loops: {res.n_candidates} candidates, {len(res.loops)} verified, {len(res.loops_accepted)} accepted, "
-          f"{false} false (> 10 cm from the truth)")
+    print(f"merged keyframes ATE after evo-style SE(3) Umeyama alignment to the truth (evo_ape -a; not the "
+          f"figure the limit applies to): {_ate(e_al)}")
+    print(f"loops: {res.n_candidates} candidates, {len(res.loops)} verified, {len(res.loops_accepted)} accepted "
+          f"({intra} within a session), {false} false (> 10 cm from the truth)")
+    odo = res.residuals.get("odometry_edges", {})
+    print(f"odometry edges: {odo.get('icp', 0)} scan-to-scan ICP, {odo.get('slam', 0)} SLAM "
+          f"(fallback reasons {odo.get('fallback_reasons', {})})")
     print(f"merge {wall:.1f} s wall, {cpu:.1f} s CPU; steps (wall s):",
           {k: round(v, 1) for k, v in res.timing_s.items()})
+    domes = dome_errors(world, res, truth, sessions)
+    print("SLAM floor around each dome (camera-centre error of the merged poses vs truth over the dome window):")
+    for d in domes:
+        print(f"  {d['session']} {d['sapling_id']}: RMSE {d['rmse_m'] * 100:.1f} cm, max {d['max_m'] * 100:.1f} cm, "
+              f"mean offset {d['mean_offset_m'] * 100:.1f} cm, after SE(3) fit over the window "
+              f"{d['se3_aligned_rmse_m'] * 100:.2f} cm ({d['n']} images)")
+    dr = np.array([d["rmse_m"] for d in domes])
+    print(f"  over {len(domes)} domes: median RMSE {np.median(dr) * 100:.1f} cm, worst {dr.max() * 100:.1f} cm")
+    report.update({"keyframes": _figures(np.concatenate(e_kf)), "full": _figures(np.concatenate(e_full)),
+                   "keyframes_se3_aligned": _figures(e_al), "loops_candidates": res.n_candidates,
+                   "loops_verified": len(res.loops), "loops_accepted": len(res.loops_accepted),
+                   "loops_accepted_intra": int(intra), "loops_false": int(false), "odometry_edges": odo,
+                   "wall_s": wall, "cpu_s": cpu, "timing_s": res.timing_s, "domes": domes})
+    if json_out is not None:
+        json_out.write_text(json.dumps(report, indent=1))
+    return report
 
 
 def main() -> None:
@@ -114,9 +185,10 @@ def main() -> None:
     ap.add_argument("--scale-error", type=float, default=0.005)
     ap.add_argument("--yaw-deg-per-m", type=float, default=0.005)
     ap.add_argument("--world", type=Path, default=None, help="a synthetic world to merge against its truth")
+    ap.add_argument("--json", type=Path, default=None, help="with --world: also write the figures to this JSON")
     args, overrides = ap.parse_known_args()
     if args.world is not None:
-        world_merge(args.world, overrides)
+        world_merge(args.world, overrides, args.json)
         return
     rng = np.random.default_rng(args.seed)
     world = forest(args.size_m, rng)

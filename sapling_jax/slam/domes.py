@@ -7,7 +7,8 @@ axis points at ``c``; walking up to the sapling, away from it or past it is most
 U-turn between rows looks along the path.
 
 With sapling positions the window is the contiguous inward-looking sweep around the nearest
-approach (around the automatic centre nearest to a position too far off, by the drift, for that). Without them, centres are found automatically: in sliding windows, the least-squares
+approach (around the automatic centre nearest to a position too far off, by the drift, for that).
+Without them, centres are found automatically: in sliding windows, the least-squares
 point nearest to the optical axes of the rig camera whose axes meet best
 (``argmin_c Σ ||(I − a aᵀ)(c − o)||²``, :func:`~sapling_jax.geometry.nearest_point_to_lines`); windows whose
 trajectory winds around that point while looking at it seed a dome, which is then grown the same way.

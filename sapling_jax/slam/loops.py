@@ -35,7 +35,9 @@ class LoopConfig:
     ``max(min_loop_spacing_m, walk length / max_loops_per_pair)`` of an accepted loop's query (a pose graph
     needs loops spread along the whole walk, not one per keyframe). ``proximity_m``:
     once odometry (or a verified frame hypothesis) predicts where a keyframe lies in the other session,
-    its nearest keyframe within this distance is a candidate (place recognition only bootstraps).
+    its nearest keyframe within this distance is a candidate (place recognition only bootstraps);
+    ``intra_proximity_m`` the same within one session (larger: the LiDAR sees the adjacent lawnmower row,
+    10 m away, and a loop across rows bounds the drift that rows share).
     """
 
     query_stride: int = 1
@@ -54,6 +56,7 @@ class LoopConfig:
     max_loops_per_pair: int | None = 30
     min_loop_spacing_m: float = 5.0
     proximity_m: float = 8.0
+    intra_proximity_m: float = 15.0
 
 
 @dataclass
@@ -153,7 +156,8 @@ def proximity_candidates(k: int, m: int, T_local: np.ndarray, session: np.ndarra
                          cfg: LoopConfig, H: np.ndarray | None = None) -> list[Loop]:
     """Per query keyframe of session ``k``, the keyframe of session ``m`` nearest to its predicted position
     ``H · p_s`` (``H = T_Mm_Mk``; identity within a session, where only earlier keyframes outside
-    ``± exclusion_s`` count) if within ``proximity_m``; ordered along session ``k``."""
+    ``± exclusion_s`` count) if within ``proximity_m`` (``intra_proximity_m`` within a session); ordered along
+    session ``k``."""
     H = np.eye(4) if H is None else H
     qs, ts = np.flatnonzero(session == k)[:: cfg.query_stride], np.flatnonzero(session == m)
     p_t = T_local[ts, :3, 3]
@@ -163,7 +167,7 @@ def proximity_candidates(k: int, m: int, T_local: np.ndarray, session: np.ndarra
         if k == m:
             d[(ts >= q) | (np.abs(t_ns[ts] - t_ns[q]) < cfg.exclusion_s * 1e9)] = np.inf
         j = int(np.argmin(d)) if len(d) else -1
-        if j >= 0 and d[j] <= cfg.proximity_m:
+        if j >= 0 and d[j] <= (cfg.intra_proximity_m if k == m else cfg.proximity_m):
             out.append(Loop(int(q), int(ts[j]), float("nan")))
     return out
 

@@ -38,20 +38,37 @@ from .loops import (
     medoid,
     verify_spread,
 )
+from .odometry import MetricOdometryConfig, calibrate, session_steps
 from .pose_graph import Edge, edge_residual, odometry_information, optimise
 from .registration import RegistrationConfig, prepare
 from .scan_context import ScanContextConfig, ScanContextDatabase, levelling, scan_context
 
 
+def _scan_context() -> ScanContextConfig:
+    return ScanContextConfig(max_range_m=40.0, threshold=0.3)
+
+
+def _registration() -> RegistrationConfig:
+    # 0.35 m voxels: loop translation error vs truth on demo 1.30 cm (0.25 m: 1.38 cm) at 0.6x the ICP time; the
+    # coarse levels bring the odometry / frame-hypothesis predictions within the fine radius (no full-res pass)
+    return RegistrationConfig(voxel_m=0.35, max_corr_m=1.0, fine_corr_m=0.3, full_res_coarse_pass=False)
+
+
+def _loops() -> LoopConfig:
+    return LoopConfig(max_rmse_m=0.2)
+
+
 @dataclass
 class MergeConfig:
-    """Merging options (``configs/slam/default.yaml`` mirrors them)."""
+    """Merging options. These defaults are the source of truth; ``configs/slam/default.yaml`` mirrors them
+    (``tests/test_slam_config.py`` checks that the two agree)."""
 
     submap_neighbours: int = 2
     submap_voxel_m: float = 0.1
-    scan_context: ScanContextConfig = field(default_factory=ScanContextConfig)
-    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
-    loops: LoopConfig = field(default_factory=LoopConfig)
+    scan_context: ScanContextConfig = field(default_factory=_scan_context)
+    registration: RegistrationConfig = field(default_factory=_registration)
+    loops: LoopConfig = field(default_factory=_loops)
+    metric_odometry: MetricOdometryConfig = field(default_factory=MetricOdometryConfig)
     sigma_rot_deg: float = 0.05
     sigma_trans_m: float = 0.005
     odometry_drift: float = 0.01
@@ -64,19 +81,18 @@ class MergeConfig:
 
     @classmethod
     def from_mapping(cls, cfg) -> MergeConfig:
-        """From a (nested) dict / OmegaConf node holding a subset of the fields."""
-        return _from_mapping(cls, cfg)
+        """The defaults with the keys of a (nested) dict / OmegaConf node replaced."""
+        return _from_mapping(cls(), cfg)
 
 
-def _from_mapping(cls, cfg):
+def _from_mapping(base, cfg):
     kw = {}
-    for f in fields(cls):
+    for f in fields(base):
         if cfg is None or f.name not in cfg:
             continue
-        v = cfg[f.name]
-        default = f.default_factory() if callable(f.default_factory) else None  # type: ignore[misc]
-        kw[f.name] = _from_mapping(type(default), v) if is_dataclass(default) else v
-    return cls(**kw)
+        cur, v = getattr(base, f.name), cfg[f.name]
+        kw[f.name] = _from_mapping(cur, v) if is_dataclass(cur) else (tuple(v) if isinstance(cur, tuple) else v)
+    return replace(base, **kw)
 
 
 @dataclass
@@ -231,13 +247,35 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
 
     # 4. pose graph, robust rounds
     t2 = time.perf_counter()
-    odo = []
-    for k, s in enumerate(scans):
-        for i in range(len(s) - 1):
-            a, b = offsets[k] + i, offsets[k] + i + 1
-            T_ba = se3_inverse(T_local[b]) @ T_local[a]
-            odo.append(Edge(a, b, T_ba, odometry_information(T_ba, np.radians(cfg.sigma_rot_deg), cfg.sigma_trans_m,
-                                                             cfg.odometry_drift), False))
+    odo, odo_stats = [], {"mode": cfg.metric_odometry.mode if cfg.metric_odometry.enabled else "slam", "icp": 0,
+                          "slam": 0, "fallback_reasons": {}, "calibration": {}}
+    mo = cfg.metric_odometry
+    if mo.enabled and mo.mode not in ("replace", "calibrate"):
+        raise InputError(None, f"metric_odometry.mode must be 'replace' or 'calibrate', got {mo.mode!r}")
+    with tqdm(total=len(T_local) - len(scans), desc="metric odometry", unit="step",
+              disable=not (cfg.progress and mo.enabled), leave=False) as bar:
+        for k, s in enumerate(scans):
+            T_s = se3_inverse(s.trajectory.T[:-1]) @ s.trajectory.T[1:]  # SLAM steps T_i_{i+1}
+            steps = session_steps(s.trajectory.T, s.scan, mo, bar.update) if mo.enabled else []
+            for st in steps:
+                if not st.ok:
+                    why = st.reason.split(" ")[0]
+                    odo_stats["fallback_reasons"][why] = odo_stats["fallback_reasons"].get(why, 0) + 1
+            odo_stats["icp"] += sum(st.ok for st in steps)
+            if steps and mo.mode == "calibrate":
+                T_s, cal = calibrate(T_s, steps, mo.min_sigmas)
+                odo_stats["calibration"][s.name] = cal.summary()
+            for i in range(len(s) - 1):
+                a, b = offsets[k] + i, offsets[k] + i + 1
+                if steps and mo.mode == "replace" and steps[i].ok:  # scan b into keyframe a, ICP information
+                    odo.append(Edge(b, a, steps[i].T_i_j, steps[i].information, False))
+                    continue
+                odo_stats["slam"] += 1
+                T_ba = se3_inverse(T_s[i])
+                odo.append(Edge(a, b, T_ba, odometry_information(T_ba, np.radians(cfg.sigma_rot_deg),
+                                                                 cfg.sigma_trans_m, cfg.odometry_drift), False))
+    timing["odometry"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
     T_opt = T0
     for _ in range(max(1, cfg.rounds)):
         acc = [lp for lp in loops if lp.accepted]
@@ -253,7 +291,7 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
                 lp.reason = f"residual {r_t:.2f} m / {np.degrees(r_r):.2f}° after optimisation"
         if not changed:
             break
-    timing["pose_graph"] = time.perf_counter() - t2
+    timing["pose_graph"] = time.perf_counter() - t3
 
     # 5. results
     trajectories, T_M1_Mk, full = {}, {}, {}
@@ -275,6 +313,7 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
         "odometry_rmse_deg": _rms(np.degrees(odo_res[:, 1])) if len(odo) else None,
         "mean_fitness": float(np.mean([lp.fitness for lp in acc])) if acc else None,
         "mean_icp_rmse_m": float(np.mean([lp.rmse_m for lp in acc])) if acc else None,
+        "odometry_edges": odo_stats,
     }
     timing["total"] = time.perf_counter() - t0
     return MergeResult(names, trajectories, T_M1_Mk, loops, node_session, node_index, residuals, timing, full,
