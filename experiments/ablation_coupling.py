@@ -170,7 +170,9 @@ def collect(sweep: Path) -> list[Path]:
 
 
 PLOT_METRICS = (("psnr", "held-out PSNR (dB)"), ("fscore@0.02", "F-score @ 2 cm"),
-                ("scale_err_pct", "|scale error| (%)"), ("centre_mean_cm", "camera centre error (cm)"))
+                ("scale_err_pct", "|scale error| (%)"), ("centre_mean_cm", "camera centre error (cm)"),
+                ("aligned_centre_rmse_cm", "centre RMSE after Sim(3) (cm)"),
+                ("train_rot_mean_deg", "camera rotation error (°)"))
 
 
 def _plot_rows(path: Path, rows: list[dict]) -> None:
@@ -182,14 +184,16 @@ def _plot_rows(path: Path, rows: list[dict]) -> None:
 
     noises = sorted({r["noise"] for r in rows})
     modes = [m for m in ("loose", "joint", "slam_only") if any(r["coupling"] == m for r in rows)]
-    fig, axes = plt.subplots(1, len(PLOT_METRICS), figsize=(3.2 * len(PLOT_METRICS), 3.0))
+    ncol = (len(PLOT_METRICS) + 1) // 2
+    fig, axes = plt.subplots(2, ncol, figsize=(3.2 * ncol, 5.6))
+    axes = axes.ravel()
     width = 0.8 / max(len(modes), 1)
-    for ax, (key, label) in zip(axes, PLOT_METRICS, strict=True):
+    for ax, (key, label) in zip(axes, PLOT_METRICS, strict=False):
         for j, mode in enumerate(modes):
             vals = [[r[key] for r in rows if r["noise"] == n and r["coupling"] == mode and r.get(key) is not None]
                     for n in noises]
             mean = [np.mean(v) if v else np.nan for v in vals]
-            std = [np.std(v) if v else 0.0 for v in vals]
+            std = [np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in vals]  # as the table's
             ax.bar(np.arange(len(noises)) + j * width, mean, width, yerr=std, label=mode)
         ax.set_xticks(np.arange(len(noises)) + width * (len(modes) - 1) / 2, noises)
         ax.set_title(label, fontsize=9)
