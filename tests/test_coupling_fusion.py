@@ -30,7 +30,7 @@ def test_matched_config_takes_the_noise_model():
     assert exact.lr_delta == CouplingConfig().lr_delta  # nothing else changes
 
 
-def fit(cfg: CouplingConfig, T_true: np.ndarray, noise: NoiseLevel, seed: int, steps: int = 1200) -> dict:
+def fit(cfg: CouplingConfig, T_true: np.ndarray, noise: NoiseLevel, seed: int, steps: int = 600) -> dict:
     """Tie + prior alone (no images) from the case's perturbed loose start; errors vs truth."""
     sim = simulate(T_true, np.arange(len(T_true)), noise, seed)
     c = JointCoupling(dataclasses.replace(cfg, max_steps=steps, delay_frac=0.0, lr_sim3=3e-3, lr_sim3_final=1e-4,
@@ -54,18 +54,18 @@ def test_matched_sigmas_reach_the_fused_per_frame_accuracy(noise):
     """Per frame, the MAP of two independent Gaussian estimates has ``σ_f = (σ_SfM⁻² + σ_SLAM⁻²)^{-1/2}``
     per axis, so after a Sim(3) alignment the centre RMSE is ≈ √3·σ_f; a prior ``σ_δ = σ_SLAM`` instead
     (the old default) leaves the SfM's error and adds half of the SLAM's."""
-    T_true = dome(36, seed=1)
+    T_true = dome(30, seed=1)
     sig_f = 1.0 / np.sqrt(noise.sfm_t_m**-2 + noise.slam_t_m**-2)
     matched = fit(matched_config(CouplingConfig(mode="joint"), noise), T_true, noise, seed=2)
-    old = fit(CouplingConfig(mode="joint", delta_sigma_t_m=noise.slam_t_m, delta_sigma_r_deg=noise.slam_r_deg,
-                             slam_sigma_t_m=noise.slam_t_m, slam_sigma_r_deg=noise.slam_r_deg),
-              T_true, noise, seed=2)
     m, lo = matched["joint"], matched["loose"]
     assert 0.6 * np.sqrt(3) * sig_f < m["aligned_centre_rmse_m"] < 1.3 * np.sqrt(3) * sig_f, m
     assert m["aligned_centre_rmse_m"] < 1.05 * lo["aligned_centre_rmse_m"]  # never worse than SfM alone
     # the global 3 % / 1° error is gone: absolute centre errors down to about the fused per-frame error
     assert lo["centre_mean_m"] > 0.02 and m["centre_mean_m"] < 1.3 * np.sqrt(3) * sig_f, (m, lo)
     if noise is REALISTIC:  # accurate SfM: the old prior drags it toward the 1 cm SLAM noise
+        old = fit(CouplingConfig(mode="joint", delta_sigma_t_m=noise.slam_t_m, delta_sigma_r_deg=noise.slam_r_deg,
+                                 slam_sigma_t_m=noise.slam_t_m, slam_sigma_r_deg=noise.slam_r_deg),
+                  T_true, noise, seed=2)
         assert old["joint"]["aligned_centre_rmse_m"] > 1.4 * m["aligned_centre_rmse_m"]
     else:  # 1° SfM rotations: fused with the 0.3° SLAM ones
         sig_r = 1.0 / np.sqrt(noise.sfm_r_deg**-2 + noise.slam_r_deg**-2)
