@@ -2,6 +2,9 @@
 # Defaults: the demo preset's sapling s01 (192×144 images, 42 train / 6 held-out views) for 500 steps — a field forms
 # (density export F@2cm ≈ 0.4, held-out PSNR ≈ 20.5 dB); the tiny preset's 64×48 dome does not. ~17 min a job on
 # 2 shared cores (about 6 min training, the rest test-pose refinement, renders, LPIPS and the cloud export).
+# CPU-sized sweep (issue 7 table, ~2 min CPU / 13 min wall a job on 2 shared cores): train.max_steps=300
+# nerf.sampler.sample_budget=8192 nerf.sampler.max_rays=1024 eval.refine_steps=50 eval.refine_rays=256 — at that
+# budget the density export is (nearly) empty, so the F-score column is '–'.
 # Loose vs joint coupling on the synthetic world; each job writes out/<n>/ablation.json, the multirun's end
 # writes out/ablation.{csv,md,tex} (mean ± std over seeds). `collect=DIR` only rebuilds the table of DIR.
 defaults:
