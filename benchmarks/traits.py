@@ -6,9 +6,10 @@
 ``speed``: a synthetic 1 m sapling (``sapling_jax.synth``) sampled to N points; each stage runs in a fresh
 process so its peak RSS is its own: the accurate skeleton (contraction at 8 mm, tree, pruning), the
 over-skeleton contraction (1 mm, capped at ``max_points``), and the segmentation step (tip distances and
-the radius sweep). Peers: PC-Skeletor ≈ 1.1–1.7 ms per point on 2 cores (REFERENCES.md); goal ≥ 10×
-faster, segmentation ≤ 10 s per 10⁶ points. Wall and CPU seconds are both printed (a shared machine
-inflates wall time).
+the radius sweep), the light over-skeleton of the default config and the default feature leaf rule
+(features, two-stage P(wood), smoothing, leaf-off check). Peers: PC-Skeletor ≈ 1.1–1.7 ms per point on
+2 cores (REFERENCES.md); goal ≥ 10× faster, segmentation ≤ 10 s per 10⁶ points. Wall and CPU seconds
+are both printed (a shared machine inflates wall time).
 
 ``clouds``: labelled clouds (the synthetic world's ``ground_truth/saplings/<id>/<season>/cloud.ply`` with
 its ``traits.json``, or the real palm ``pytlidar_tree_1.las`` against a geometric reference: trunk below
@@ -45,7 +46,7 @@ from sapling_jax.traits.measure import measure_traits, skeletonize
 from sapling_jax.traits.segmentation import radius_sweep, segment_leaves, wood_scores
 
 PC_SKELETOR_MS_PER_POINT = (1.1, 1.7)
-STAGES = ("accurate", "over", "segmentation")
+STAGES = ("accurate", "over", "segmentation", "subtree-skeleton", "features")
 
 
 def sapling_cloud(n_points: int | None, seed: int = 0, season: str = "summer", density: float | None = None):
@@ -58,6 +59,14 @@ def sapling_cloud(n_points: int | None, seed: int = 0, season: str = "summer", d
     return s0, s, xyz, mesh.labels[face], sapling_traits(s, mesh, mesh.labels[face])
 
 
+def _config(name: str) -> dict:
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.load(Path(__file__).resolve().parents[1] / "configs" / name))
+
+
 def _stage(args) -> dict:
     stage, n = args
     _, _, xyz, _, _ = sapling_cloud(n)
@@ -68,6 +77,26 @@ def _stage(args) -> dict:
     elif stage == "over":
         sk = skeletonize(xyz, {"down_sample": 0.001})
         contracted = len(sk.contraction.points)
+    elif stage == "subtree-skeleton":  # the light over-skeleton of the default config (leaf-off check)
+        sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
+        contracted = len(sk.contraction.points)
+    elif stage == "features":  # the default leaf rule: features, two-stage P(wood), smoothing, leaf-off check
+        from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
+        from sapling_jax.traits.features import neighbours
+        from sapling_jax.traits.height import stem_height
+        from sapling_jax.traits.measure import wood_features
+        from sapling_jax.traits.segmentation import segment_features
+
+        model = _config("traits/wood/demo_s01.yaml")
+        sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
+        height = stem_height(xyz)
+        t0, c0 = time.perf_counter(), time.process_time()
+        stages = [model_from_config(m) for m in model["stages"]]
+        knn = neighbours(xyz, max(CONTEXT_K))
+        p = smooth(cascade_probability(stages, wood_features(xyz, height, knn), xyz, knn[1]), xyz, 8, 2, knn[1])
+        segment_features(xyz, p, model["threshold"], sk.tree, (sk.contraction.points, sk.contraction.contracted),
+                         0.24 * height.height_m)
+        contracted = 0
     else:  # segmentation step on a given over-skeleton (built outside the timing)
         t_sk = skeletonize(xyz, {"down_sample": 0.004}).tree
         t0, c0 = time.perf_counter(), time.process_time()
@@ -177,11 +206,16 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
             known = (labels == 0) | (labels == 1)  # the palm's ignored points count on neither side
             lwr = tr.leaf_wood.leaf[known].sum() / max((~tr.leaf_wood.leaf[known]).sum(), 1)
             b, tb = tr.accurate.bifurcations.deg3, truth.get("bifurcations_deg3")
-            bif = f"bif {b} truth {tb} ({100 * (b - tb) / tb:+.0f} %)" if tb else f"bif {b} (no truth)"
+            bs, tbs = tr.accurate.bifurcations.sum, truth.get("bifurcations_sum")
+            bif = (f"bif deg3 {b} truth {tb} ({100 * (b - tb) / tb:+.0f} %) sum {bs} truth {tbs} "
+                   f"({100 * (bs - tbs) / tbs:+.0f} %)" if tb else f"bif {b} (no truth)")
+            if "height_m" in truth:
+                bif += f" | height err {100 * (tr.height.height_m - truth['height_m']):+.1f} cm"
+            lwr_err = f"{100 * (lwr - t_lwr) / t_lwr:+.0f} %" if t_lwr else "truth 0"
             print(f"{tag:<22} {name:<8} n={len(cloud):>6} | wood F1 {sc['wood_f1']:.2f} "
                   f"(P {sc['wood_precision']:.2f} R {sc['wood_recall']:.2f}) LWR {lwr:6.2f} "
-                  f"truth {t_lwr:5.2f} ({100 * (lwr - t_lwr) / t_lwr:+.0f} %) "
-                  f"[threshold {tr.leaf_wood.radius_m:.3f} m] | {bif} "
+                  f"truth {t_lwr:5.2f} ({lwr_err}) "
+                  f"[{tr.leaf_wood.rule} {tr.leaf_wood.radius_m:.3f}] | {bif} "
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 

@@ -68,8 +68,14 @@ def fit_wood_model(features: np.ndarray, is_wood: np.ndarray, names: list[str], 
 
 
 def wood_probability(model: WoodModel, features: np.ndarray) -> np.ndarray:
-    """(N,) P(wood) of each feature row."""
-    z = quadratic((features - model.mean) / model.scale) @ model.weights
+    """(N,) P(wood) of each feature row: ``wᵀφ(x̂) = w₀ + w₁ᵀx̂ + x̂ᵀ W₂ x̂`` (W₂ upper triangular), which
+    never builds the (N, F²/2) expansion."""
+    x = (features - model.mean) / model.scale
+    f = x.shape[1]
+    i, j = np.triu_indices(f)
+    W = np.zeros((f, f))
+    W[i, j] = model.weights[1 + f:]
+    z = model.weights[0] + x @ model.weights[1:1 + f] + np.einsum("ni,ni->n", x @ W, x)
     return 1.0 / (1.0 + np.exp(-np.clip(z, -50, 50)))
 
 
@@ -80,18 +86,21 @@ def context_names() -> list[str]:
     return ["p_wood"] + [f"p_wood_mean@{k}" for k in CONTEXT_K] + ["p_wood_std@16"]
 
 
-def context_features(p: np.ndarray, xyz: np.ndarray) -> np.ndarray:
-    """(N, 6) the stage's ``P`` at each point, its mean over the ``CONTEXT_K`` nearest neighbours, its std over 16."""
-    _, j = cKDTree(xyz).query(xyz, k=min(max(CONTEXT_K), len(xyz)), workers=-1)
+def context_features(p: np.ndarray, xyz: np.ndarray, nbr: np.ndarray | None = None) -> np.ndarray:
+    """(N, 6) the stage's ``P`` at each point, its mean over the ``CONTEXT_K`` nearest neighbours, its std
+    over 16; ``nbr`` (N, ≥ 64) neighbour indices, nearest first (queried when None)."""
+    j = nbr if nbr is not None else cKDTree(xyz).query(xyz, k=min(max(CONTEXT_K), len(xyz)), workers=-1)[1]
+    j = j.reshape(len(xyz), -1)
     cols = [p] + [p[j[:, :k]].mean(axis=1) for k in CONTEXT_K] + [p[j[:, :16]].std(axis=1)]
     return np.stack(cols, axis=1)
 
 
-def cascade_probability(stages: list[WoodModel], features: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+def cascade_probability(stages: list[WoodModel], features: np.ndarray, xyz: np.ndarray,
+                        nbr: np.ndarray | None = None) -> np.ndarray:
     """(N,) P(wood) of the last stage; stage ``s > 0`` sees ``[features, context_features(P_{s−1})]``."""
     p = wood_probability(stages[0], features)
     for model in stages[1:]:
-        p = wood_probability(model, np.hstack([features, context_features(p, xyz)]))
+        p = wood_probability(model, np.hstack([features, context_features(p, xyz, nbr)]))
     return p
 
 
@@ -106,11 +115,16 @@ def fit_cascade(clouds: list[tuple[np.ndarray, np.ndarray, np.ndarray]], names: 
     return stages
 
 
-def smooth(values: np.ndarray, xyz: np.ndarray, k: int = 8, rounds: int = 2) -> np.ndarray:
-    """Mean of ``values`` over each point's ``k`` nearest neighbours (itself included), ``rounds`` times."""
+def smooth(values: np.ndarray, xyz: np.ndarray, k: int = 8, rounds: int = 2,
+           nbr: np.ndarray | None = None) -> np.ndarray:
+    """Mean of ``values`` over each point's ``k`` nearest neighbours (itself included), ``rounds`` times;
+    ``nbr`` (N, ≥ k) neighbour indices, nearest first (queried when None)."""
     if k <= 1 or rounds <= 0:
         return values
-    _, j = cKDTree(xyz).query(xyz, k=min(k, len(xyz)), workers=-1)
+    if nbr is not None and nbr.shape[1] >= k:
+        j = nbr[:, :k]
+    else:
+        j = cKDTree(xyz).query(xyz, k=min(k, len(xyz)), workers=-1)[1].reshape(len(xyz), -1)
     for _ in range(rounds):
         values = values[j].mean(axis=1)
     return values

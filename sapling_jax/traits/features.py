@@ -23,17 +23,11 @@ def feature_names(scales=SCALES) -> list[str]:
     return [f"{name}@{k}" for k in scales for name in per] + ["line_support", "height"]
 
 
-def spacing(xyz: np.ndarray, tree: cKDTree) -> float:
-    """Median nearest-neighbour distance ``s``."""
-    d, _ = tree.query(xyz, k=2, workers=-1)
-    return float(np.median(d[:, 1]))
-
-
 def _covariance_features(xyz: np.ndarray, nbr: np.ndarray, s: float) -> np.ndarray:
     q = xyz[nbr]  # (N, k, 3)
     centre = q.mean(axis=1)
     dq = q - centre[:, None]
-    cov = np.einsum("nki,nkj->nij", dq, dq) / nbr.shape[1]
+    cov = np.matmul(dq.transpose(0, 2, 1), dq) / nbr.shape[1]
     w, v = np.linalg.eigh(cov)  # ascending
     l3, l2, l1 = (np.maximum(w[:, i], 1e-18) for i in range(3))
     radius = np.linalg.norm(q[:, -1] - xyz, axis=1)
@@ -44,21 +38,29 @@ def _covariance_features(xyz: np.ndarray, nbr: np.ndarray, s: float) -> np.ndarr
 
 def line_support(xyz: np.ndarray, nbr: np.ndarray, tol: float) -> np.ndarray:
     """(N,) fraction of the ``k`` neighbours within ``tol`` of the best line through ``p`` and a neighbour."""
-    d = xyz[nbr[:, 1:]] - xyz[:, None]  # (N, k-1, 3) offsets to the neighbours (self excluded)
-    u = d / np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-12)
-    along = np.einsum("nai,nbi->nab", u, d)  # (N, candidate a, neighbour b)
-    perp2 = np.einsum("nbi,nbi->nb", d, d)[:, None, :] - along**2
+    d = (xyz[nbr[:, 1:]] - xyz[:, None]).astype(np.float32)  # (N, k-1, 3) offsets (self excluded), local
+    norm2 = np.einsum("nbi,nbi->nb", d, d)
+    u = d / np.sqrt(np.maximum(norm2, 1e-24))[:, :, None]
+    along = np.matmul(u, d.transpose(0, 2, 1))  # (N, candidate a, neighbour b)
+    perp2 = norm2[:, None, :] - along**2
     return (perp2 <= tol * tol).sum(axis=2).max(axis=1) / nbr.shape[1]
 
 
+def neighbours(xyz: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(distances, indices), each (N, k), of every point's ``k`` nearest neighbours (itself first)."""
+    d, j = cKDTree(xyz).query(xyz, k=min(k, len(xyz)), workers=-1)
+    return d.reshape(len(xyz), -1), j.reshape(len(xyz), -1)
+
+
 def point_features(xyz: np.ndarray, scales=SCALES, line_k: int = 16, line_tol: float = 0.25,
-                   height_m: float | None = None, base_z: float | None = None) -> np.ndarray:
-    """(N, F) features of :func:`feature_names` for the cloud ``xyz`` (N, 3)."""
+                   height_m: float | None = None, base_z: float | None = None,
+                   knn: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(N, F) features of :func:`feature_names` for the cloud ``xyz`` (N, 3); ``knn`` = :func:`neighbours`
+    with at least ``max(scales)`` columns (computed when None)."""
     xyz = np.asarray(xyz, dtype=np.float64)
-    tree = cKDTree(xyz)
-    s = spacing(xyz, tree)
     kmax = min(max(max(scales), line_k), len(xyz))
-    _, nbr = tree.query(xyz, k=kmax, workers=-1)
+    d, nbr = neighbours(xyz, kmax) if knn is None else knn
+    s = float(np.median(d[:, 1]))
     cols = [_covariance_features(xyz, nbr[:, :min(k, kmax)], s) for k in scales]
     cols.append(line_support(xyz, nbr[:, :min(line_k, kmax)], line_tol * s)[:, None])
     z0 = float(xyz[:, 2].min()) if base_z is None else float(base_z)

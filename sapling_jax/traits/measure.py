@@ -20,8 +20,8 @@ import numpy as np
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.errors import InputError
 from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bifurcations, pruning_curve
-from sapling_jax.traits.classifier import cascade_probability, model_from_config, smooth
-from sapling_jax.traits.features import point_features
+from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
+from sapling_jax.traits.features import neighbours, point_features
 from sapling_jax.traits.height import Height, stem_height
 from sapling_jax.traits.profile import Profile, vertical_profile
 from sapling_jax.traits.segmentation import (
@@ -116,29 +116,40 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     """:class:`LbcParams` from a config mapping (unknown keys rejected, missing ones default)."""
     cfg = dict(cfg or {})
     names = {f.name for f in fields(LbcParams)}
-    unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels"}
+    unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
+                                    "prune_height_fraction"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
 
 
-def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), progress: bool = False) -> Skeleton:
-    """Contraction → FPS nodes → MST tree → pruning → topology, at one operating point."""
+def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), progress: bool = False,
+                height_m: float | None = None) -> Skeleton:
+    """Contraction → FPS nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
+    sapling's height, for ``prune_length_m: height``)."""
     cfg = dict(cfg or {})
     c = contract(xyz, lbc_params(cfg), progress=progress)
     nodes = farthest_point_sample(c.contracted, cfg.get("fps_fraction", 0.1), cfg.get("fps_min", 15))
     tree = build_tree(nodes, cfg.get("knn", 15))
     curve = pruning_curve(tree, pruning_lengths)
-    length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m)
+    length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m,
+                                  height_m, float(cfg.get("prune_height_fraction", 0.031)))
     pruned = prune(tree, length)
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned), curve, length, method)
 
 
-def prune_length(value, voxels: float, voxel_m: float) -> tuple[float, str]:
-    """The twig pruning length: ``value`` m, or for ``"auto"`` ``voxels`` × the contraction's voxel (a twig
-    of a few voxels cannot be told from contraction noise; the voxel grows when ``max_points`` caps it)."""
+def prune_length(value, voxels: float, voxel_m: float, height_m: float | None = None,
+                 height_fraction: float = 0.031) -> tuple[float, str]:
+    """The twig pruning length: ``value`` m; for ``"auto"`` ``voxels`` × the contraction's voxel (a twig
+    of a few voxels cannot be told from contraction noise; the voxel grows when ``max_points`` caps it);
+    for ``"height"`` ``height_fraction`` × the sapling's height (scale-normalised: a sapling twice as tall
+    has twigs twice as long, so the same share of its twigs is kept)."""
     if value == "auto":
         return voxels * voxel_m, f"auto: {voxels:g} x the {voxel_m * 1e3:.1f} mm contraction voxel"
+    if value == "height":
+        if height_m is None:
+            raise ValueError("prune_length_m: height needs the sapling's height")
+        return height_fraction * height_m, f"height: {height_fraction:g} x the {height_m:.3f} m height"
     return float(value or 0.0), "given"
 
 
@@ -161,10 +172,10 @@ def check_geometry(xyz: np.ndarray) -> None:
         raise InputError(None, "all points lie in a horizontal plane: no vertical extent, no sapling height")
 
 
-def wood_features(xyz: np.ndarray, height: Height) -> np.ndarray:
+def wood_features(xyz: np.ndarray, height: Height, knn=None) -> np.ndarray:
     """:func:`point_features` with the relative height taken over the outlier-free cloud (base to top)."""
     base = float(xyz[height.inliers, 2].min())
-    return point_features(xyz, height_m=height.top_z - base, base_z=base)
+    return point_features(xyz, height_m=height.top_z - base, base_z=base, knn=knn)
 
 
 def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud", progress: bool = False) -> Traits:
@@ -184,7 +195,8 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
 
     t = time.perf_counter()
     try:
-        accurate = skeletonize(xyz, cfg.get("accurate", ACCURATE), cfg.get("pruning_curve_m", (0.0,)), progress)
+        accurate = skeletonize(xyz, cfg.get("accurate", ACCURATE), cfg.get("pruning_curve_m", (0.0,)), progress,
+                               height.height_m)
         seconds["skeleton_accurate"] = time.perf_counter() - t
         t = time.perf_counter()
         over = skeletonize(xyz, cfg.get("segmentation", SEGMENTATION), (0.0,), progress)
@@ -211,11 +223,12 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
                                    contraction, float(lcfg.get("extent_quantile", 0.9)))
     elif rule == "features":
         stages = [model_from_config(m) for m in lcfg["model"]["stages"]]
-        features = wood_features(xyz, height)
+        knn = neighbours(xyz, max(CONTEXT_K))  # one query serves the features, the context and the smoothing
+        features = wood_features(xyz, height, knn)
         if features.shape[1] != len(stages[0].names):
             raise ValueError(f"the wood model has {len(stages[0].names)} features, the cloud {features.shape[1]}")
-        p_wood = smooth(cascade_probability(stages, features, xyz), xyz, int(lcfg.get("smooth_k", 8)),
-                        int(lcfg.get("smooth_rounds", 2)))
+        p_wood = smooth(cascade_probability(stages, features, xyz, knn[1]), xyz, int(lcfg.get("smooth_k", 8)),
+                        int(lcfg.get("smooth_rounds", 2)), knn[1])
         threshold = lcfg.get("threshold", "model")
         threshold = float(lcfg["model"]["threshold"] if threshold == "model" else threshold)
         leaf_wood = segment_features(xyz, p_wood, threshold, over.tree, contraction,

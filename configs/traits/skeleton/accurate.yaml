@@ -15,5 +15,6 @@ max_points: 200000         # the voxel grows until at most this many points are 
 fps_fraction: 0.1          # skeleton nodes: farthest-point samples of the contracted cloud
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
-prune_length_m: auto       # twigs shorter than prune_voxels x the voxel used (contraction noise, leaves) are pruned
-prune_voxels: 4.0
+prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
+prune_height_fraction: 0.031  # calibrated on the demo world's s01 (0.80-0.84 m: truth 26/30 bifurcations)
+prune_voxels: 4.0          # prune_length_m: auto -> this x the contraction voxel (the previous default, 3.2 cm)
