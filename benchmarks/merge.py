@@ -155,6 +155,12 @@ def world_merge(world: Path, overrides: list[str], json_out: Path | None = None)
     odo = res.residuals.get("odometry_edges", {})
     print(f"odometry edges: {odo.get('icp', 0)} scan-to-scan ICP, {odo.get('slam', 0)} SLAM "
           f"(fallback reasons {odo.get('fallback_reasons', {})})")
+    for n, c in odo.get("calibration", {}).items():
+        drift = meta["sessions"][n].get("drift", {})
+        print(f"  {n} fitted SLAM bias: scale {c['scale_error'] * 100:+.3f} ± {c['scale_error_se'] * 100:.3f} % "
+              f"(simulated {drift.get('scale_error', float('nan')) * 100:+.3f} %), rotation rates "
+              f"{np.round(c['rot_rate_deg_per_m'], 4).tolist()} °/m (simulated yaw "
+              f"{drift.get('yaw_bias_deg_per_m', float('nan')):+.4f}), applied {c['applied']}, {c['n_steps']} steps")
     print(f"merge {wall:.1f} s wall, {cpu:.1f} s CPU; steps (wall s):",
           {k: round(v, 1) for k, v in res.timing_s.items()})
     domes = dome_errors(world, res, truth, sessions)

@@ -4,10 +4,12 @@ Writes ``merged_poses.csv`` (VILENS layout, ids ``1000·k + i``, k = 1 for the f
 ``trajectories/<session>.csv`` (every pose of each session in ``M1``, its own ids), ``merged_map.ply``
 (voxel-downsampled), ``merge.json`` (``n_sessions``, ``loops_candidates`` (place recognition between
 sessions), ``loops_verified``, ``loops_accepted``, ``loops_rejected``, per-session ``T_M1_Mk`` (its map
-frame in ``M1`` at its first keyframe), residuals, timing), ``loops.csv`` (every verified candidate and its
-verdict; ``sc_distance`` is nan for candidates proposed by odometry or a verified frame hypothesis) and
-``merge.png``; with ``georef_map=true`` also ``merged_georef.json`` (one ``T_E_M1`` from all sessions'
-GNSS). Nothing is written until every product has been computed.
+frame in ``M1`` at its first keyframe), residuals (``odometry_edges``: the odometry mode, ICP steps
+accepted, SLAM edges, fallback reasons and per-session fitted scale / rotation-rate bias), timing),
+``loops.csv`` (every verified candidate and its verdict; ``sc_distance`` is nan for candidates proposed by
+odometry or a verified frame hypothesis) and ``merge.png``; with ``georef_map=true`` also
+``merged_georef.json`` (one ``T_E_M1`` from all sessions' GNSS).
+Nothing is written until every product has been computed.
 """
 
 from __future__ import annotations

@@ -34,7 +34,21 @@ def test_proximity_candidates_under_a_frame_hypothesis_and_within_a_session():
     # within one session: only earlier keyframes outside ± exclusion_s; a loop back to the start at the end
     T = _walk(np.c_[np.r_[xs, xs[::-1][1:]], np.zeros(19)], 0.0)
     got = proximity_candidates(0, 0, T, np.zeros(19, int), np.arange(19, dtype=np.int64) * 10**9,
-                               LoopConfig(proximity_m=0.5, exclusion_s=6.5))
+                               LoopConfig(intra_proximity_m=0.5, exclusion_s=6.5))
     # keyframe i ≥ 10 is at x = 18 − i; the keyframe there earlier is 18 − i, more than 6.5 s before when i > 12
     assert [(lp.s, lp.t) for lp in got] == [(i, 18 - i) for i in range(13, 19)]
     assert all(isinstance(lp, Loop) and np.isnan(lp.sc_distance) for lp in got)
+
+
+def test_within_a_session_the_adjacent_lawnmower_row_is_a_candidate():
+    # two 40 m rows 10 m apart, walked out and back at 1 m/s: row 2's keyframe at x is 10 m from row 1's at x
+    xs = np.arange(41.0)
+    T = np.concatenate([_walk(np.c_[xs, np.zeros(41)], 0.0), _walk(np.c_[xs[::-1], np.full(41, 10.0)], np.pi)])
+    session, t_ns = np.zeros(82, int), np.arange(82, dtype=np.int64) * 10**9
+    got = proximity_candidates(0, 0, T, session, t_ns, LoopConfig())  # intra_proximity_m = 15 m
+    # row 2's keyframe 41 + j lies at x = 40 − j, 10 m from row 1's keyframe 40 − j, 2j + 1 s earlier: that one
+    # once 2j + 1 ≥ 30 s; before, the nearest earlier keyframe outside the exclusion, i = 11 + j (Δt = 30 s), while
+    # within 15 m: |(40 − j) − (11 + j)| ≤ √(15² − 10²) = 11.2 m ⇔ j ≥ 9
+    want = [(41 + j, 11 + j) for j in range(9, 15)] + [(41 + j, 40 - j) for j in range(15, 41)]
+    assert [(lp.s, lp.t) for lp in got] == want
+    assert proximity_candidates(0, 0, T, session, t_ns, LoopConfig(intra_proximity_m=8.0)) == []

@@ -8,9 +8,13 @@
    session from its odometry. Per pair at most ``max_loops_per_pair``, ``min_loop_spacing_m`` apart
    along the walk. Same-session loops are checked against odometry, cross-session loops by their
    frame hypotheses ``T_Mm_Mk`` (maximum consistent set).
+   Within a session the candidates include the adjacent lawnmower row (``intra_proximity_m``).
 3. Initial ``T_M1_Mk`` from the consistent loops; pose graph with per-session odometry edges and robust
    loop edges, node 0 (session 1's first keyframe) anchored; open3d LM; loops the robust kernel
-   prunes or that keep a large residual are rejected and the graph re-optimised.
+   prunes or that keep a large residual are rejected and the graph re-optimised. The odometry edges are
+   metric (:mod:`.odometry`, ``metric_odometry``): consecutive scans registered by ICP either calibrate the
+   session's SLAM scale / rotation-rate bias (``calibrate``, default) or replace its steps (``replace``) —
+   loops cannot see a drift every session shares, nor a scale error along rows between adjacent rows.
 """
 
 from __future__ import annotations

@@ -82,7 +82,8 @@ def register_step(scan_i: np.ndarray, scan_j: np.ndarray, T_slam: np.ndarray, cf
     elif res.rmse_m > cfg.max_rmse_m:
         reason = f"ICP rmse {res.rmse_m:.3f} m > {cfg.max_rmse_m} m"
     elif dev_m > tol_m or dev_deg > cfg.max_dev_deg:
-        reason = f"{dev_m:.3f} m / {dev_deg:.2f}° from the SLAM step (tolerance {tol_m:.3f} m / {cfg.max_dev_deg}°)"
+        reason = f"deviation {dev_m:.3f} m / {dev_deg:.2f}° from the SLAM step (tolerance {tol_m:.3f} m / " \
+                 f"{cfg.max_dev_deg}°)"
     else:
         return Step(i, res.T_target_source, cfg.information_scale * res.information, res.fitness, res.rmse_m, True,
                     "icp")
