@@ -8,12 +8,18 @@ method: depth             # depth (median-depth back-projection from the trainin
 voxel: 0.004              # density sampling step (m)
 jitter: false
 opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
-acc_threshold: 0.9        # depth back-projection: keep pixels with accumulation above this (ns-export 0.5)
+acc_threshold: 0.5        # depth back-projection: keep pixels with accumulation above this (ns-export 0.5; the median
+                          #   depth needs A >= 0.5). nerf=cpu, 600 steps, s01: F@2cm vs true surface 0.83 vs 0.11 at 0.9
 depth: median             # median (first surface) | mean (expected depth D)
 depth_stride: 2
+multiview:                # depth: keep a point only where >= min_views other training views see a surface at its depth
+  min_views: 3            # 0 = off (s01, true poses: F@2cm vs truth 0.76 vs 0.75, accuracy 6.7 vs 7.3 cm)
+  tol: 0.01               # metres, plus one pixel's footprint at the point's distance
+  window: 1               # pixel neighbourhood half-size of the look-up (thin branches narrower than a pixel)
 outliers:
   k: 20
   std_ratio: 1.0          # <= 0 disables statistical outlier removal (demo s01: F@2cm 0.32 vs 0.27 at 2.0/A>0.5)
+floaters_above_eps: 0.03  # drop eps-graph components wholly above the largest one (a sheet on the box top); 0 = off
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
 normals: true
 seed: 0

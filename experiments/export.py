@@ -1,7 +1,9 @@
 """``sapling-jax export run=DIR out=DIR``: the trained field as a metric point cloud ``S_ij``.
 
 Writes ``cloud.ply`` in the run's map frame (re-centring offset added back; ``method`` = density
-sampling in the sapling box, depth back-projection from the training views, or both), optionally
+sampling in the sapling box, depth back-projection from the training views — kept where ``multiview.min_views``
+other views see a surface at the same depth — or both; then statistical outliers and the pieces floating wholly
+above the crown, ``floaters_above_eps``, are removed), optionally
 ``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …).
 """
 
@@ -14,12 +16,13 @@ from omegaconf import DictConfig
 
 from sapling_jax.io import Cloud, InputError, write_cloud, write_json
 from sapling_jax.nerf.data import scaled_frames
-from sapling_jax.nerf.export import density_cloud, depth_cloud, remove_outliers, to_frame
+from sapling_jax.nerf.export import density_cloud, depth_cloud, drop_floaters_above, remove_outliers, to_frame
 from sapling_jax.nerf.trained import TrainedField, load_trained
 
 
 def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
-    """The cloud in local coordinates by ``cfg.method``, outliers removed."""
+    """The cloud in local coordinates by ``cfg.method``, outliers and the pieces floating above the crown
+    (``floaters_above_eps``) removed."""
     parts = []
     if cfg.method in ("density", "both"):
         parts.append(density_cloud(tf.model, tf.params, tf.grid, tf.scene, float(cfg.voxel),
@@ -27,8 +30,11 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
     if cfg.method in ("depth", "both"):
         if frames_train is None:
             raise InputError(None, "method=depth needs the training frames (data=)")
+        mv = cfg.get("multiview") or {}
         c = depth_cloud(tf.model, tf.params, tf.grid, tf.scene, frames_train, float(cfg.acc_threshold),
-                        int(cfg.depth_stride), median=str(cfg.get("depth", "median")) == "median")
+                        int(cfg.depth_stride), median=str(cfg.get("depth", "median")) == "median",
+                        min_views=int(mv.get("min_views", 0)), tol=float(mv.get("tol", 0.01)),
+                        window=int(mv.get("window", 1)))
         parts.append(c)
     if not parts:
         raise InputError(None, f"unknown export method {cfg.method!r} (density | depth | both)")
@@ -38,7 +44,7 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
     cloud = Cloud(xyz, rgb, normals=np.concatenate([p.normals for p in parts]) if with_normals else None)
     if float(cfg.outliers.std_ratio) > 0:
         cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
-    return cloud
+    return drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)))
 
 
 def _app():

@@ -115,3 +115,18 @@ def test_branch_coverage_is_the_covered_fraction_of_thin_length():
     assert branch_coverage(np.zeros((0, 3)), nodes, edges, radius)["coverage"] == 0.0
     with pytest.raises(ValueError, match="no edge"):
         branch_coverage(cloud, nodes, edges, radius, r_max=0.001)
+
+
+def test_pieces_floating_above_the_crown_are_dropped_not_those_beside_it():
+    from sapling_jax.io import Cloud
+    from sapling_jax.nerf.export import drop_floaters_above
+
+    rng = np.random.default_rng(0)
+    stem = np.column_stack([rng.normal(0, 0.003, 400), rng.normal(0, 0.003, 400), rng.uniform(0, 0.8, 400)])
+    sheet = np.column_stack([rng.uniform(-0.3, 0.3, (300, 2)), rng.uniform(0.95, 0.97, 300)])  # on the box top
+    twig = np.column_stack([np.full(30, 0.2), np.zeros(30), np.linspace(0.5, 0.9, 30)])  # apart, reaching above
+    cloud = Cloud(np.concatenate([stem, sheet, twig]))
+    kept = drop_floaters_above(cloud, eps=0.03).xyz
+    assert len(kept) == len(stem) + len(twig)
+    assert kept[:, 2].max() == pytest.approx(0.9)  # the height is the twig's, not the sheet's 0.97
+    assert len(drop_floaters_above(cloud, eps=0.0)) == len(cloud)

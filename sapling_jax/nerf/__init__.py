@@ -8,7 +8,8 @@ box intersection), ``occupancy`` (grid + bitfield), ``sampling`` (static-shape m
 ``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays, LiDAR depth maps),
 ``scene`` (specs from the config), ``parallel`` (the ray batch split over devices), ``train``,
 ``checkpoint``, ``trained`` (loading a run),
-``pose_refine`` (test-view poses with the field frozen), ``export`` (metric point clouds).
+``pose_refine`` (test-view poses with the field frozen), ``consistency`` (multi-view depth check of
+back-projected points), ``export`` (metric point clouds).
 
 API other stages use:
 
@@ -27,6 +28,8 @@ API other stages use:
 - ``pose_refine.refine_poses(model, params, grid, spec, T0 (M,4,4), d_cam [M], rgb [M], steps, lr, lr_final,
   n_rays) -> (T, losses)`` — test views' poses with the field frozen (eval and the coupling ablation).
 - ``trained.load_trained(run_dir) -> TrainedField``; ``export.density_cloud / depth_cloud /
-  remove_outliers / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud`` back-projects the median
-  depth by default; ``sapling-jax export`` defaults to it with ``acc_threshold=0.9``).
+  remove_outliers / drop_floaters_above / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud``
+  back-projects the median depth by default; ``min_views=k`` keeps points that ``k`` other views see at the
+  same depth; ``sapling-jax export`` defaults to ``acc_threshold=0.5``, ``multiview.min_views=3`` and drops
+  the pieces floating above the crown). ``render_camera_rays`` also returns ``depth_spread`` (``t_¾ − t_¼``).
 """

@@ -25,14 +25,16 @@ from .rays import _distort
 
 @dataclass
 class DepthMap:
-    """One view's rendered median depth ``depth (h, w)`` (``inf`` = no surface) and accumulation, sampled
-    every ``stride``-th pixel of ``camera``, at pose ``T_local_cam``."""
+    """One view's rendered median depth ``depth (h, w)`` (``inf`` = no surface), accumulation and depth
+    spread ``t_¾ − t_¼`` (None = not rendered), sampled every ``stride``-th pixel of ``camera``, at pose
+    ``T_local_cam``."""
 
     camera: CameraModel
     T_local_cam: np.ndarray
     stride: int
     depth: np.ndarray
     acc: np.ndarray
+    spread: np.ndarray | None = None
 
 
 def project(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

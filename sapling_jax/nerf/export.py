@@ -98,43 +98,52 @@ def depth_maps(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSe
         h, w = d_cam.shape[:2]
         out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam.reshape(-1, 3), grid, spec, chunk)
         maps.append(DepthMap(cam, np.asarray(T, np.float64), stride, out["depth_median" if median else "depth"].reshape(
-            h, w).astype(np.float64), out["acc"].reshape(h, w)))
+            h, w).astype(np.float64), out["acc"].reshape(h, w), out["depth_spread"].reshape(h, w)))
         colours.append(out["rgb"])
     return maps, colours
 
 
-def back_project(view: DepthMap, acc_threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points ``o + D·d`` (local) of the pixels with ``A > acc_threshold`` and a finite median depth, and
-    their flat pixel indices."""
+def back_project(view: DepthMap, acc_threshold: float, max_spread: float | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``o + D·d`` (local) of the pixels with ``A > acc_threshold``, a finite depth and, with
+    ``max_spread``, a depth spread ``t_¾ − t_¼ ≤ max_spread`` (a surface, not fog), and their flat pixel indices."""
     cam, T, s = view.camera, view.T_local_cam, view.stride
     d = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::s, ::s].reshape(-1, 3) @ T[:3, :3].T
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     depth = view.depth.reshape(-1)
-    idx = np.flatnonzero((view.acc.reshape(-1) > acc_threshold) & np.isfinite(depth))
+    ok = (view.acc.reshape(-1) > acc_threshold) & np.isfinite(depth)
+    if max_spread is not None:
+        if view.spread is None:
+            raise ValueError("max_spread needs depth maps rendered with their spread")
+        ok &= view.spread.reshape(-1) <= max_spread
+    idx = np.flatnonzero(ok)
     return T[:3, 3] + depth[idx, None] * d[idx], idx
 
 
 def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
                 acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True,
-                min_views: int = 0, tol: float = 0.01, window: int = 1) -> Cloud:
+                min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None) -> Cloud:
     """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
     the median depth (first surface; needs ``A ≥ ½``) or, with ``median=False``, the expected depth.
 
     ``min_views > 0`` keeps only points that at least that many other views confirm
-    (:func:`~.consistency.support` with tolerance ``tol`` and neighbourhood ``window``; median depth only)."""
+    (:func:`~.consistency.support` with tolerance ``tol`` and neighbourhood ``window``; median depth only);
+    ``max_spread`` keeps only pixels whose opacity rises from ¼ to ¾ within that depth (no fog)."""
     if not median and min_views > 0:
         raise ValueError("the multi-view check needs the median depth (median=True)")
     maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median)
-    return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window)
+    return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window, max_spread)
 
 
 def fuse_depth_maps(maps: list[DepthMap], colours: list[np.ndarray], aabb, acc_threshold: float,
-                    min_views: int = 0, tol: float = 0.01, window: int = 1) -> Cloud:
-    """The back-projected points of ``maps`` inside ``aabb`` with support ``n(p) ≥ min_views``, coloured."""
+                    min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None
+                    ) -> Cloud:
+    """The back-projected points (:func:`back_project`) of ``maps`` inside ``aabb`` with support
+    ``n(p) ≥ min_views``, coloured."""
     lo, hi = np.asarray(aabb)
     xs, cs, src = [], [], []
     for j, (view, rgb) in enumerate(zip(maps, colours, strict=True)):
-        p, idx = back_project(view, acc_threshold)
+        p, idx = back_project(view, acc_threshold, max_spread)
         keep = np.all((p >= lo) & (p <= hi), axis=1)
         xs.append(p[keep])
         cs.append(rgb[idx[keep]])
@@ -155,6 +164,29 @@ def remove_outliers(cloud: Cloud, k: int = 20, std_ratio: float = 2.0) -> Cloud:
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.xyz))
     _, idx = pcd.remove_statistical_outlier(nb_neighbors=k, std_ratio=std_ratio)
     return cloud.select(np.sort(np.asarray(idx, dtype=np.int64)))
+
+
+def drop_floaters_above(cloud: Cloud, eps: float = 0.03) -> Cloud:
+    """Without the pieces floating above the crown: the connected components of the ``eps``-radius graph
+    lying wholly above the top of the largest one (the sapling with its ground) are dropped.
+
+    Height is measured from the cloud (``traits``), so one sheet of density at the top of the box sets it;
+    a piece beside or below the crown, such as a twig the export found unconnected, is kept."""
+    if len(cloud) < 2 or eps <= 0:
+        return cloud
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(cloud)
+    pairs = cKDTree(cloud.xyz).query_pairs(eps, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    z = cloud.xyz[:, 2]
+    top = z[label == np.argmax(np.bincount(label))].max()
+    lowest = np.full(label.max() + 1, np.inf)
+    np.minimum.at(lowest, label, z)
+    return cloud.select(np.flatnonzero(lowest[label] <= top))
 
 
 def to_frame(cloud: Cloud, offset: np.ndarray, T_E_frame: np.ndarray | None = None) -> Cloud:

@@ -25,7 +25,7 @@ from .renderer import RenderSpec, render_rays
 
 AXIS = "batch"
 _PER_RAY = ("rgb", "depth", "depth_median", "acc", "ray_complete")
-_PER_SAMPLE = ("weights", "t", "segment", "first")
+_PER_SAMPLE = ("weights", "t", "tau", "segment", "first")
 
 
 def batch_mesh(devices: list | None = None) -> Mesh | None:

@@ -74,12 +74,20 @@ def packed_median_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, 
                         segment: jnp.ndarray, n_rays: int, delta: float) -> jnp.ndarray:
     """Median depth ``t*`` of each ray, where the accumulated opacity reaches ½ (``inf`` when ``A < ½``).
 
-    In the crossing sample (density ``σ = τ/δ`` constant over ``[t_i − δ/2, t_i + δ/2]``, entering
-    transmittance ``T_i``) it is ``t* = t_i − δ/2 + ln(2 T_i)/σ``, so it is not quantised to the step.
     Unlike the mean ``D`` it does not average a surface with what lies behind it, so back-projected
-    points stay on the first surface a ray becomes opaque at."""
+    points stay on the first surface a ray becomes opaque at. :func:`packed_quantile_depth` with ``q = ½``."""
+    return packed_quantile_depth(weights, tau, t, first, segment, n_rays, delta, 0.5)
+
+
+def packed_quantile_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray,
+                          segment: jnp.ndarray, n_rays: int, delta: float, q: float) -> jnp.ndarray:
+    """Depth ``t_q`` of each ray where the accumulated opacity reaches ``q`` (``inf`` when ``A < q``).
+
+    In the crossing sample (density ``σ = τ/δ`` constant over ``[t_i − δ/2, t_i + δ/2]``, entering
+    transmittance ``T_i = 1 − Σ_{j<i} w_j``) ``T_i (1 − e^{−σ s}) = q − Σ_{j<i} w_j`` gives
+    ``t_q = t_i − δ/2 + ln(T_i / (1 − q)) / σ``, so it is not quantised to the step."""
     before = segmented_exclusive_cumsum(weights, first)
     trans = jnp.maximum(1.0 - before, 1e-12)
-    s = jnp.clip(delta * jnp.log(jnp.maximum(2.0 * trans, 1.0)) / jnp.maximum(tau, 1e-12), 0.0, delta)
-    t_hit = jnp.where(before + weights >= 0.5, t - 0.5 * delta + s, jnp.inf)
+    s = jnp.clip(delta * jnp.log(jnp.maximum(trans / (1.0 - q), 1.0)) / jnp.maximum(tau, 1e-12), 0.0, delta)
+    t_hit = jnp.where(before + weights >= q, t - 0.5 * delta + s, jnp.inf)
     return jax.ops.segment_min(t_hit, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]

@@ -18,7 +18,7 @@ import numpy as np
 from .field import RadianceField
 from .occupancy import OccupancyGrid
 from .rays import ray_box, rays_from_poses
-from .render import packed_composite, packed_median_depth, packed_weights, segment_starts
+from .render import packed_composite, packed_median_depth, packed_quantile_depth, packed_weights, segment_starts
 from .sampling import march
 
 
@@ -80,26 +80,31 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
     color, depth, acc = packed_composite(weights, rgb, t, segment, r, bg)
     median = packed_median_depth(weights, tau, t, first, segment, r, spec.step)
     return {"rgb": color, "depth": depth, "depth_median": median, "acc": acc, "weights": weights, "t": t,
-            "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
+            "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
 @partial(jax.jit, static_argnames=("model", "spec"))
 def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec):
     o, d = rays_from_poses(R, t, d_cam)
     out = render_rays(model, params, o, d, image_idx, grid, spec)
-    return {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
+    quartiles = [packed_quantile_depth(out["weights"], out["tau"], out["t"], out["first"], out["segment"],
+                                       o.shape[0], spec.step, q) for q in (0.25, 0.75)]
+    res = {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
+    return {**res, "depth_spread": quartiles[1] - quartiles[0]}
 
 
 def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarray, d_cam: np.ndarray,
                        grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1
                        ) -> dict[str, np.ndarray]:
     """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``,
-    ``depth_median``, ``acc``.
+    ``depth_median``, ``acc`` and ``depth_spread`` (``t_¾ − t_¼``, the depth between a quarter and three
+    quarters accumulated: a surface's thickness along the ray, large in fog; ``inf``/``nan`` when ``A < ¾``).
 
     Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
     p = len(d_cam)
     out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32),
-           "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
+           "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32),
+           "depth_spread": np.zeros(p, np.float32)}
     Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
     tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
     idx = jnp.full((chunk,), image_idx, jnp.int32)

@@ -1,0 +1,84 @@
+"""Exported NeRF cloud of a synthetic sapling against its truth (issue 6): accuracy / completeness / F-score at
+1/2/5 cm vs the true surface (the sapling mesh, 200k uniform samples; both clouds above ground + 2 cm) and vs
+the TLS scan inside the NeRF box, stem height vs true, and thin-branch coverage (``eval.branch_coverage``:
+length fraction of the true skeleton's <= 5 mm edges with a cloud point within 1 cm).
+
+Train on the truth poses first (``ground_truth/saplings/<id>/<session>/transforms.json``), e.g.
+
+    sapling-jax train data.path=WORLD/ground_truth/saplings/s01/2026-07/transforms.json out=RUN nerf=cpu \
+        train.max_steps=600 train.val_every=0
+    python benchmarks/nerf_export.py RUN WORLD s01 2026-07 [export.yaml overrides, e.g. multiview.min_views=0]
+
+Prints one JSON line. The export runs as ``sapling-jax export`` would (configs/export.yaml + overrides).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from hydra import compose, initialize_config_dir
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from experiments.export import export_cloud  # noqa: E402
+from experiments.train import load_frames, split_frames  # noqa: E402
+from sapling_jax.eval.branch_coverage import branch_coverage  # noqa: E402
+from sapling_jax.eval.cloud_metrics import compare_clouds  # noqa: E402
+from sapling_jax.io import read_cloud  # noqa: E402
+from sapling_jax.nerf.data import scaled_frames  # noqa: E402
+from sapling_jax.nerf.export import to_frame  # noqa: E402
+from sapling_jax.nerf.trained import load_trained  # noqa: E402
+from sapling_jax.traits.height import stem_height  # noqa: E402
+
+THRESHOLDS = (0.01, 0.02, 0.05)
+
+
+def truth_surface(mesh_path: Path, n: int = 200_000) -> np.ndarray:
+    import open3d as o3d
+
+    o3d.utility.random.seed(0)
+    return np.asarray(o3d.io.read_triangle_mesh(str(mesh_path)).sample_points_uniformly(n).points)
+
+
+def main() -> None:
+    run, world, sid, session, *overrides = sys.argv[1:]
+    gt = Path(world) / "ground_truth"
+    tj = json.loads((gt / "saplings" / sid / session / "transforms.json").read_text())
+    season, off = tj["season"], np.asarray(tj["offset"])
+    info = next(s for s in json.loads((gt / "world.json").read_text())["saplings"] if s["id"] == sid)
+    ground = float(info["position_W"][2])
+    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+        cfg = compose("export", overrides=[f"run={run}", "out=unused", *overrides])
+    tf = load_trained(run)
+    frames = scaled_frames(split_frames(load_frames(tf.cfg.data.path), int(tf.cfg.data.holdout_every))[0],
+                           int(tf.cfg.data.downscale))
+    c0 = time.process_time()
+    cloud = to_frame(export_cloud(tf, cfg, frames), np.asarray(tf.summary["offset"])).xyz
+    cpu = time.process_time() - c0
+    truth = truth_surface(gt / "saplings" / sid / season / "mesh.ply")
+    lo, hi = np.asarray(tj["aabb"][0]) + off, np.asarray(tj["aabb"][1]) + off
+    tls = read_cloud(gt / "tls" / f"{sid}.las").xyz
+    tls = tls[np.all((tls >= lo) & (tls <= hi), axis=1)]
+    vs_truth = compare_clouds(cloud[cloud[:, 2] > ground + 0.02], truth[truth[:, 2] > ground + 0.02], THRESHOLDS)
+    vs_tls = compare_clouds(cloud, tls, THRESHOLDS)
+    g = json.loads((gt / "saplings" / sid / season / "graph.json").read_text())
+    keys = [f"{m}@{t:g}" for t in THRESHOLDS for m in ("precision", "recall", "fscore")]
+    print(json.dumps({
+        "run": run, "overrides": overrides, "n_points": len(cloud), "export_cpu_s": round(cpu, 1),
+        "steps": tf.summary["steps"], "train_cpu_s": tf.summary.get("train_cpu_seconds"),
+        "truth": {k: round(vs_truth[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
+        "tls": {k: round(vs_tls[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
+        "height_m": round(stem_height(cloud).height_m, 3),
+        "true_height_m": round(info["traits"][season]["height_m"], 3),
+        "top_above_ground_m": round(float(cloud[:, 2].max()) - ground, 3),
+        "thin_branch_coverage": round(branch_coverage(cloud, g["nodes_xyz"], g["edges"], g["radius_m"])["coverage"], 3),
+    }))
+
+
+if __name__ == "__main__":
+    main()
