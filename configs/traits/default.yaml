@@ -17,8 +17,12 @@ leaf:
   threshold: model           # "model": the model's calibrated threshold (pooled LWR = truth on its sapling)
   smooth_k: 8                # P(wood) averaged over the k nearest neighbours, smooth_rounds times
   smooth_rounds: 2
-  subtree_height_fraction: 0.24  # leaf-off check: terminal subtrees shorter than this x the height ...
-  min_bushiness: 1.6             # ... whose median bushiness is below this are bare twigs: no leaf
+  # Leaf-off check: terminal subtrees of the light over-skeleton shorter than leaf_off_length_m whose median
+  # bushiness (edge length / reach) is below min_bushiness are bare twigs: no leaf. Fixed 0.2 m (not a share of
+  # the height: on a 2.5 m sapling that is whole branches, bushy even in winter). Measured at 0.2 m: broadleaf
+  # winter 1.06-1.27, conifers (needles) 1.48-1.68, leafy broadleaf >= 1.93; the threshold sits in that gap.
+  leaf_off_length_m: 0.2
+  min_bushiness: 1.4
   sweep_m: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]   # thresholds on P(wood) in traits.json's sweep
 profile:
   bandwidth_m: null          # null: Silverman's rule

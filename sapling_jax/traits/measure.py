@@ -232,8 +232,7 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         threshold = lcfg.get("threshold", "model")
         threshold = float(lcfg["model"]["threshold"] if threshold == "model" else threshold)
         leaf_wood = segment_features(xyz, p_wood, threshold, over.tree, contraction,
-                                     float(lcfg.get("subtree_height_fraction", 0.24)) * height.height_m,
-                                     float(lcfg.get("min_bushiness", 1.6)),
+                                     float(lcfg.get("leaf_off_length_m", 0.2)), float(lcfg.get("min_bushiness", 1.4)),
                                      f"features: P(wood) <= {threshold:.3f}, model {lcfg['model'].get('fitted_on')}")
     else:
         raise ValueError(f"unknown leaf rule {rule!r} (features, tip-radius or subtree)")
