@@ -45,7 +45,10 @@ rounds: 3
 progress: true
 metric_odometry:              # odometry from scan-to-scan ICP (sapling_jax.slam.odometry)
   enabled: true
-  mode: calibrate             # calibrate: SLAM steps corrected by the bias fitted to all ICP steps | replace: ICP steps
+  # calibrate: SLAM steps corrected by the bias fitted to all ICP steps | replace: the ICP steps are the edges.
+  # plot preset merged keyframes RMSE: SLAM edges 16.8 cm, replace 7.0 cm, calibrate 3.0 cm; tiny 2.8 / - / 2.1 cm;
+  # replace loses where single scans are sparse (tiny's 120 columns: 6.1 cm; HKU Livox: 10.7 vs 1.6 cm)
+  mode: calibrate
   min_sigmas: 3.0             # a bias component is applied only if it exceeds this many standard errors
   max_range_m: 30.0
   registration:               # scan i+1 onto scan i: 0.9 m voxels at 0.9 m, then 0.3 m voxels at 0.1 m

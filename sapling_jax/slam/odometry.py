@@ -14,7 +14,11 @@ the ICP), right where the scans are dense enough that one step registers better 
 the motion ``t_i``, rotation rates ``β`` per metre ``d_i = |t_i|``), so ``r_i = Log(ΔT̃_i⁻¹ ΔT_i^icp) ≈ −ξ_i``
 and least squares over every gated step gives ``ŝ, β̂``; each component is applied only where it exceeds
 ``min_sigmas`` standard errors. A per-step ICP error ``σ`` then enters as ``σ / √N`` — sparse scans (a 120-column
-LiDAR, a Livox) that register 15–20 mm off per step still calibrate a 0.5 % scale error.
+LiDAR, a Livox) that register 15–20 mm off per step still calibrate a 0.5 % scale error. On the ``plot``
+preset (three 500 m lawnmower sessions) the merged keyframes' RMSE vs truth is 16.8 cm with the SLAM steps,
+7.0 cm with ``replace`` and 3.0 cm with ``calibrate`` (after an SE(3) fit both are ≈ 2 cm: with ``replace`` the
+per-step ICP roll/pitch error, 0.02–0.03°, tilts the map about the anchor); fitted scale errors 0.31 / −0.45 /
+0.48 % (simulated 0.38 / −0.54 / 0.53 %), yaw rates within 0.002°/m of the simulated ones.
 """
 
 from __future__ import annotations
