@@ -13,7 +13,7 @@ acc_threshold: 0.5        # depth back-projection: keep pixels with accumulation
 depth: median             # median (first surface) | mean (expected depth D)
 depth_stride: 2
 multiview:                # depth: keep a point only where >= min_views other training views see a surface at its depth
-  min_views: 3            # 0 = off (s01, true poses: F@2cm vs truth 0.76 vs 0.75, accuracy 6.7 vs 7.3 cm)
+  min_views: 0            # 0 = off. 3 at 600 steps: F@2cm vs true surface s01 0.827 vs 0.825, s02 0.42 vs 0.45
   tol: 0.01               # metres, plus one pixel's footprint at the point's distance
   window: 1               # pixel neighbourhood half-size of the look-up (thin branches narrower than a pixel)
 outliers:

@@ -29,4 +29,4 @@ optim:
   schedule: exponential
   lr_final: 1.0e-3
 loss:
-  distortion: 0.01        # s01 true poses, 600 steps, F@2cm vs true surface: 0.83 vs 0.24 at 0 (box fog), export defaults
+  distortion: 0.01        # s01 true poses, 600 steps, export defaults: F@2cm vs true surface 0.83 vs 0.24 at 0 (fog)
