@@ -9,6 +9,8 @@ A second stage (auto-context) sees the features again beside the first stage's `
 mean over the 8/16/32/64 nearest neighbours (and its spread over 16): a twig point whose own neighbourhood
 looks leafy is still wood when the points along it are. The final probabilities are averaged over each
 point's ``k`` nearest neighbours (``rounds`` times): a leaf blade or a branch is a spatially coherent patch.
+The ridge-IRLS fit is written here (a few lines of numpy) rather than taking scikit-learn as a dependency
+for one logistic regression; inference is a matrix product and a sigmoid.
 """
 
 from __future__ import annotations
