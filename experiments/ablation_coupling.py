@@ -189,12 +189,21 @@ def _plot_rows(path: Path, rows: list[dict]) -> None:
     axes = axes.ravel()
     width = 0.8 / max(len(modes), 1)
     for ax, (key, label) in zip(axes, PLOT_METRICS, strict=False):
+        ends = []
         for j, mode in enumerate(modes):
             vals = [[r[key] for r in rows if r["noise"] == n and r["coupling"] == mode and r.get(key) is not None]
                     for n in noises]
-            mean = [np.mean(v) if v else np.nan for v in vals]
-            std = [np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in vals]  # as the table's
+            mean = np.array([np.mean(v) if v else np.nan for v in vals])
+            std = np.array([np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in vals])  # as the table's
             ax.bar(np.arange(len(noises)) + j * width, mean, width, yerr=std, label=mode)
+            ends += [mean - std, mean + std]
+        ends = np.concatenate(ends)
+        if not np.isfinite(ends).any():
+            ax.text(0.5, 0.5, "no values\n(e.g. empty density export)", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8)
+        elif key == "psnr":  # differences of tenths of a dB: zoom in
+            lo, hi = np.nanmin(ends), np.nanmax(ends)
+            ax.set_ylim(lo - 0.2 * (hi - lo) - 0.05, hi + 0.2 * (hi - lo) + 0.05)
         ax.set_xticks(np.arange(len(noises)) + width * (len(modes) - 1) / 2, noises)
         ax.set_title(label, fontsize=9)
     axes[0].legend(fontsize=8)
