@@ -25,7 +25,7 @@ from hydra import compose, initialize_config_dir
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from experiments.export import export_cloud  # noqa: E402
+from experiments.export import export_cloud, map_ground  # noqa: E402
 from experiments.train import load_frames, split_frames  # noqa: E402
 from sapling_jax.eval.branch_coverage import branch_coverage  # noqa: E402
 from sapling_jax.eval.cloud_metrics import compare_clouds  # noqa: E402
@@ -58,7 +58,9 @@ def main() -> None:
     frames = scaled_frames(split_frames(load_frames(tf.cfg.data.path), int(tf.cfg.data.holdout_every))[0],
                            int(tf.cfg.data.downscale))
     c0 = time.process_time()
-    cloud = to_frame(export_cloud(tf, cfg, frames), np.asarray(tf.summary["offset"])).xyz
+    lidar_ground = None if cfg.get("ground") is None else map_ground(
+        Path(cfg.ground), np.asarray(tf.summary["offset"], np.float64), tf.scene.aabb, float(cfg.ground_cell_m))
+    cloud = to_frame(export_cloud(tf, cfg, frames, lidar_ground), np.asarray(tf.summary["offset"])).xyz
     cpu = time.process_time() - c0
     truth = truth_surface(gt / "saplings" / sid / season / "mesh.ply")
     lo, hi = np.asarray(tj["aabb"][0]) + off, np.asarray(tj["aabb"][1]) + off

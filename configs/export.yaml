@@ -19,6 +19,9 @@ multiview:                # depth: keep a point only where >= min_views other tr
 outliers:
   k: 20
   std_ratio: 1.0          # <= 0 disables statistical outlier removal (demo s01: F@2cm 0.32 vs 0.27 at 2.0/A>0.5)
+ground: null              # a LiDAR map in the run's frame (the merged map in M1): drop points under its ground
+ground_tol: 0.05          # … by more than this (m)
+ground_cell_m: 0.25       # ground grid cell (2nd-percentile height, then a 3x3 minimum)
 floaters_above_eps: 0.03  # drop eps-graph components wholly above the largest one (a sheet on the box top); 0 = off
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
 normals: true

@@ -4,7 +4,9 @@ Writes ``cloud.ply`` in the run's map frame (re-centring offset added back; ``me
 sampling in the sapling box, depth back-projection from the training views — kept where ``multiview.min_views``
 other views see a surface at the same depth — or both; then statistical outliers and the pieces floating wholly
 above the crown, ``floaters_above_eps``, are removed), optionally
-``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …).
+``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …). With
+``ground=MAP`` (a LiDAR map in the run's frame) the points under its ground are dropped first and
+``ground_z`` under the sapling is recorded (the pipeline measures the height above it).
 """
 
 from __future__ import annotations
@@ -14,15 +16,23 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from sapling_jax.io import Cloud, InputError, write_cloud, write_json
+from sapling_jax.geometry.ground import GroundGrid, ground_grid
+from sapling_jax.io import Cloud, InputError, read_cloud, write_cloud, write_json
 from sapling_jax.nerf.data import scaled_frames
-from sapling_jax.nerf.export import density_cloud, depth_cloud, drop_floaters_above, remove_outliers, to_frame
+from sapling_jax.nerf.export import (
+    density_cloud,
+    depth_cloud,
+    drop_below_ground,
+    drop_floaters_above,
+    remove_outliers,
+    to_frame,
+)
 from sapling_jax.nerf.trained import TrainedField, load_trained
 
 
-def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
-    """The cloud in local coordinates by ``cfg.method``, outliers and the pieces floating above the crown
-    (``floaters_above_eps``) removed."""
+def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: GroundGrid | None = None) -> Cloud:
+    """The cloud in local coordinates by ``cfg.method``, outliers, the points under the ``ground`` (local
+    coordinates too; ``ground_tol``) and the pieces floating above the crown (``floaters_above_eps``) removed."""
     parts = []
     if cfg.method in ("density", "both"):
         parts.append(density_cloud(tf.model, tf.params, tf.grid, tf.scene, float(cfg.voxel),
@@ -42,9 +52,21 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None) -> Cloud:
     rgb = np.concatenate([p.rgb for p in parts])
     with_normals = bool(cfg.normals) and all(p.normals is not None for p in parts)
     cloud = Cloud(xyz, rgb, normals=np.concatenate([p.normals for p in parts]) if with_normals else None)
+    if ground is not None:
+        cloud = drop_below_ground(cloud, ground, float(cfg.get("ground_tol", 0.05)))
     if float(cfg.outliers.std_ratio) > 0:
         cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
     return drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)))
+
+
+def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> GroundGrid:
+    """The ground grid under the sapling box (grown by 1 m) from the map cloud at ``path``, in local coordinates."""
+    xyz = read_cloud(path).xyz - offset
+    lo, hi = np.asarray(aabb, np.float64)[0] - 1.0, np.asarray(aabb, np.float64)[1] + 1.0
+    near = xyz[np.all((xyz[:, :2] >= lo[:2]) & (xyz[:, :2] <= hi[:2]), axis=1)]
+    if len(near) < 10:
+        raise InputError(path, f"only {len(near)} map points around the sapling box: is the map in the run's frame?")
+    return ground_grid(near, cell_m)
 
 
 def _app():
@@ -61,7 +83,11 @@ def _app():
             frames = load_frames(cfg.data if cfg.data is not None else tf.cfg.data.path)
             frames_train = scaled_frames(split_frames(frames, int(tf.cfg.data.holdout_every))[0],
                                          int(tf.cfg.data.downscale))
-        local = export_cloud(tf, cfg, frames_train)
+        ground = None
+        if cfg.get("ground") is not None:  # a LiDAR map in the run's frame, e.g. the merged map in M1
+            ground = map_ground(Path(cfg.ground), np.asarray(s["offset"], np.float64), tf.scene.aabb,
+                             float(cfg.get("ground_cell_m", 0.25)))
+        local = export_cloud(tf, cfg, frames_train, ground)
         if len(local) == 0:
             raise InputError(cfg.run, "export found no points above the threshold (undertrained run?)")
         cloud = to_frame(local, np.asarray(s["offset"]))
@@ -76,6 +102,10 @@ def _app():
             write_cloud(out / "cloud_earth.ply", earth)
             summary.update(epsg=s["epsg"], earth_cloud="cloud_earth.ply",
                            earth_bbox=[earth.xyz.min(0), earth.xyz.max(0)])
+        if ground is not None:  # the ground under the sapling (box centre), for the height trait
+            centre = 0.5 * (np.asarray(tf.scene.aabb)[0] + np.asarray(tf.scene.aabb)[1])
+            summary.update(ground=str(cfg.ground), ground_tol=float(cfg.ground_tol),
+                           ground_z=float(ground.height_at(centre[None, :2])[0] + np.asarray(s["offset"])[2]))
         write_json(out / "export.json", summary)
         print(f"exported {len(cloud)} points in frame {s['frame'] or '?'} -> {out / 'cloud.ply'}")
 

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sapling_jax.geometry.ground import GroundGrid
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.frames import Frames
 
@@ -187,6 +188,15 @@ def drop_floaters_above(cloud: Cloud, eps: float = 0.03) -> Cloud:
     lowest = np.full(label.max() + 1, np.inf)
     np.minimum.at(lowest, label, z)
     return cloud.select(np.flatnonzero(lowest[label] <= top))
+
+
+def drop_below_ground(cloud: Cloud, ground: GroundGrid, tol: float = 0.05) -> Cloud:
+    """Without the points under the ground ``z < z_g(x, y) − tol`` (``ground`` from the LiDAR map, in the
+    cloud's coordinates): nothing is seen through the ground, so density there is a floater — and the
+    height trait is measured from the cloud's base."""
+    if len(cloud) == 0:
+        return cloud
+    return cloud.select(np.flatnonzero(cloud.xyz[:, 2] >= ground.height_at(cloud.xyz) - tol))
 
 
 def to_frame(cloud: Cloud, offset: np.ndarray, T_E_frame: np.ndarray | None = None) -> Cloud:

@@ -141,11 +141,17 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
                          upstream=[sfm.key])
         ev = run.stage("eval", root / "eval", [f"run={root / 'nerf'}"], upstream=[nerf.key])
         result["metrics"] = read_json(root / "eval" / "metrics.json")
-        ex = run.stage("export", root / "export", [f"run={root / 'nerf'}",
-                                                   f"earth={bool(merged.get('georef_json'))}"], upstream=[nerf.key])
+        ex_args = [f"run={root / 'nerf'}", f"earth={bool(merged.get('georef_json'))}"]
+        lidar_map = Path(merged["dir"]) / "merged_map.ply"
+        if lidar_map.exists():  # the LiDAR map's ground: no density under it, heights above it
+            ex_args.append(f"ground={lidar_map}")
+        ex = run.stage("export", root / "export", ex_args, upstream=[nerf.key, merged["key"]])
         result["export"] = read_json(root / "export" / "export.json")
         cloud = result["cloud"]
-        tr = run.stage("traits", root / "traits", [f"cloud={cloud}", f"name={sid}-{session}"], upstream=[ex.key])
+        tr_args = [f"cloud={cloud}", f"name={sid}-{session}"]
+        if result["export"].get("ground_z") is not None:
+            tr_args.append(f"traits.ground_z={result['export']['ground_z']}")
+        tr = run.stage("traits", root / "traits", tr_args, upstream=[ex.key])
         result["traits"], result["keys"] = read_json(root / "traits" / "traits.json"), {"traits": tr.key,
                                                                                           "eval": ev.key}
         tls = tls_reference(run, plot, sid, result["truth_id"], merged)
