@@ -2,7 +2,6 @@
 # level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
 defaults:
   - config
-  - override traits: subtree   # the terminal-subtree leaf rule: LWR near the truth (the paper's tip rule gives ~0.05)
   - _self_
 
 out: demo_out
