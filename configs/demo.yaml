@@ -2,6 +2,9 @@
 # level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
 defaults:
   - config
+  # the terminal-subtree leaf rule: the default feature rule's model saw only synthetic truth clouds and on the
+  # demo's TLS clouds gives LWR 51 / 29 (truth 6.7 / 5.3; subtree 3.3 / 4.7), which wrecks the NeRF-vs-TLS table
+  - override traits: subtree
   - _self_
 
 out: demo_out
