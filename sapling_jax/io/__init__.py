@@ -5,7 +5,8 @@ Every reader raises :class:`InputError` naming the file (and line) on bad input;
 - trajectories — VILENS ``slam_poses.csv``, TUM (both ``qx qy qz qw``), KITTI: :func:`read_trajectory`,
   :func:`write_trajectory`; KITTI ``times.txt``: :func:`read_stamps`
 - pose graphs — VILENS ``slam_pose_graph.g2o`` (``qx qy qz qw``, (t, R) information): :func:`read_pose_graph`
-- clouds — ``.ply .pcd .xyz .las .laz`` (+ ``.e57`` read) (PCD ``VIEWPOINT`` is ``w`` first): :func:`read_cloud`, :func:`write_cloud`
+- clouds — ``.ply .pcd .xyz .las .laz`` (+ ``.e57`` read) (PCD ``VIEWPOINT`` is ``w`` first): :func:`read_cloud`,
+  :func:`write_cloud`
 - posed images — nerfstudio ``transforms.json`` (OpenGL on disk, OpenCV in memory), LLFF ``poses_bounds.npy``
   ([down, right, back] columns), COLMAP models via pycolmap (``Rotation3d.quat`` is ``x y z w``)
 - GNSS — ``gnss.csv`` and NMEA GGA/RMC (altitude above MSL): :func:`read_gnss`, :func:`write_gnss_csv`
