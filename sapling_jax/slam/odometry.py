@@ -30,7 +30,7 @@ import numpy as np
 
 from sapling_jax.geometry import se3_exp, se3_inverse, se3_log, so3_angle
 
-from .registration import RegistrationConfig, prepare, refine
+from .registration import Prepared, RegistrationConfig, prepare, refine
 
 
 def _icp_defaults() -> RegistrationConfig:
@@ -70,13 +70,16 @@ class Step:
     reason: str
 
 
-def register_step(scan_i: np.ndarray, scan_j: np.ndarray, T_slam: np.ndarray, cfg: MetricOdometryConfig,
-                  i: int = 0) -> Step:
-    """ICP of ``scan_j`` onto ``scan_i`` (both in their base frames) from the SLAM step ``T_slam = T̃_i⁻¹ T̃_j``."""
-    crop = [p[np.linalg.norm(p, axis=1) <= cfg.max_range_m] for p in (scan_i, scan_j)]
-    if min(len(p) for p in crop) < 10:
+def _prepared(scan: np.ndarray, cfg: MetricOdometryConfig) -> Prepared | None:
+    """The scan's points within ``max_range_m``, downsampled with normals; None with fewer than 10 of them."""
+    near = scan[np.linalg.norm(scan, axis=1) <= cfg.max_range_m]
+    return prepare(near, cfg.registration, features=False) if len(near) >= 10 else None
+
+
+def _register(tgt: Prepared | None, src: Prepared | None, T_slam: np.ndarray, cfg: MetricOdometryConfig,
+              i: int) -> Step:
+    if tgt is None or src is None:
         return Step(i, T_slam, None, 0.0, float("nan"), False, "fewer than 10 points within range")
-    tgt, src = (prepare(p, cfg.registration, features=False) for p in crop)
     res = refine(src, tgt, T_slam, cfg.registration)
     D = se3_inverse(T_slam) @ res.T_target_source
     dev_m, dev_deg = float(np.linalg.norm(D[:3, 3])), float(np.degrees(so3_angle(D[:3, :3])))
@@ -94,12 +97,22 @@ def register_step(scan_i: np.ndarray, scan_j: np.ndarray, T_slam: np.ndarray, cf
     return Step(i, T_slam, None, res.fitness, res.rmse_m, False, reason)
 
 
+def register_step(scan_i: np.ndarray, scan_j: np.ndarray, T_slam: np.ndarray, cfg: MetricOdometryConfig,
+                  i: int = 0) -> Step:
+    """ICP of ``scan_j`` onto ``scan_i`` (both in their base frames) from the SLAM step ``T_slam = T̃_i⁻¹ T̃_j``."""
+    return _register(_prepared(scan_i, cfg), _prepared(scan_j, cfg), T_slam, cfg, i)
+
+
 def session_steps(T_Mk: np.ndarray, scan: Callable[[int], np.ndarray], cfg: MetricOdometryConfig,
                   on_step: Callable[[], None] | None = None) -> list[Step]:
-    """The ``len(T_Mk) − 1`` consecutive steps of one session (keyframe poses ``T_Mk``, scans ``scan(i)``)."""
+    """The ``len(T_Mk) − 1`` consecutive steps of one session (keyframe poses ``T_Mk``, scans ``scan(i)``);
+    each scan is prepared once, as the source of one step and the target of the next."""
     steps = []
+    tgt = _prepared(scan(0), cfg) if len(T_Mk) > 1 else None
     for i in range(len(T_Mk) - 1):
-        steps.append(register_step(scan(i), scan(i + 1), se3_inverse(T_Mk[i]) @ T_Mk[i + 1], cfg, i))
+        src = _prepared(scan(i + 1), cfg)
+        steps.append(_register(tgt, src, se3_inverse(T_Mk[i]) @ T_Mk[i + 1], cfg, i))
+        tgt = src
         if on_step is not None:
             on_step()
     return steps
