@@ -68,8 +68,8 @@ def georef_merged(res: MergeResult, sessions: list, cfg: GeorefConfig) -> dict:
 
 def run(cfg: DictConfig, out: Path) -> dict:
     dirs = [Path(p) for p in (cfg.sessions if not isinstance(cfg.sessions, str) else [cfg.sessions])]
+    mcfg = MergeConfig.from_mapping(cfg.slam).check()
     sessions = [read_session(d) for d in dirs]
-    mcfg = MergeConfig.from_mapping(cfg.slam)
     from sapling_jax.io import read_cloud
 
     scans = [from_session(s, read_cloud) for s in sessions]

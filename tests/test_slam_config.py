@@ -35,3 +35,22 @@ def test_from_mapping_keeps_the_defaults_of_keys_not_given():
     assert cfg.registration.max_corr_m == MergeConfig().registration.max_corr_m == 1.0  # the merge's, not the class's
     assert not cfg.metric_odometry.enabled and cfg.metric_odometry.registration.fine_corr_m == 0.1
     assert MergeConfig.from_mapping(OmegaConf.load(YAML)) == MergeConfig()
+
+
+def test_unknown_odometry_mode_is_refused_before_any_work(tmp_path):
+    import subprocess
+    import sys
+
+    import pytest
+
+    from sapling_jax.io import InputError
+    from sapling_jax.slam.merge import merge_sessions
+
+    with pytest.raises(InputError, match="metric_odometry.mode: must be 'replace' or 'calibrate', got 'icp'"):
+        merge_sessions([], {"metric_odometry": {"mode": "icp"}})  # the mode is checked first
+    r = subprocess.run([sys.executable, "-m", "sapling_jax.cli", "merge", f"sessions=[{tmp_path}]",
+                        "slam.metric_odometry.mode=icp", f"out={tmp_path / 'out'}"],
+                       cwd=YAML.parents[2], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("sapling-jax merge: error:")]
+    assert r.returncode == 2 and len(lines) == 1 and "metric_odometry.mode" in lines[0], r.stderr[-1500:]
+    assert not [p.name for p in (tmp_path / "out").glob("*") if p.suffix != ".log" and p.name != ".hydra"]

@@ -83,6 +83,13 @@ class MergeConfig:
     rounds: int = 3
     progress: bool = True
 
+    def check(self) -> MergeConfig:
+        """Raises InputError for option values no merge could run with (checked before any work)."""
+        mo = self.metric_odometry
+        if mo.enabled and mo.mode not in ("replace", "calibrate"):
+            raise InputError("metric_odometry.mode", f"must be 'replace' or 'calibrate', got {mo.mode!r}")
+        return self
+
     @classmethod
     def from_mapping(cls, cfg) -> MergeConfig:
         """The defaults with the keys of a (nested) dict / OmegaConf node replaced."""
@@ -170,6 +177,8 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
             loop connects to the ones merged before it.
     """
     cfg = cfg if isinstance(cfg, MergeConfig) else MergeConfig.from_mapping(cfg or {})
+    cfg.check()
+    mo = cfg.metric_odometry
     if not sessions:
         raise InputError(None, "no sessions to merge")
     scans = [s if isinstance(s, SessionScans) else _from_io(s) for s in sessions]
@@ -253,9 +262,6 @@ def merge_sessions(sessions: list, cfg: MergeConfig | dict | None = None) -> Mer
     t2 = time.perf_counter()
     odo, odo_stats = [], {"mode": cfg.metric_odometry.mode if cfg.metric_odometry.enabled else "slam", "icp": 0,
                           "slam": 0, "fallback_reasons": {}, "calibration": {}}
-    mo = cfg.metric_odometry
-    if mo.enabled and mo.mode not in ("replace", "calibrate"):
-        raise InputError(None, f"metric_odometry.mode must be 'replace' or 'calibrate', got {mo.mode!r}")
     with tqdm(total=len(T_local) - len(scans), desc="metric odometry", unit="step",
               disable=not (cfg.progress and mo.enabled), leave=False) as bar:
         for k, s in enumerate(scans):
