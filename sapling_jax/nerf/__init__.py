@@ -31,5 +31,5 @@ API other stages use:
   remove_outliers / drop_floaters_above / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud``
   back-projects the median depth by default; ``min_views=k`` keeps points that ``k`` other views see at the
   same depth, off by default; ``sapling-jax export`` defaults to ``acc_threshold=0.5`` and drops the pieces
-  floating above the crown). ``render_camera_rays`` also returns ``depth_spread`` (``t_¾ − t_¼``).
+  floating above the crown). ``render_camera_rays(spread=True)`` also returns ``depth_spread`` (``t_¾ − t_¼``).
 """

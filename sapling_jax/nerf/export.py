@@ -88,18 +88,21 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
 
 
 def depth_maps(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
-               stride: int = 1, chunk: int = 4096, median: bool = True) -> tuple[list[DepthMap], list[np.ndarray]]:
+               stride: int = 1, chunk: int = 4096, median: bool = True, spread: bool = False
+               ) -> tuple[list[DepthMap], list[np.ndarray]]:
     """Every view's rendered median depth (``inf`` where ``A < ½``; the expected depth ``D`` with
-    ``median=False``) and accumulation at every ``stride``-th pixel, and its colours ``(h·w, 3)``; depths
-    are ray distances (unit directions)."""
+    ``median=False``) and accumulation (and with ``spread`` the depth spread) at every ``stride``-th pixel,
+    and its colours ``(h·w, 3)``; depths are ray distances (unit directions)."""
     maps, colours = [], []
     spec = scene.eval_render()
     for cam, T in zip(frames.cameras, frames.T_frame_cam, strict=True):
         d_cam = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::stride, ::stride]
         h, w = d_cam.shape[:2]
-        out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam.reshape(-1, 3), grid, spec, chunk)
-        maps.append(DepthMap(cam, np.asarray(T, np.float64), stride, out["depth_median" if median else "depth"].reshape(
-            h, w).astype(np.float64), out["acc"].reshape(h, w), out["depth_spread"].reshape(h, w)))
+        out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam.reshape(-1, 3), grid, spec, chunk,
+                                 spread=spread)
+        depth = out["depth_median" if median else "depth"].reshape(h, w).astype(np.float64)
+        maps.append(DepthMap(cam, np.asarray(T, np.float64), stride, depth, out["acc"].reshape(h, w),
+                             out["depth_spread"].reshape(h, w) if spread else None))
         colours.append(out["rgb"])
     return maps, colours
 
@@ -132,7 +135,7 @@ def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneS
     ``max_spread`` keeps only pixels whose opacity rises from ¼ to ¾ within that depth (no fog)."""
     if not median and min_views > 0:
         raise ValueError("the multi-view check needs the median depth (median=True)")
-    maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median)
+    maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median, max_spread is not None)
     return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window, max_spread)
 
 

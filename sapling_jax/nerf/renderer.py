@@ -83,28 +83,32 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
             "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
-@partial(jax.jit, static_argnames=("model", "spec"))
-def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec):
+@partial(jax.jit, static_argnames=("model", "spec", "spread"))
+def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec, spread=False):
     o, d = rays_from_poses(R, t, d_cam)
     out = render_rays(model, params, o, d, image_idx, grid, spec)
+    res = {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
+    if not spread:
+        return res
     quartiles = [packed_quantile_depth(out["weights"], out["tau"], out["t"], out["first"], out["segment"],
                                        o.shape[0], spec.step, q) for q in (0.25, 0.75)]
-    res = {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
     return {**res, "depth_spread": quartiles[1] - quartiles[0]}
 
 
 def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarray, d_cam: np.ndarray,
-                       grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1
-                       ) -> dict[str, np.ndarray]:
+                       grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1,
+                       spread: bool = False) -> dict[str, np.ndarray]:
     """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``,
-    ``depth_median``, ``acc`` and ``depth_spread`` (``t_¾ − t_¼``, the depth between a quarter and three
-    quarters accumulated: a surface's thickness along the ray, large in fog; ``inf``/``nan`` when ``A < ¾``).
+    ``depth_median``, ``acc``, and with ``spread`` also ``depth_spread`` (``t_¾ − t_¼``, the depth between a
+    quarter and three quarters accumulated: a surface's thickness along the ray, large in fog; ``inf``/``nan``
+    when ``A < ¾``; two more segmented scans per chunk, so only on request).
 
     Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
     p = len(d_cam)
     out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32),
-           "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32),
-           "depth_spread": np.zeros(p, np.float32)}
+           "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
+    if spread:
+        out["depth_spread"] = np.zeros(p, np.float32)
     Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
     tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
     idx = jnp.full((chunk,), image_idx, jnp.int32)
@@ -116,7 +120,7 @@ def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarra
         d = np.zeros((chunk, 3), np.float32)
         d[:, 2] = 1.0
         d[:n] = d_cam[cursor:cursor + n]
-        res = jax.device_get(_render_chunk(model, params, Rb, tb, jnp.asarray(d), idx, grid, spec))
+        res = jax.device_get(_render_chunk(model, params, Rb, tb, jnp.asarray(d), idx, grid, spec, spread))
         done = int(np.argmin(res["ray_complete"][:n])) if not res["ray_complete"][:n].all() else n
         for k in out:
             out[k][cursor:cursor + done] = res[k][:done]
