@@ -18,13 +18,18 @@ world_seed: 0
 sapling: s01             # sapling id; null = the first with a dome
 session: 2026-07         # session name; null = the first dome's
 seed: 0                  # noise draw (shared by all couplings) and training seed
-noise: realistic         # a key of noise_levels
+noise: colmap            # a key of noise_levels
 noise_levels:
   exact: {slam_t_m: 0.0, slam_r_deg: 0.0, slam_drift_m: 0.0, sfm_t_m: 0.0, sfm_r_deg: 0.0,
           sim3_scale: 0.0, sim3_rot_deg: 0.0}
   # LiDAR-SLAM-like camera noise, a locally accurate SfM, and a deliberately wrong loose Sim(3) (3 %, 1°)
   realistic: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.003, sfm_r_deg: 0.2,
               sim3_scale: 0.03, sim3_rot_deg: 1.0}
+  # the issue's scenario: realistic SLAM noise, the SfM's per-frame accuracy our COLMAP achieves on the demo domes
+  # (shape error after the best Sim(3) to truth, 4 domes / 194 inlier frames: centre RMSE 0.97 cm = 0.56 cm per
+  # axis, rotation RMS 0.25° = 0.14° per axis; per dome 0.72-1.48 cm, 0.21-0.33°) and a global SfM error ±3 % / 1°
+  colmap: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.0056, sfm_r_deg: 0.14,
+           sim3_scale: 0.03, sim3_rot_deg: 1.0}
   # as realistic with a poor SfM (1 cm, 1° per frame): what the per-frame corrections are for
   noisy_sfm: {slam_t_m: 0.01, slam_r_deg: 0.3, slam_drift_m: 0.0, sfm_t_m: 0.01, sfm_r_deg: 1.0,
               sim3_scale: 0.03, sim3_rot_deg: 1.0}
@@ -60,10 +65,14 @@ eval:
   refine_rays: 512
   seed: 0
   lpips_net: alex
-  voxel: 0.01            # density export of the cloud
+  export: depth          # as the export stage: median depth of the training views at the coupling's poses | density
+  acc_threshold: 0.5     # depth: pixels with accumulation above this
+  depth_stride: 2
+  voxel: 0.01            # density: sampling step and cell opacity threshold
   opacity_threshold: 0.3
-  outlier_k: 20
-  outlier_std: 2.0
+  outlier_k: 20          # statistical outlier removal (std_ratio <= 0: off), as export's outliers.*
+  outlier_std: 1.0
+  floaters_above_eps: 0.03  # drop the pieces floating above the crown (export's floaters_above_eps)
   crop_margin: 0.05      # exported points kept within the true sapling's bbox + this margin
   thresholds: [0.01, 0.02, 0.05]
 hydra:

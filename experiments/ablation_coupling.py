@@ -28,8 +28,8 @@ from sapling_jax.pipeline.tables import mean_std_table, write_table
 log = logging.getLogger("sapling_jax.ablation")
 
 TABLE_METRICS = ("psnr", "ssim", "lpips", "psnr_unrefined", "scale_err_pct", "rot_err_deg", "centre_mean_cm",
-                 "aligned_centre_rmse_cm", "train_rot_mean_deg", "fscore@0.02", "reg_fscore@0.02", "reg_fscore@0.01",
-                 "accuracy_cm", "completeness_cm", "n_export")
+                 "aligned_centre_rmse_cm", "train_rot_mean_deg", "fscore@0.02", "fscore@0.01",
+                 "reg_fscore@0.02", "reg_fscore@0.01", "accuracy_cm", "completeness_cm", "n_export")
 
 
 def _world(cfg: DictConfig) -> Path:
@@ -85,7 +85,8 @@ def run_case(cfg: DictConfig, out: Path) -> dict:
     frames_test = truth.subset(test_idx)
     images_test = load_images(frames_test, int(cfg.data.downscale), bool(cfg.data.white_background))
     metrics, renders = evaluate_case(result, coupling, sim, scaled_frames(frames_test, int(cfg.data.downscale)),
-                                     test_idx, train_idx, images_test, ref_xyz, cfg.eval)
+                                     test_idx, train_idx, images_test, ref_xyz, cfg.eval,
+                                     scaled_frames(frames_train, int(cfg.data.downscale)))
     cloud_xyz = metrics.pop("cloud_xyz", None)
     if cloud_xyz is not None and len(cloud_xyz):
         write_cloud(out / "cloud.ply", Cloud(cloud_xyz))
@@ -120,6 +121,7 @@ def table_row(mode: str, noise: str, seed: int, m: dict) -> dict:
            "rot_err_deg": s3.get("rot_err_deg"), "centre_mean_cm": 100 * tp.get("centre_mean_m", float("nan")),
            "aligned_centre_rmse_cm": 100 * tp.get("aligned_centre_rmse_m", float("nan")),
            "train_rot_mean_deg": tp.get("rot_mean_deg"), "fscore@0.02": cl.get("fscore@0.02"),
+           "fscore@0.01": cl.get("fscore@0.01"),
            "reg_fscore@0.02": rc.get("fscore@0.02"), "reg_fscore@0.01": rc.get("fscore@0.01"),
            "n_export": m.get("n_export"),
            "accuracy_cm": 100 * cl["accuracy_m"] if "accuracy_m" in cl else None,

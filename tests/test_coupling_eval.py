@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from sapling_jax.coupling import CouplingConfig
 from sapling_jax.coupling.ablation import NoiseLevel, simulate
 from sapling_jax.coupling.evaluate import pose_errors, rotation_angle_deg, sim3_errors
 from sapling_jax.geometry import se3_exp, sim3_matrix, so3_exp
@@ -99,3 +101,28 @@ def test_delta_twist_round_trip():
 
     T = ring(3)
     np.testing.assert_allclose(relative_twist(T, T @ se3_exp(xi)), np.tile(xi, (3, 1)), atol=1e-12)
+
+
+def test_colmap_level_reproduces_the_measured_sfm_accuracy_and_ties_joint_prior():
+    """The `colmap` noise level's SfM has the shape error measured for our COLMAP on the demo domes (centre RMSE
+    0.97 cm and rotation RMS 0.25° after the best Sim(3) to truth), and joint.yaml's δ prior is that accuracy."""
+    from omegaconf import OmegaConf
+
+    from sapling_jax.geometry import umeyama
+
+    repo = Path(__file__).resolve().parents[1]
+    abl = OmegaConf.load(repo / "configs" / "ablation_coupling.yaml")
+    level = NoiseLevel(**OmegaConf.to_container(abl.noise_levels.colmap))
+    T = ring(600)
+    sim = simulate(T, np.arange(600), level, seed=0)
+    R, t, s = umeyama(sim.z[:, :3, 3], T[:, :3, 3], with_scale=True)
+    c = s * sim.z[:, :3, 3] @ R.T + t - T[:, :3, 3]
+    rot = rotation_angle_deg(np.swapaxes(R @ sim.z[:, :3, :3], 1, 2) @ T[:, :3, :3])
+    assert 100 * np.sqrt(np.mean(np.sum(c * c, axis=1))) == pytest.approx(0.97, rel=0.08)
+    assert np.sqrt(np.mean(rot**2)) == pytest.approx(0.25, rel=0.08)
+    # the global error of the issue's scenario: ±3 % scale and 1° rotation on the loose Sim(3)
+    e = sim3_errors(sim.S0, sim.S_umeyama)
+    assert abs(e["scale_err"]) == pytest.approx(0.03, rel=1e-9) and e["rot_err_deg"] == pytest.approx(1.0, rel=1e-9)
+    joint = OmegaConf.load(repo / "configs" / "coupling" / "joint.yaml")
+    assert (joint.delta_sigma_t_m, joint.delta_sigma_r_deg) == (level.sfm_t_m, level.sfm_r_deg)
+    assert (CouplingConfig().delta_sigma_t_m, CouplingConfig().delta_sigma_r_deg) == (level.sfm_t_m, level.sfm_r_deg)

@@ -9,8 +9,9 @@ kernel: huber            # l2 | huber | cauchy, on the Mahalanobis distance
 kernel_scale: 2.0        # kernel threshold c in σ units
 slam_sigma_t_m: 0.01     # SLAM camera-pose std (default Σ; a per-frame (N, 6) array overrides it)
 slam_sigma_r_deg: 0.3
-delta_sigma_t_m: 0.01    # prior std of the corrections δ_k (SfM relative accuracy)
-delta_sigma_r_deg: 0.5
+delta_sigma_t_m: 0.0056  # prior std of the corrections δ_k = the SfM's per-frame accuracy, per axis: our COLMAP on
+delta_sigma_r_deg: 0.14  #   the demo domes, after the best Sim(3) to truth, centre RMSE 0.97 cm (0.56 cm per axis) and
+                         #   rotation RMS 0.25° (0.14° per axis) over 4 domes (ablation noise level `colmap`)
 lr_sim3: 3.0e-3          # Adam on (log_s, phi, tau) of S, exponential decay to lr_sim3_final
 lr_sim3_final: 1.0e-4
 lr_delta: 1.0e-3         # Adam on δ_k (BARF-like 1e-3 → 1e-5)

@@ -118,11 +118,33 @@ def render_views(result, T_local: np.ndarray, cameras) -> list[np.ndarray]:
     return out
 
 
+def export_cloud(result, frames_train: Frames, T_M_cam: np.ndarray, eval_cfg):
+    """The trained field as a cloud in local coordinates, the way the export stage makes it
+    (``eval.export``: ``depth`` — median depth back-projected from the training views at the coupling's own
+    poses ``T_M_cam``, ``A > acc_threshold`` — or ``density``), statistical outliers and the pieces floating
+    above the crown removed."""
+    from sapling_jax.nerf.export import density_cloud, depth_cloud, drop_floaters_above, remove_outliers
+
+    method = str(eval_cfg.get("export", "density"))
+    if method == "depth":
+        cloud = depth_cloud(result.model, result.params, result.grid, result.scene, frames_train.with_poses(T_M_cam),
+                            float(eval_cfg.get("acc_threshold", 0.5)), int(eval_cfg.get("depth_stride", 2)))
+    elif method == "density":
+        cloud = density_cloud(result.model, result.params, result.grid, result.scene, float(eval_cfg.voxel),
+                              float(eval_cfg.opacity_threshold))
+    else:
+        raise ValueError(f"eval.export {method!r}: expected depth or density")
+    if float(eval_cfg.outlier_std) > 0 and len(cloud) > int(eval_cfg.outlier_k):
+        cloud = remove_outliers(cloud, int(eval_cfg.outlier_k), float(eval_cfg.outlier_std))
+    return drop_floaters_above(cloud, float(eval_cfg.get("floaters_above_eps", 0.0)))
+
+
 def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_test: Frames, test: np.ndarray,
                   train: np.ndarray, images_test: list[np.ndarray], ref_cloud_xyz: np.ndarray | None,
-                  eval_cfg) -> tuple[dict, list[np.ndarray]]:
-    """Metrics of a trained case; ``frames_test`` has the (downscaled) test cameras, ``images_test`` the truth."""
-    from sapling_jax.nerf.export import density_cloud, remove_outliers, to_frame
+                  eval_cfg, frames_train: Frames | None = None) -> tuple[dict, list[np.ndarray]]:
+    """Metrics of a trained case; ``frames_test`` has the (downscaled) test cameras, ``images_test`` the truth,
+    ``frames_train`` the (downscaled) training cameras (needed by ``eval.export=depth``)."""
+    from sapling_jax.nerf.export import to_frame
     from sapling_jax.nerf.pose_refine import refine_poses
     from sapling_jax.nerf.rays import pixel_directions
 
@@ -157,11 +179,9 @@ def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_t
     T_ref_M[:, :3, 3] += offset
     out["test_pose"] = pose_errors(T_ref_M, sim.T_true[test]) if len(test) >= 3 else {}
     if ref_cloud_xyz is not None:
-        cloud = density_cloud(result.model, result.params, result.grid, result.scene, float(eval_cfg.voxel),
-                              float(eval_cfg.opacity_threshold))
-        if len(cloud) > int(eval_cfg.outlier_k):
-            cloud = remove_outliers(cloud, int(eval_cfg.outlier_k), float(eval_cfg.outlier_std))
-        cloud = to_frame(cloud, offset)
+        if frames_train is None and str(eval_cfg.get("export", "density")) == "depth":
+            raise ValueError("eval.export=depth needs the training frames")
+        cloud = to_frame(export_cloud(result, frames_train, T_train, eval_cfg), offset)
         out["n_export"] = len(cloud)
         lo, hi = ref_cloud_xyz.min(0) - float(eval_cfg.crop_margin), ref_cloud_xyz.max(0) + float(eval_cfg.crop_margin)
         keep = np.all((cloud.xyz >= lo) & (cloud.xyz <= hi), axis=1)

@@ -53,8 +53,8 @@ class CouplingConfig:
     kernel_scale: float = 2.0
     slam_sigma_t_m: float = 0.01
     slam_sigma_r_deg: float = 0.3
-    delta_sigma_t_m: float = 0.01
-    delta_sigma_r_deg: float = 0.5
+    delta_sigma_t_m: float = 0.0056
+    delta_sigma_r_deg: float = 0.14
     lr_sim3: float = 3e-3
     lr_sim3_final: float = 1e-4
     lr_delta: float = 1e-3
