@@ -1,5 +1,6 @@
-# sapling-jax change before=CLOUD after=CLOUD out=DIR: register on stem + ground, distances, lost/new branches,
-#   trait deltas and the KDE Jensen-Shannon distance -> change.json, change-<name>.png (before red, after yellow).
+# sapling-jax change before=CLOUD after=CLOUD out=DIR [before_traits=DIR after_traits=DIR]: register on stem + ground,
+#   distances, lost/new branches, trait deltas and the KDE Jensen-Shannon distance -> change.json, change-<name>.png
+#   (before red, after yellow). *_traits: the traits stage's out= folder of that cloud (reused, not re-measured).
 defaults:
   - pipeline/stage@_here_
   - traits: default
@@ -7,6 +8,8 @@ defaults:
 
 before: ???
 after: ???
+before_traits: null   # traits stage folder of the before cloud (traits.json + skeleton-<name>.pcd); null: measure
+after_traits: null
 name: null            # file name tag (default: <before stem>-<after stem>)
 progress: false
 change:

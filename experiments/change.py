@@ -1,8 +1,12 @@
-"""``sapling-jax change before=CLOUD after=CLOUD out=DIR``: change of one sapling between two sessions.
+"""``sapling-jax change before=CLOUD after=CLOUD out=DIR [before_traits=DIR after_traits=DIR]``: change of one
+sapling between two sessions.
 
 Writes ``change.json`` (``T_B_A``, ICP fit, cloud-to-cloud distances, lost/new branches with their
-locations, trait deltas, KDE Jensen–Shannon distance), ``change-<name>.png`` (before red, after yellow,
-lost branches circled) and the two ``traits-*.json`` records.
+locations, trait deltas, KDE Jensen–Shannon distance, where each session's traits came from),
+``change-<name>.png`` (before red, after yellow, lost branches circled) and the two ``traits-*.json`` records.
+A session whose traits stage ran already (``before_traits=`` / ``after_traits=``: its ``out=`` folder, with
+``traits.json`` and ``skeleton-<name>.pcd``) is not measured again; its record must belong to that cloud
+(same finite point count).
 """
 
 from __future__ import annotations
@@ -10,15 +14,26 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig
 
-from experiments.traits import measure_file
-from sapling_jax.io import write_figure, write_json
+from experiments.traits import measure_file, read_traits
+from sapling_jax.io import Cloud, read_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
-from sapling_jax.traits.change import ChangeParams, detect_change
+from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change
 from sapling_jax.traits.plots import change_figure
 
 log = logging.getLogger("sapling_jax.change")
+
+
+def session(cloud_path: Path, traits_dir, tcfg: dict, tag: str, progress: bool) -> tuple[Cloud, SessionTraits, str]:
+    """The finite points of ``cloud_path`` and their traits: read from ``traits_dir`` when given, else measured."""
+    if traits_dir is None:
+        cloud, traits = measure_file(cloud_path, tcfg, tag, progress)
+        return cloud, SessionTraits.from_traits(traits), "measured"
+    cloud = read_cloud(cloud_path)
+    cloud = cloud.select(np.all(np.isfinite(cloud.xyz), axis=1))
+    return cloud, read_traits(Path(traits_dir), len(cloud)), str(traits_dir)
 
 
 @stage_app("change")
@@ -26,16 +41,17 @@ def main(cfg: DictConfig, out: Path) -> dict:
     before_path, after_path = Path(cfg.before), Path(cfg.after)
     name = cfg.name or f"{before_path.stem}-{after_path.stem}"
     tcfg = to_container(cfg.traits)
-    cb, tb = measure_file(before_path, tcfg, "before", bool(cfg.progress))
-    ca, ta = measure_file(after_path, tcfg, "after", bool(cfg.progress))
+    cb, tb, src_b = session(before_path, cfg.before_traits, tcfg, "before", bool(cfg.progress))
+    ca, ta, src_a = session(after_path, cfg.after_traits, tcfg, "after", bool(cfg.progress))
     ch = detect_change(cb.xyz, tb, ca.xyz, ta, ChangeParams(**to_container(cfg.change)), cb.labels, ca.labels)
     after_in_B = ca.transformed(ch.T_B_A).xyz
     fig = change_figure(cb.xyz, after_in_B, [b.base_xyz for b in ch.lost], [b.base_xyz for b in ch.new],
                         f"{name}: {len(ch.lost)} lost, {len(ch.new)} new branches")
     write_figure(out / f"change-{name}.png", fig)
-    write_json(out / "traits-before.json", tb.summary())
-    write_json(out / "traits-after.json", ta.summary())
+    write_json(out / "traits-before.json", tb.record)
+    write_json(out / "traits-after.json", ta.record)
     summary = {"before": str(before_path), "after": str(after_path), **ch.summary(),
+               "traits_source": {"before": src_b, "after": src_a},
                "config": {"change": to_container(cfg.change), "traits": tcfg}}
     write_json(out / "change.json", summary)
     log.info("%s: %d lost, %d new branches, dLWR %.2f, KDE JS %.3f", name, len(ch.lost), len(ch.new),

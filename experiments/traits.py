@@ -1,13 +1,15 @@
 """``sapling-jax traits cloud=PATH out=DIR``: height, skeleton, bifurcations, leaf/wood, LWR, leaf profile.
 
 Writes into ``out=``: ``traits.json`` and, with ``<name>`` the cloud's stem, the files of the paper's own
-pipeline: ``skeleton-<name>.pcd`` (accurate skeleton nodes), ``topology-<name>.ply`` (vertex + edge
+pipeline: ``skeleton-<name>.pcd`` (accurate skeleton nodes, with the tree as an int32 ``parent`` field, −1 at
+the root: what ``change before_traits=DIR`` reads back), ``topology-<name>.ply`` (vertex + edge
 ``vertex1/vertex2``), ``leaf-nodes-<name>.pcd`` (tips of the over-skeleton), ``leaf-region-<name>.pcd``,
 ``rest-region-<name>.pcd``, ``leaf-density-kde-<name>.png`` and ``traits-<name>.png`` (skeleton, leaf, wood).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -17,8 +19,10 @@ from omegaconf import DictConfig
 
 from sapling_jax.io import Cloud, InputError, atomic_path, read_cloud, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
+from sapling_jax.traits.change import DELTA_KEYS, SessionTraits
 from sapling_jax.traits.measure import Traits, measure_traits
 from sapling_jax.traits.plots import kde_figure, three_panel_figure
+from sapling_jax.traits.topology import TreeGraph
 
 log = logging.getLogger("sapling_jax.traits")
 
@@ -38,7 +42,8 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     """All trait products of one cloud (its finite points, as ``measure_file`` returns) into ``out``."""
     name, off = traits.name, traits.offset
     acc, lw = traits.accurate, traits.leaf_wood
-    write_cloud(out / f"skeleton-{name}.pcd", Cloud(acc.tree.nodes + off))
+    write_cloud(out / f"skeleton-{name}.pcd",
+                Cloud(acc.tree.nodes + off, fields={"parent": acc.tree.parent.astype(np.int32)}))
     lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(acc.topology.nodes + off),
                                  o3d.utility.Vector2iVector(acc.topology.edges.astype(np.int32)))
     with atomic_path(out / f"topology-{name}.ply") as tmp:
@@ -55,6 +60,36 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     summary = {**traits.summary(), **(extra or {})}
     write_json(out / "traits.json", summary)
     return summary
+
+
+def read_traits(folder: Path, n_points: int | None = None) -> SessionTraits:
+    """The traits stage's result in ``folder`` (``traits.json`` + ``skeleton-<name>.pcd`` with its ``parent``
+    field) as :class:`SessionTraits`; ``n_points``: the finite points of the cloud they must belong to.
+    InputError names the file and the problem."""
+    folder = Path(folder)
+    path = folder / "traits.json"
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise InputError(path, f"cannot read the traits stage's record: {err}") from None
+    missing = [k for k in (*DELTA_KEYS, "name", "ground_z", "profile", "n_points") if k not in record]
+    if missing:
+        raise InputError(path, f"not a traits.json record: no {', '.join(missing)}")
+    if n_points is not None and int(record["n_points"]) != n_points:
+        raise InputError(path, f"measured on {record['n_points']} points but the cloud has {n_points} finite "
+                               f"points: not the traits of this cloud ({record.get('cloud', '?')})")
+    skel_path = folder / f"skeleton-{record['name']}.pcd"
+    skel = read_cloud(skel_path)
+    parent = skel.fields.get("parent")
+    if parent is None:
+        raise InputError(skel_path, "no parent field (written before the tree was stored): run traits again")
+    parent = np.asarray(parent, dtype=np.int64).reshape(-1)
+    roots = np.flatnonzero(parent < 0)
+    if len(roots) != 1 or parent.max() >= len(parent):
+        raise InputError(skel_path, f"the parent field is not a rooted tree ({len(roots)} roots)")
+    prof = record["profile"]
+    return SessionTraits(TreeGraph(skel.xyz, parent, int(roots[0])), float(record["ground_z"]),
+                         np.asarray(prof["z_m"], float), np.asarray(prof["density"], float), record)
 
 
 @stage_app("traits")

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from test_traits import TREE, analytic_tree
 
-from sapling_jax.io import Cloud
-from sapling_jax.traits.change import ChangeParams, detect_change, kde_distance
+from experiments.traits import read_traits, write_traits
+from sapling_jax.io import Cloud, InputError
+from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change, kde_distance
 from sapling_jax.traits.measure import measure_traits
 
 CFG = {"accurate": {"prune_length_m": 0.03}, "segmentation": {"down_sample": 0.008}}
@@ -50,3 +51,24 @@ def test_lost_branch_detected_and_located(sessions):
     assert ch.summary()["n_lost_branches"] == 1
     assert kde_distance(tb, tb) == 0.0
     assert 0.0 <= ch.kde_js <= 1.0
+
+
+def test_precomputed_traits_read_back_give_the_same_change(sessions, tmp_path):
+    """The traits stage's files (traits.json + skeleton with its parent field) stand in for re-measuring."""
+    before, after, lost, _, tb, ta = sessions
+    write_traits(tmp_path / "b", before, tb)
+    write_traits(tmp_path / "a", after, ta)
+    rb, ra = read_traits(tmp_path / "b", len(before)), read_traits(tmp_path / "a", len(after))
+    fresh = SessionTraits.from_traits(tb)
+    np.testing.assert_array_equal(rb.tree.parent, fresh.tree.parent)
+    np.testing.assert_allclose(rb.tree.nodes, fresh.tree.nodes, atol=1e-12)
+    ch = detect_change(before.xyz, rb, after.xyz, ra, ChangeParams(), before.labels, after.labels)
+    assert len(ch.lost) == 1 and len(ch.new) == 0
+    assert np.linalg.norm(ch.lost[0].base_xyz - np.asarray(lost[0], float)) < 0.05
+    assert ch.deltas["delta_bifurcations_deg3"] == ta.accurate.bifurcations.deg3 - tb.accurate.bifurcations.deg3
+    assert kde_distance(rb, ra) == pytest.approx(kde_distance(tb, ta), abs=1e-9)
+    with pytest.raises(InputError, match="not the traits of this cloud"):
+        read_traits(tmp_path / "b", len(before) + 1)
+    (tmp_path / "b" / "traits.json").write_text("{}")
+    with pytest.raises(InputError, match="no height_m"):
+        read_traits(tmp_path / "b")

@@ -59,12 +59,20 @@ def test_traits_cli_bad_input_is_one_line_and_exit_2(tmp_path):
 
 
 def test_change_and_compare_cli(clouds, tmp_path):
+    # the traits stage's folder reused for the before cloud, the after cloud measured by change itself
+    r = run("traits", f"cloud={clouds / 'before.ply'}", f"out={tmp_path / 'before'}", "name=before", *FAST)
+    assert r.returncode == 0, r.stderr
     r = run("change", f"before={clouds / 'before.ply'}", f"after={clouds / 'after.ply'}", f"out={tmp_path / 'c'}",
-            *FAST)
+            f"before_traits={tmp_path / 'before'}", *FAST)
     assert r.returncode == 0, r.stderr
     c = json.loads((tmp_path / "c" / "change.json").read_text())
+    assert c["traits_source"] == {"before": str(tmp_path / "before"), "after": "measured"}
     assert c["n_lost_branches"] == 1 and c["n_new_branches"] == 0
+    assert np.linalg.norm(np.subtract(c["lost_branches"][0]["base_xyz"], TREE[2][0])) < 0.05  # where it left the stem
     assert (tmp_path / "c" / "change-before-after.png").stat().st_size > 0
+    r = run("change", f"before={clouds / 'after.ply'}", f"after={clouds / 'after.ply'}", f"out={tmp_path / 'x'}",
+            f"before_traits={tmp_path / 'before'}", *FAST)  # traits of another cloud
+    assert r.returncode == 2 and "not the traits of this cloud" in r.stderr and r.stderr.strip().count("\n") == 0
     r = run("compare", f"cloud={clouds / 'after.ply'}", f"reference={clouds / 'before.ply'}", f"out={tmp_path / 'k'}",
             "traits_enabled=false", "box=[[-0.5,-0.5,-0.1],[0.5,0.5,1.5]]")
     assert r.returncode == 0, r.stderr

@@ -8,11 +8,17 @@
    cloud are missing; each maximal missing subtree at least ``min_branch_m`` long is a lost branch,
    located at the node where it leaves the present part. New branches: the same from ``A`` to ``B``.
 4. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
+
+Each session enters as :class:`SessionTraits` — what change needs of the traits stage's result (the accurate
+tree, the ground height, the leaf profile, the ``traits.json`` record) — so traits measured once (by the
+``traits`` stage, read back with ``experiments.traits.read_traits``) are reused instead of re-measured;
+:meth:`SessionTraits.from_traits` takes a freshly measured :class:`Traits`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import open3d as o3d
@@ -21,6 +27,33 @@ from scipy.spatial.distance import jensenshannon
 
 from sapling_jax.traits.measure import Traits
 from sapling_jax.traits.topology import TreeGraph, branches
+
+DELTA_KEYS = ("height_m", "bifurcations_deg3", "bifurcations_sum", "n_leaf", "n_wood", "lwr")
+
+
+@dataclass
+class SessionTraits:
+    """One session's traits as change uses them; every coordinate in the cloud's own (input) frame."""
+
+    tree: TreeGraph  # the accurate (pruned) skeleton tree
+    ground_z: float
+    profile_z_m: np.ndarray  # leaf KDE heights above the ground
+    profile_density: np.ndarray
+    record: dict[str, Any]  # the traits.json record; DELTA_KEYS at least
+
+    def __post_init__(self) -> None:
+        missing = [k for k in DELTA_KEYS if k not in self.record]
+        if missing:
+            raise ValueError(f"the traits record has no {', '.join(missing)}")
+
+    @classmethod
+    def from_traits(cls, t: Traits) -> SessionTraits:
+        tree = TreeGraph(t.accurate.tree.nodes + t.offset, t.accurate.tree.parent, t.accurate.tree.root)
+        return cls(tree, float(t.height.ground_z + t.offset[2]), t.profile.z_m, t.profile.density, t.summary())
+
+
+def as_session(t: Traits | SessionTraits) -> SessionTraits:
+    return t if isinstance(t, SessionTraits) else SessionTraits.from_traits(t)
 
 
 @dataclass(frozen=True)
@@ -72,14 +105,12 @@ class Change:
                 **self.deltas, "kde_jensen_shannon": self.kde_js}
 
 
-def stable_mask(xyz: np.ndarray, traits: Traits, p: ChangeParams, labels: np.ndarray | None = None) -> np.ndarray:
+def stable_mask(xyz: np.ndarray, traits: SessionTraits, p: ChangeParams,
+                labels: np.ndarray | None = None) -> np.ndarray:
     """Points on the stem (near order-0 skeleton nodes) or on the ground; ``xyz`` in the input frame."""
-    tree = traits.accurate.tree
-    _, order = branches(tree)
-    stem = tree.nodes[order == 0] + traits.offset
-    d, _ = cKDTree(stem).query(xyz, k=1, workers=-1)
-    ground_z = traits.height.ground_z + traits.offset[2]
-    mask = (d < p.stem_radius_m) | (xyz[:, 2] < ground_z + p.ground_band_m)
+    _, order = branches(traits.tree)
+    d, _ = cKDTree(traits.tree.nodes[order == 0]).query(xyz, k=1, workers=-1)
+    mask = (d < p.stem_radius_m) | (xyz[:, 2] < traits.ground_z + p.ground_band_m)
     if labels is not None:
         mask |= labels == 2
     return mask
@@ -108,15 +139,15 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
     return C @ T_c @ np.linalg.inv(C), float(reg.fitness), float(reg.inlier_rmse)
 
 
-def branch_changes(tree: TreeGraph, offset: np.ndarray, other: np.ndarray, T_other: np.ndarray,
-                   p: ChangeParams) -> list[BranchChange]:
-    """Maximal subtrees of ``tree`` (internal coords + ``offset``) absent from the cloud ``other``.
+def branch_changes(tree: TreeGraph, other: np.ndarray, T_other: np.ndarray, p: ChangeParams) -> list[BranchChange]:
+    """Maximal subtrees of ``tree`` absent from the cloud ``other`` (both in one frame; ``T_other`` maps the
+    locations reported into the output frame).
 
     A node is missing when ``other`` has no point within ``match_tol_m``; a missing node whose parent is
     present roots a lost part, which grows through missing children. Parts shorter than
     ``min_branch_m`` are noise. Branch ids are not used, so a lost leader (order 0) is found too.
     """
-    nodes = tree.nodes + offset
+    nodes = tree.nodes
     d, _ = cKDTree(other).query(nodes, k=1, workers=-1)
     missing = d > p.match_tol_m
     _, order = branches(tree)
@@ -148,38 +179,43 @@ def _apply(T: np.ndarray, x: np.ndarray) -> np.ndarray:
     return T[:3, :3] @ x + T[:3, 3]
 
 
-def kde_distance(before: Traits, after: Traits, n: int = 400) -> float:
+def kde_distance(before: Traits | SessionTraits, after: Traits | SessionTraits, n: int = 400) -> float:
     """Jensen–Shannon distance (base 2) of the two leaf KDEs on a common height grid."""
-    pb, pa = before.profile, after.profile
-    empty_b, empty_a = pb.density.sum() == 0, pa.density.sum() == 0
+    before, after = as_session(before), as_session(after)
+    zb, db = np.asarray(before.profile_z_m, float), np.asarray(before.profile_density, float)
+    za, da = np.asarray(after.profile_z_m, float), np.asarray(after.profile_density, float)
+    empty_b, empty_a = db.sum() == 0, da.sum() == 0
     if empty_b and empty_a:
         return 0.0
     if empty_b or empty_a:
         return 1.0
-    z = np.linspace(0.0, max(pb.z_m[-1], pa.z_m[-1]), n)
-    fb = np.interp(z, pb.z_m, pb.density, right=0.0)
-    fa = np.interp(z, pa.z_m, pa.density, right=0.0)
+    z = np.linspace(0.0, max(zb[-1], za[-1]), n)
+    fb = np.interp(z, zb, db, right=0.0)
+    fa = np.interp(z, za, da, right=0.0)
     return float(jensenshannon(fb, fa, base=2))
 
 
-def detect_change(before_xyz: np.ndarray, before: Traits, after_xyz: np.ndarray, after: Traits,
-                  p: ChangeParams = ChangeParams(), before_labels=None, after_labels=None) -> Change:
-    """Register ``after`` onto ``before`` on stable parts, then distances, lost/new branches, deltas."""
+def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_xyz: np.ndarray,
+                  after: Traits | SessionTraits, p: ChangeParams = ChangeParams(), before_labels=None,
+                  after_labels=None) -> Change:
+    """Register ``after`` onto ``before`` on stable parts, then distances, lost/new branches, deltas.
+
+    ``before``/``after``: the traits of the clouds ``before_xyz``/``after_xyz`` (the same finite points the
+    traits were measured on), measured now (:class:`Traits`) or read back (:class:`SessionTraits`)."""
+    before, after = as_session(before), as_session(after)
     sb = stable_mask(before_xyz, before, p, before_labels)
     sa = stable_mask(after_xyz, after, p, after_labels)
-    T_B_A, fitness, rmse = icp(after_xyz[sa], before_xyz[sb], p, before.offset)
+    T_B_A, fitness, rmse = icp(after_xyz[sa], before_xyz[sb], p, before_xyz.mean(axis=0))
     after_in_B = after_xyz @ T_B_A[:3, :3].T + T_B_A[:3, 3]
     d_ab, _ = cKDTree(before_xyz).query(after_in_B, k=1, workers=-1)
     d_ba, _ = cKDTree(after_in_B).query(before_xyz, k=1, workers=-1)
-    lost = branch_changes(before.accurate.tree, before.offset, after_in_B, np.eye(4), p)
-    # new branches: the after skeleton (moved into B) against the before cloud
-    new = branch_changes(after.accurate.tree, after.offset, _to_A(before_xyz, T_B_A), T_B_A, p)
-    sb_, sa_ = before.summary(), after.summary()
-    deltas = {f"delta_{k}": (sa_[k] - sb_[k]) for k in
-              ("height_m", "bifurcations_deg3", "bifurcations_sum", "n_leaf", "n_wood")}
-    deltas["delta_lwr"] = after.leaf_wood.lwr - before.leaf_wood.lwr
-    deltas.update({"lwr_before": before.leaf_wood.lwr, "lwr_after": after.leaf_wood.lwr,
-                   "height_before_m": before.height.height_m, "height_after_m": after.height.height_m})
+    lost = branch_changes(before.tree, after_in_B, np.eye(4), p)
+    # new branches: the after skeleton against the before cloud moved into A, located in B
+    new = branch_changes(after.tree, _to_A(before_xyz, T_B_A), T_B_A, p)
+    rb, ra = before.record, after.record
+    deltas = {f"delta_{k}": ra[k] - rb[k] for k in DELTA_KEYS}
+    deltas.update({"lwr_before": rb["lwr"], "lwr_after": ra["lwr"],
+                   "height_before_m": rb["height_m"], "height_after_m": ra["height_m"]})
     return Change(T_B_A, fitness, rmse, (int(sb.sum()), int(sa.sum())), d_ab, d_ba, lost, new, deltas,
                   kde_distance(before, after))
 
