@@ -1,15 +1,20 @@
-"""Accurate skeleton: the pruning length (``height``: scale-normalised, the default; ``auto``: voxels) against
-analytic branch counts."""
+"""Accurate skeleton against analytic trees: the pruning length (``height``: scale-normalised, the default;
+``auto``: voxels), frozen linear points on a bare-twig cloud, node spacing, joined junctions."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
-from test_traits import TREE_BIFURCATIONS, analytic_tree
+from scipy.spatial import cKDTree
+from test_traits import TREE, TREE_BIFURCATIONS, TREE_TOP, analytic_tree
 
+from sapling_jax.traits.bifurcations import Bifurcations, count_bifurcations
 from sapling_jax.traits.measure import skeletonize
+from sapling_jax.traits.skeleton import linearity
+from sapling_jax.traits.topology import TreeGraph
 
 ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
 
@@ -37,3 +42,45 @@ def test_height_pruning_is_a_fraction_of_the_height_and_counts_the_true_bifurcat
     assert sk.bifurcations.deg3 == TREE_BIFURCATIONS
     with pytest.raises(ValueError, match="height"):
         skeletonize(cloud.xyz, ACCURATE)
+
+
+def wire_tree(spacing=0.006, noise=0.0015, seed=0) -> np.ndarray:
+    """A bare-twig (winter-like) cloud: points along the axes of ``TREE`` every ``spacing`` m, Gaussian noise."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for a, b, _ in TREE:
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        s = rng.uniform(0, 1, max(int(np.linalg.norm(b - a) / spacing), 2))
+        parts.append(a + s[:, None] * (b - a) + rng.normal(0, noise, (len(s), 3)))
+    return np.vstack(parts)
+
+
+def axis_coverage(points: np.ndarray, tol: float) -> float:
+    """Share of the true axes (sampled every 5 mm) with a point within ``tol``."""
+    samples = np.vstack([np.asarray(a, float) + t[:, None] * np.subtract(b, a) for a, b, _ in TREE
+                         for t in [np.linspace(0, 1, int(np.linalg.norm(np.subtract(b, a)) / 0.005))]])
+    d, _ = cKDTree(points).query(samples)
+    return float(np.mean(d < tol))
+
+
+def test_linear_points_are_frozen_so_a_bare_twig_cloud_keeps_its_axes_and_branch_points():
+    xyz = wire_tree()
+    assert linearity(np.c_[np.linspace(0, 1, 50), np.zeros(50), np.zeros(50)], 10).min() > 0.999
+    sk = skeletonize(xyz, ACCURATE, height_m=TREE_TOP)
+    assert sk.contraction.n_frozen > 0.5 * len(sk.contraction.points)
+    assert axis_coverage(sk.contraction.contracted, 0.01) > 0.9 * axis_coverage(sk.contraction.points, 0.01)
+    assert sk.bifurcations.deg3 == TREE_BIFURCATIONS and sk.bifurcations.sum == TREE_BIFURCATIONS
+    plain = skeletonize(xyz, {**ACCURATE, "linear_freeze": None}, height_m=TREE_TOP)  # PC-Skeletor: collapses
+    assert axis_coverage(plain.contraction.contracted, 0.01) < 0.5
+    # node spacing follows the voxel: about one node per 1.5 voxels of axis
+    axis_m = sum(np.linalg.norm(np.subtract(b, a)) for a, b, _ in TREE)
+    assert 0.5 < len(sk.tree.nodes) * ACCURATE["node_voxels"] * sk.contraction.voxel_m / axis_m < 1.5
+
+
+def test_junctions_closer_than_the_join_length_are_one_branch_point():
+    # 0 → 1 → 2 → 3 up the stem; laterals 4 (from 1) and 5 (from 2); nodes 1 and 2 are 1 cm apart
+    nodes = np.array([[0, 0, 0], [0, 0, 0.1], [0, 0, 0.11], [0, 0, 0.3], [0.1, 0, 0.1], [-0.1, 0, 0.11]], float)
+    tree = TreeGraph(nodes, np.array([-1, 0, 1, 2, 1, 2]), 0)
+    assert count_bifurcations(tree) == Bifurcations(2, 2, 3)
+    assert count_bifurcations(tree, join_m=0.005) == Bifurcations(2, 2, 3)
+    assert count_bifurcations(tree, join_m=0.016) == Bifurcations(1, 2, 3)  # Σ(deg − 2) is unchanged

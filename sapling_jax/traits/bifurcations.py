@@ -1,4 +1,9 @@
-"""Bifurcations of a topology tree: nodes of degree ≥ 3 (the paper) and Σ(degree − 2) (= tips − 1)."""
+"""Bifurcations of a topology tree: nodes of degree ≥ 3 (the paper) and Σ(degree − 2) (= tips − 1).
+
+Junctions closer than ``join_m`` along the tree count as one branch point (``deg3``): a whorl, or two laterals
+leaving at one node, is cut by the node sampling into several degree-3 nodes a node spacing apart.
+``sum`` is unchanged by the join (merging junctions i, j joined by one edge: (d_i − 2) + (d_j − 2) = d_ij − 2).
+"""
 
 from __future__ import annotations
 
@@ -16,10 +21,35 @@ class Bifurcations:
     tips: int
 
 
-def count_bifurcations(tree: TreeGraph) -> Bifurcations:
+def junction_groups(tree: TreeGraph, join_m: float = 0.0) -> np.ndarray:
+    """(K,) group id of each degree-≥3 node (−1 elsewhere): junctions within ``join_m`` along the tree share one."""
+    deg = tree.degree
+    junctions = np.flatnonzero(deg >= 3)
+    group = np.full(len(deg), -1, dtype=np.int64)
+    group[junctions] = junctions
+    if join_m <= 0 or len(junctions) == 0:
+        return group
+    length = tree.edge_length
+    for j in tree.order():  # parents first: a junction joins the group of the next junction up, if near
+        if deg[j] < 3:
+            continue
+        u, walked = int(j), 0.0
+        while tree.parent[u] >= 0:
+            walked += length[u]
+            u = int(tree.parent[u])
+            if walked >= join_m:
+                break
+            if deg[u] >= 3:
+                group[j] = group[u]
+                break
+    return group
+
+
+def count_bifurcations(tree: TreeGraph, join_m: float = 0.0) -> Bifurcations:
     deg = tree.degree
     junction = deg >= 3
-    return Bifurcations(int(junction.sum()), int((deg[junction] - 2).sum()), len(tree.tips()))
+    n_points = len(np.unique(junction_groups(tree, join_m)[junction]))
+    return Bifurcations(n_points, int((deg[junction] - 2).sum()), len(tree.tips()))
 
 
 @dataclass
@@ -32,13 +62,13 @@ class PruningCurve:
     tips: np.ndarray
 
 
-def pruning_curve(tree: TreeGraph, lengths_m) -> PruningCurve:
+def pruning_curve(tree: TreeGraph, lengths_m, join_m: float = 0.0) -> PruningCurve:
     """Counts over increasing pruning lengths; each step prunes the previous (pruning is monotone)."""
     lengths = np.sort(np.asarray(lengths_m, dtype=np.float64))
     rows, current = [], tree
     for length in lengths:
         current = prune(current, float(length))
-        b = count_bifurcations(current)
+        b = count_bifurcations(current, join_m)
         rows.append((b.deg3, b.sum, b.tips))
     a = np.asarray(rows, dtype=np.int64).reshape(-1, 3)
     return PruningCurve(lengths, a[:, 0], a[:, 1], a[:, 2])

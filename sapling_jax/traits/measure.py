@@ -32,7 +32,7 @@ from sapling_jax.traits.segmentation import (
     segment_subtrees,
     wood_scores,
 )
-from sapling_jax.traits.skeleton import Contraction, LbcParams, contract
+from sapling_jax.traits.skeleton import Contraction, LbcParams, contract, voxel_down_sample
 from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collapse, farthest_point_sample, prune
 
 MIN_POINTS = 50
@@ -52,6 +52,7 @@ class Skeleton:
     pruning: PruningCurve
     prune_length_m: float
     prune_length_method: str = "given"
+    join_m: float = 0.0  # junctions this close along the tree are one bifurcation
 
 
 @dataclass
@@ -83,6 +84,7 @@ class Traits:
             "tips": acc.bifurcations.tips,
             "prune_length_m": acc.prune_length_m,
             "prune_length_method": acc.prune_length_method,
+            "junction_join_m": acc.join_m,
             "pruning_curve": {"length_m": acc.pruning.length_m, "deg3": acc.pruning.deg3,
                               "sum": acc.pruning.sum, "tips": acc.pruning.tips},
             "n_leaf": self.leaf_wood.n_leaf,
@@ -102,6 +104,7 @@ class Traits:
             "skeleton": {
                 name: {"down_sample": s.contraction.voxel_m, "n_contracted": len(s.contraction.points),
                        "iterations": s.contraction.iterations, "mass_ratio": s.contraction.mass_ratio,
+                       "n_frozen": s.contraction.n_frozen,
                        "n_nodes": len(s.tree.nodes), "n_topology_nodes": len(s.topology.nodes)}
                 for name, s in (("accurate", self.accurate), ("segmentation", self.segmentation))
             },
@@ -117,7 +120,7 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     cfg = dict(cfg or {})
     names = {f.name for f in fields(LbcParams)}
     unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
-                                    "prune_height_fraction"}
+                                    "prune_height_fraction", "node_voxels", "join_voxels"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
@@ -125,17 +128,27 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
 
 def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), progress: bool = False,
                 height_m: float | None = None) -> Skeleton:
-    """Contraction → FPS nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
-    sapling's height, for ``prune_length_m: height``)."""
+    """Contraction → nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
+    sapling's height, for ``prune_length_m: height``).
+
+    Nodes: with ``node_voxels`` the means of the contracted points on a grid of ``node_voxels`` × the
+    contraction voxel (the node spacing follows the sampling, so a sparse winter cloud keeps as many nodes per
+    metre of branch as a leafy one); else PC-Skeletor's ``fps_fraction`` farthest points (a share of the points:
+    34 nodes for the 346 points of a 0.54 m winter sapling with 16 tips). Junctions within ``join_voxels`` ×
+    the voxel along the tree count as one bifurcation."""
     cfg = dict(cfg or {})
     c = contract(xyz, lbc_params(cfg), progress=progress)
-    nodes = farthest_point_sample(c.contracted, cfg.get("fps_fraction", 0.1), cfg.get("fps_min", 15))
+    if cfg.get("node_voxels") is not None:
+        nodes = voxel_down_sample(c.contracted, float(cfg["node_voxels"]) * c.voxel_m)
+    else:
+        nodes = farthest_point_sample(c.contracted, cfg.get("fps_fraction", 0.1), cfg.get("fps_min", 15))
     tree = build_tree(nodes, cfg.get("knn", 15))
-    curve = pruning_curve(tree, pruning_lengths)
+    join_m = float(cfg.get("join_voxels") or 0.0) * c.voxel_m
+    curve = pruning_curve(tree, pruning_lengths, join_m)
     length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m,
                                   height_m, float(cfg.get("prune_height_fraction", 0.031)))
     pruned = prune(tree, length)
-    return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned), curve, length, method)
+    return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
 
 
 def prune_length(value, voxels: float, voxel_m: float, height_m: float | None = None,

@@ -6,7 +6,14 @@ Each iteration solves, for the contracted positions ``P^{t+1}`` (N, 3),
 
 with ``L^t, M^t`` the robust point-cloud Laplacian and lumped mass of ``P^t`` (Sharp & Crane 2020,
 ``robust_laplacian``), ``W_L ← s_L W_L`` (clipped) and ``W_H = W_H⁰ √(M⁰ / M^t)`` (Cao's one-ring
-area ratio; clipped), until the mean mass ratio ``mean M^t / mean M⁰`` falls below the termination ratio.
+area ratio; clipped), until the mean mass ratio ``mean M^t / mean M⁰`` of the free points falls below the
+termination ratio.
+
+Points already on a curve are frozen (``linear_freeze``): where the input's k-NN covariance is linear,
+``σ = λ₁ / (λ₁ + λ₂ + λ₃) ≥ τ``, the row gets ``W_L = 0`` and ``W_H = max_attraction``. A bare twig sampled at the
+voxel is its own skeleton; contracting it only slides its points along the axis into clumps (on the sparse
+winter clouds of the synthetic plot the plain contraction kept 23–31 % of the true axes within 1.5 cm, from
+87–93 % before contracting), while leaves and the stem (not linear) still contract. ``None``: PC-Skeletor.
 
 Unlike PC-Skeletor the cloud is re-centred and scaled to a fixed bounding-box diagonal (1.6, as the
 original MATLAB code) before contracting, so the weights mean the same thing for a 0.5 m sapling and a
@@ -22,6 +29,7 @@ import open3d as o3d
 import robust_laplacian
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 
@@ -42,6 +50,8 @@ class LbcParams:
     outlier_std_ratio: float = 2.0
     normalised_diagonal: float = 1.6
     max_points: int = 200_000  # the voxel is grown until at most this many points are contracted
+    linear_freeze: float | None = None  # τ on σ = λ₁/Σλ: input points this linear stay put (None: none)
+    linear_neighbors: int = 10
 
 
 @dataclass
@@ -51,8 +61,9 @@ class Contraction:
     points: np.ndarray  # (M, 3) float64, input frame
     contracted: np.ndarray  # (M, 3) float64, input frame
     iterations: int
-    mass_ratio: float  # mean M^t / mean M^0 at the end
+    mass_ratio: float  # mean M^t / mean M^0 of the free points at the end
     voxel_m: float  # voxel actually used (>= down_sample when max_points forced it)
+    n_frozen: int = 0  # points kept in place (already linear)
 
 
 def auto_amplification(n: int) -> float:
@@ -92,17 +103,29 @@ def sample_for_contraction(xyz: np.ndarray, p: LbcParams) -> tuple[np.ndarray, f
     return pts, voxel
 
 
+def linearity(xyz: np.ndarray, k: int) -> np.ndarray:
+    """``σ = λ₁ / (λ₁ + λ₂ + λ₃)`` of each point's k-NN covariance (1: on a line, 1/3: isotropic)."""
+    k = min(k, len(xyz))
+    _, j = cKDTree(xyz).query(xyz, k=k)
+    Q = xyz[j] - xyz[j].mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", Q, Q))
+    return ev[:, 2] / np.maximum(ev.sum(axis=1), 1e-300)
+
+
 def _laplacian(P: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
     L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5, n_neighbors=min(k, len(P) - 1))
     return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
 
 
-def _solve(L: sp.csr_matrix, w_l: float, w_h: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Least-squares step: (w_L² L L + W_H²) P' = W_H² P (L symmetric), one LU for all three columns.
+def _solve(L: sp.csr_matrix, w_l: float | np.ndarray, w_h: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Least-squares step: (L W_L² L + W_H²) P' = W_H² P (L symmetric), one LU for all three columns.
 
     COLAMD keeps the fill-in of sheet-like parts (leaves) low: 8x faster than a symmetric minimum-degree
     ordering on a leafy 1 m sapling (11.6k points)."""
-    A = (L @ L) * (w_l * w_l) + sp.diags(w_h * w_h)
+    if np.ndim(w_l) == 0:
+        A = (L @ L) * (w_l * w_l) + sp.diags(w_h * w_h)
+    else:
+        A = L @ sp.diags(w_l * w_l) @ L + sp.diags(w_h * w_h)
     lu = sla.splu(A.tocsc(), permc_spec="COLAMD")
     return lu.solve((w_h * w_h)[:, None] * P)
 
@@ -120,14 +143,19 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     P = (pts - centre) * scale
     amp = p.amplification if p.amplification is not None else auto_amplification(len(P))
 
+    frozen = np.zeros(len(P), dtype=bool)
+    if p.linear_freeze is not None:
+        frozen = linearity(P, p.linear_neighbors) >= p.linear_freeze
+    free = ~frozen
     L, m = _laplacian(P, p.n_neighbors)
     m0 = m.copy()
     w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
     w_h = np.full(len(P), p.init_attraction)
     ratio, it = 1.0, 0
     bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
-    while it < p.max_iterations and ratio > p.termination_ratio:
-        P_new = _solve(L, w_l, w_h, P)
+    while it < p.max_iterations and ratio > p.termination_ratio and free.any():
+        P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
+                       np.where(frozen, p.max_attraction, w_h), P)
         if not np.all(np.isfinite(P_new)):
             break  # singular system: keep the last good positions (as PC-Skeletor)
         P, it = P_new, it + 1
@@ -136,9 +164,9 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
             L, m = _laplacian(P, p.n_neighbors)
         except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
             break
-        ratio = float(m.mean() / m0.mean())
+        ratio = float(m[free].mean() / m0[free].mean())
         w_l = float(np.clip(w_l * amp, 0.1, p.max_contraction))
         safe = np.maximum(m, 1e-12 * m0.mean())
         w_h = np.clip(p.init_attraction * np.sqrt(m0 / safe), 0.1, p.max_attraction)
     bar.close()
-    return Contraction(pts, P / scale + centre, it, ratio, voxel)
+    return Contraction(pts, P / scale + centre, it, ratio, voxel, int(frozen.sum()))

@@ -12,9 +12,15 @@ outlier_neighbors: 20
 outlier_std_ratio: 2.0
 normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal before contracting
 max_points: 200000         # the voxel grows until at most this many points are contracted
-fps_fraction: 0.1          # skeleton nodes: farthest-point samples of the contracted cloud
+linear_freeze: 0.9         # input points with k-NN linearity l1/(l1+l2+l3) >= this are already skeleton: kept in place
+linear_neighbors: 10
+node_voxels: 1.5           # skeleton nodes: contracted points averaged on a grid of 1.5 x the voxel (12 mm)
+fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point samples, this share of the points)
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
+join_voxels: 2.0           # junctions within 2 x the voxel (16 mm) along the tree are one bifurcation
 prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
-prune_height_fraction: 0.031  # calibrated on the demo world's s01 (0.80-0.84 m: truth 26/30 bifurcations)
-prune_voxels: 4.0          # prune_length_m: auto -> this x the contraction voxel (the previous default, 3.2 cm)
+# fitted with tau, node and join sizes on the synthetic plot's 6 summer clouds (0.54-2.55 m, one conifer) only;
+# reported on the other 16 truth clouds by benchmarks/skeleton.py
+prune_height_fraction: 0.02
+prune_voxels: 4.0          # prune_length_m: auto -> this x the contraction voxel (3.2 cm)

@@ -1,0 +1,125 @@
+"""Accurate skeleton against synthetic ground truth: bifurcations (deg ≥ 3 and Σ(deg − 2)), height, time.
+
+    python benchmarks/skeleton.py [WORLD ...] [--config configs/traits/skeleton/accurate.yaml] [--set key=value]
+                                  [--fit plot:summer] [--out /tmp/skeleton_bench.json]
+
+For every truth cloud ``WORLD/ground_truth/saplings/<id>/<season>/cloud.ply`` (default worlds: the demo's
+``/tmp/demo_run/world`` and the plot's ``/tmp/plotw``) the height (above the world's ground under the sapling)
+and the accurate skeleton of ``configs/traits/skeleton/accurate.yaml`` are measured and set beside the truth
+``traits.json``. ``--fit WORLD:SEASON`` names the clouds the config's constants were fitted on: they are
+listed apart, the goal (bifurcations within ±10 %) is counted on the others. Skeleton CPU seconds per input
+point are printed beside PC-Skeletor's ≈ 1.1–1.7 ms per point on 2 cores (REFERENCES.md; goal ≥ 10× faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from sapling_jax.io import read_cloud, write_figure, write_json  # noqa: E402
+from sapling_jax.traits.height import stem_height  # noqa: E402
+from sapling_jax.traits.measure import skeletonize  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+PC_SKELETOR_MS = (1.1, 1.7)
+
+
+def truth_clouds(worlds: list[Path]):
+    for world in worlds:
+        gt = world / "ground_truth"
+        saplings = {s["id"]: s for s in json.loads((gt / "world.json").read_text())["saplings"]}
+        for cloud in sorted(gt.glob("saplings/*/*/cloud.ply")):
+            sid, season = cloud.parent.parent.name, cloud.parent.name
+            yield world, sid, season, cloud, json.loads((cloud.parent / "traits.json").read_text()), saplings[sid]
+
+
+def measure(cloud_path: Path, sap: dict, cfg: dict) -> dict:
+    cloud = read_cloud(cloud_path)
+    offset = cloud.xyz.mean(axis=0)
+    xyz = cloud.xyz - offset
+    h = stem_height(xyz, float(sap["position_W"][2]) - offset[2])
+    t_cpu, t_wall = time.process_time(), time.perf_counter()
+    sk = skeletonize(xyz, cfg, height_m=h.height_m)
+    cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
+    return {"n_points": len(xyz), "height_m": h.height_m, "deg3": sk.bifurcations.deg3, "sum": sk.bifurcations.sum,
+            "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
+            "n_contracted": len(sk.contraction.points), "cpu_s": cpu, "wall_s": wall}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("worlds", nargs="*", type=Path, default=[Path("/tmp/demo_run/world"), Path("/tmp/plotw")])
+    ap.add_argument("--config", type=Path, default=REPO / "configs/traits/skeleton/accurate.yaml")
+    ap.add_argument("--set", nargs="*", default=[], help="key=value (YAML value) over the config")
+    ap.add_argument("--fit", nargs="*", default=["plotw:summer"], help="WORLD-DIR-NAME:SEASON of the fit clouds")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
+    args = ap.parse_args()
+    cfg = yaml.safe_load(args.config.read_text())
+    for kv in args.set:
+        k, v = kv.split("=", 1)
+        cfg[k] = yaml.safe_load(v)
+    fit = {tuple(f.split(":")) for f in args.fit}
+    rows = []
+    print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
+          f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'cpu s':>6s} {'ms/pt':>6s}")
+    for world, sid, season, path, truth, sap in truth_clouds(args.worlds):
+        r = measure(path, sap, cfg)
+        row = {"world": world.name, "sapling": sid, "season": season, "species": truth["species"],
+               "fit": (world.name, season) in fit, "truth_deg3": truth["bifurcations_deg3"],
+               "truth_sum": truth["bifurcations_sum"], "truth_height_m": truth["height_m"], **r}
+        row["deg3_err"] = (r["deg3"] - row["truth_deg3"]) / row["truth_deg3"]
+        row["sum_err"] = (r["sum"] - row["truth_sum"]) / row["truth_sum"]
+        row["height_err_m"] = r["height_m"] - truth["height_m"]
+        rows.append(row)
+        print(f"{row['world']:10s} {sid:7s} {season:12s} {row['species']:9s} {'fit' if row['fit'] else '':4s} "
+              f"{r['deg3']:4d}/{row['truth_deg3']:<4d} {100 * row['deg3_err']:+5.0f}% "
+              f"{r['sum']:4d}/{row['truth_sum']:<4d} "
+              f"{100 * row['sum_err']:+5.0f}% {100 * row['height_err_m']:+8.1f}cm {r['n_points']:6d} "
+              f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f}", flush=True)
+
+    def leafy(r):  # the broadleaf winter clouds are bare twigs; the conifer keeps its needles
+        return not (r["season"] == "winter" and r["species"] == "broadleaf")
+
+    print()
+    for name, pick in (("held-out leafy", lambda r: not r["fit"] and leafy(r)), ("fit leafy", lambda r: r["fit"]),
+                       ("all leafy", leafy), ("bare winter", lambda r: not leafy(r))):
+        sel = [r for r in rows if pick(r)]
+        if not sel:
+            continue
+        d3 = np.array([r["deg3_err"] for r in sel])
+        su = np.array([r["sum_err"] for r in sel])
+        print(f"{name:15s} n={len(sel):2d}: deg3 within ±10 % {int((np.abs(d3) <= 0.1).sum()):2d}/{len(sel)} "
+              f"(mean |err| {100 * np.abs(d3).mean():4.1f} %), sum within ±10 % {int((np.abs(su) <= 0.1).sum())}/"
+              f"{len(sel)} (mean |err| {100 * np.abs(su).mean():4.1f} %)")
+    h = np.array([abs(r["height_err_m"]) for r in rows])
+    ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
+    print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
+    print(f"accurate skeleton CPU {ms.min():.3f}-{ms.max():.3f} ms per point (median {np.median(ms):.3f}); "
+          f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
+          f"{PC_SKELETOR_MS[0] / np.median(ms):.0f}-{PC_SKELETOR_MS[1] / np.median(ms):.0f}x faster (goal >= 10x)")
+    write_json(args.out, {"config": cfg, "rows": rows})
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for r in rows:
+        ax.scatter(r["truth_deg3"], r["deg3"], c="tab:green" if leafy(r) else "tab:brown",
+                   marker="s" if r["fit"] else "o")
+    lim = max(max(r["truth_deg3"] for r in rows), max(r["deg3"] for r in rows)) * 1.1
+    x = np.linspace(0, lim, 2)
+    ax.plot(x, x, "k-", lw=0.8)
+    ax.fill_between(x, 0.9 * x, 1.1 * x, color="0.85")
+    ax.set(xlabel="truth bifurcations (deg >= 3)", ylabel="measured", xlim=(0, lim), ylim=(0, lim),
+           title="accurate skeleton: green leafy, brown bare winter, squares = fit set")
+    write_figure(args.out.with_suffix(".png"), fig)
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()
