@@ -219,45 +219,245 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 
-def fit(paths: list[str], out: str, ridge: float, smooth_k: int, smooth_rounds: int, n_stages: int = 2) -> None:
-    """Fit the wood model on the labelled clouds ``paths`` (one sapling's seasons) and write its config:
-    weights by :func:`fit_cascade` (``n_stages`` stages); threshold = the smoothed P(wood) at which the
-    pooled LWR of the clouds with leaves equals their true LWR (a calibration, not a search for the best F1)."""
+WORLDS = {"demo": "/tmp/demo_run/world", "plot": "/tmp/plotw"}
+NERF = "/tmp/fresh7/demo_out/saplings"  # NeRF exports of the demo saplings: <id>/<2026-07|2026-08>/export/cloud.ply
+NERF_SEASON = {"2026-07": "summer", "2026-08": "late_summer", "2026-12": "winter"}
+FIT_SAPLINGS = ("demo/s01", "demo/s02", "plot/s01", "plot/s04")  # the rest is held out
+TLS_COLUMN = (0.8, 2.5)  # half width, height (m): the pipeline's tls_column defaults (configs/config.yaml)
+AUGMENT = ((1.0, 0.0), (1.0, 0.003), (0.35, 0.005))  # truth clouds for the fit: (kept share, noise sigma m)
+
+
+def labelled_clouds(worlds: dict[str, str], nerf: str | None = NERF) -> list[dict]:
+    """Every cloud of the synthetic worlds: truth mesh samples per sapling × season (labels 0 wood, 1 leaf),
+    the sapling's TLS scan cut to the pipeline's column about its truth centre (labels 0/1, 2 ground and
+    the rest) and the demo's NeRF exports (no labels: ``truth_lwr`` is the truth cloud's of that season)."""
+    from pathlib import Path
+
+    from sapling_jax.eval.cloud_metrics import reference_column
+    from sapling_jax.io import read_cloud
+    from sapling_jax.traits.compare import crop
+
+    out = []
+    for world, root in worlds.items():
+        gt = Path(root) / "ground_truth"
+        for season_dir in sorted(gt.glob("saplings/*/*")):
+            if (season_dir / "cloud.ply").exists():
+                c = read_cloud(season_dir / "cloud.ply")
+                out.append({"sapling": f"{world}/{season_dir.parent.name}", "season": season_dir.name,
+                            "source": "truth", "xyz": c.xyz, "labels": c.labels})
+        for tls in sorted(gt.glob("tls/*.las")):
+            c = read_cloud(tls)
+            ref = next(o for o in out if o["sapling"] == f"{world}/{tls.stem}" and o["source"] == "truth")
+            col = crop(c, reference_column(c.xyz, ref["xyz"].mean(axis=0), *TLS_COLUMN))
+            out.append({"sapling": f"{world}/{tls.stem}", "season": "summer", "source": "tls", "xyz": col.xyz,
+                        "labels": col.labels})
+    for cloud in sorted(Path(nerf).glob("*/*/export/cloud.ply")) if nerf and "demo" in worlds else []:
+        sapling, season = f"demo/{cloud.parents[2].name}", NERF_SEASON.get(cloud.parents[1].name, "?")
+        ref = next((o for o in out if o["sapling"] == sapling and o["season"] == season and o["source"] == "truth"),
+                   None)
+        out.append({"sapling": sapling, "season": season, "source": "nerf", "xyz": read_cloud(cloud).xyz,
+                    "labels": None, "truth_lwr": None if ref is None else lwr_of(ref["labels"])})
+    return out
+
+
+def lwr_of(labels: np.ndarray) -> float:
+    return float((labels == 1).sum() / max((labels == 0).sum(), 1))
+
+
+def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: dict):
+    """(features, is_wood, centroids, weight) of one cloud's voxels: a voxel's label is the majority of its
+    wood/leaf points; voxels with none (ground, unlabelled) weigh 0; each cloud's labelled voxels weigh 1 in all."""
+    from sapling_jax.traits.classifier import CONTEXT_K
+    from sapling_jax.traits.features import neighbours
+    from sapling_jax.traits.height import stem_height
+    from sapling_jax.traits.leafwood import ground_mask, voxel_centroids, voxel_features
+
+    xyz = xyz - xyz.mean(axis=0)
+    keep = ~ground_mask(xyz, **ground)
+    c, inverse = voxel_centroids(xyz[keep], levels_m[0])
+    lab = labels[keep]
+    wood = np.bincount(inverse, weights=lab == 0, minlength=len(c))
+    leaf = np.bincount(inverse, weights=lab == 1, minlength=len(c))
+    h = stem_height(xyz)
+    base = float(xyz[h.inliers, 2].min())
+    weight = (wood + leaf > 0).astype(np.float64)
+    f = voxel_features(c, neighbours(c, max(CONTEXT_K)), base, h.top_z, levels_m)
+    return f, wood > leaf, c, weight / max(weight.sum(), 1.0)
+
+
+def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2,
+        n_stages: int = 2, seed: int = 0) -> None:
+    """Fit the voxel wood model on ``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned: ``AUGMENT``;
+    their TLS columns) and write its config. Threshold: the median over the fit clouds with leaves of the
+    smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1)."""
+    import yaml
+
+    from sapling_jax.io import write_text
+    from sapling_jax.traits.classifier import fit_mlp_cascade
+    from sapling_jax.traits.height import stem_height
+    from sapling_jax.traits.leafwood import VoxelWoodModel, feature_names, voxel_wood_probability
+
+    ground = {"cell_m": 0.1, "band_m": 0.02, "min_cover": 0.7}
+    rng = np.random.default_rng(seed)
+    clouds = []
+    for c in labelled_clouds(worlds, None):
+        if c["sapling"] not in FIT_SAPLINGS:
+            continue
+        for share, sigma in AUGMENT if c["source"] == "truth" else ((1.0, 0.0),):
+            keep = rng.random(len(c["xyz"])) < share
+            clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep]))
+    data = [voxel_training_set(xyz, labels, levels_m, ground) for xyz, labels in clouds]
+    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed)
+    model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
+    thresholds = []
+    for xyz, labels in clouds:
+        if (labels == 1).any() and (labels == 0).any():
+            xyz = xyz - xyz.mean(axis=0)
+            h = stem_height(xyz)
+            p, g = voxel_wood_probability(xyz, model, float(xyz[h.inliers, 2].min()), h.top_z)
+            known = ~g & (labels < 2)
+            thresholds.append(float(np.quantile(p[known], np.mean(labels[known] == 1))))
+    model.threshold = float(np.median(thresholds))
+    tag = ", ".join(FIT_SAPLINGS)
+    header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
+              f"# {tag} (truth clouds as sampled / noised 3 mm / 35 % + 5 mm; TLS columns); {n_stages}-stage MLP;\n"
+              f"# threshold: median over those clouds of the P(wood) that gives each its true LWR.\n")
+    cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
+           "threshold": model.threshold,
+           "smooth_k": smooth_k,
+           "smooth_rounds": smooth_rounds, "ground": ground, "stages": [rounded(m.as_dict()) for m in stages]}
+    write_text(out, header + yaml.safe_dump(cfg, default_flow_style=None, sort_keys=False, width=100_000))
+    n_weights = sum(w.size + b.size for m in stages for w, b in m.layers)
+    print(f"wrote {out}: {len(data)} clouds, {sum(len(d[1]) for d in data)} voxels, threshold {model.threshold:.3f} "
+          f"(per cloud {np.min(thresholds):.3f}-{np.max(thresholds):.3f}), {n_weights} weights", flush=True)
+
+
+def rounded(obj):
+    """Floats to 7 significant digits (the MLP runs in float32) for a compact config."""
+    if isinstance(obj, float):
+        return float(f"{obj:.7g}")
+    if isinstance(obj, dict):
+        return {k: rounded(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [rounded(v) for v in obj]
+    return obj
+
+
+def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off: bool = True) -> list[dict]:
+    """Per sapling × season × source: wood precision/recall/F1 and LWR of the voxel feature rule vs truth,
+    the segmentation's wall/CPU seconds (the over-skeleton of the leaf-off check timed apart)."""
     from pathlib import Path
 
     from omegaconf import OmegaConf
 
-    from sapling_jax.io import read_cloud, write_text
-    from sapling_jax.traits.classifier import cascade_probability, fit_cascade, smooth
-    from sapling_jax.traits.features import feature_names
     from sapling_jax.traits.height import stem_height
-    from sapling_jax.traits.measure import wood_features
+    from sapling_jax.traits.leafwood import segment_voxel_features, voxel_model_from_config, voxel_wood_probability
 
-    data = []
-    for path in paths:
-        c = read_cloud(path)
-        xyz = c.xyz - c.xyz.mean(axis=0)
-        data.append((wood_features(xyz, stem_height(xyz)), c.labels == 0, xyz))
-    stages = fit_cascade(data, feature_names(), n_stages, ridge)
-    p = np.concatenate([smooth(cascade_probability(stages, f, xyz), xyz, smooth_k, smooth_rounds)
-                        for f, y, xyz in data if (~y).any()])
-    y = np.concatenate([y for _, y, _ in data if (~y).any()])
-    leaf_fraction = float((~y).mean())
-    threshold = float(np.quantile(p, leaf_fraction))  # P(wood) <= threshold: the true number of leaf points
-    tag = ", ".join(str(Path(q).parent) for q in paths)
-    header = (f"# Wood model (sapling_jax.traits.classifier): fitted by `python benchmarks/traits.py fit` on {tag}\n"
-              f"# (ridge {ridge:g}, {len(y)} labelled points with leaves); threshold: pooled LWR = truth there.\n")
-    cfg = {"fitted_on": tag, "threshold": threshold, "smooth_k": smooth_k, "smooth_rounds": smooth_rounds,
-           "stages": [m.as_dict() for m in stages]}
-    write_text(out, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
-    print(f"wrote {out}: threshold {threshold:.3f}, {sum(len(m.weights) for m in stages)} weights")
+    model = voxel_model_from_config(OmegaConf.to_container(OmegaConf.load(model_path)))
+    rows = []
+    print(f"{'sapling':<9} {'season':<11} {'source':<5} {'set':<4} {'points':>7} {'ground':>6} | {'P':>5} {'R':>5} "
+          f"{'F1':>5} | {'LWR':>6} {'truth':>6} {'err':>6} | {'seg s':>6} {'CPU s':>6} {'skel s':>6}  rule")
+    for c in labelled_clouds(worlds):
+        xyz = c["xyz"] - c["xyz"].mean(axis=0)
+        h = stem_height(xyz)
+        base = float(xyz[h.inliers, 2].min())
+        t_skel = time.perf_counter()
+        if leaf_off:
+            sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
+        t_skel = time.perf_counter() - t_skel
+        t0, c0 = time.perf_counter(), time.process_time()
+        if leaf_off:
+            lw = segment_voxel_features(xyz, model, base, h.top_z, sk.tree,
+                                        (sk.contraction.points, sk.contraction.contracted))
+            leaf, other = lw.leaf, lw.other
+            rule = "leaf-off" if "leaf-off" in lw.radius_method else lw.radius_method.split(";")[-2].strip()
+        else:
+            p, other = voxel_wood_probability(xyz, model, base, h.top_z)
+            leaf, rule = (p <= model.threshold) & ~other, "no leaf-off check"
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        labels = c["labels"]
+        known = ~other if labels is None else (labels < 2)
+        lwr = float(leaf[known].sum() / max((~leaf[known] & ~other[known]).sum(), 1))
+        t_lwr = lwr_of(labels) if labels is not None else c.get("truth_lwr")
+        sc = wood_scores(leaf, labels, other_pred=other) if labels is not None else {}
+        err = 100 * (lwr - t_lwr) / t_lwr if t_lwr else float("nan")
+        row = {"sapling": c["sapling"], "season": c["season"], "source": c["source"],
+               "set": "fit" if c["sapling"] in FIT_SAPLINGS else "held", "n": len(xyz), "ground": int(other.sum()),
+               **sc, "lwr": lwr, "truth_lwr": t_lwr, "lwr_err_pct": err, "seg_wall_s": wall, "seg_cpu_s": cpu,
+               "skeleton_s": t_skel, "rule": rule}
+        rows.append(row)
+        f = (f"{sc['wood_precision']:5.2f} {sc['wood_recall']:5.2f} {sc['wood_f1']:5.2f}" if sc else
+             f"{'-':>5} {'-':>5} {'-':>5}")
+        print(f"{c['sapling']:<9} {c['season']:<11} {c['source']:<5} {row['set']:<4} {len(xyz):>7} {row['ground']:>6} "
+              f"| {f} | {lwr:6.2f} {t_lwr if t_lwr is not None else float('nan'):6.2f} {err:+5.0f}% | {wall:6.2f} "
+              f"{cpu:6.2f} {t_skel:6.1f}  {rule}", flush=True)
+    leafy = [r for r in rows if r["source"] == "truth" and r["truth_lwr"]]
+    for source in ("truth", "tls"):
+        rs = [r for r in rows if r["source"] == source and r["truth_lwr"]]
+        for part in ("fit", "held"):
+            q = [r for r in rs if r["set"] == part]
+            if q:
+                print(f"{source:<5} {part:<4}: wood F1 >= 0.8 on {sum(r['wood_f1'] >= 0.8 for r in q)}/{len(q)}, "
+                      f"LWR within 25 % on {sum(abs(r['lwr_err_pct']) <= 25 for r in q)}/{len(q)} "
+                      f"(F1 {min(r['wood_f1'] for r in q):.2f}-{max(r['wood_f1'] for r in q):.2f})")
+    winter = [r for r in rows if r["truth_lwr"] == 0]
+    lwr_off = ", ".join(f"{r['lwr']:.2f}" for r in winter)
+    print(f"leaf-off (truth LWR 0): LWR {lwr_off}; "
+          f"{len(leafy)} leafy truth clouds")
+    if out:
+        from sapling_jax.io import write_json
+
+        Path(out).mkdir(parents=True, exist_ok=True)
+        write_json(Path(out) / "leafwood.json", rows)
+        plot_leafwood(rows, Path(out) / "leafwood.png")
+        print(f"wrote {out}/leafwood.json, leafwood.png")
+    return rows
+
+
+def plot_leafwood(rows: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sapling_jax.io import atomic_path
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for source, marker in (("truth", "o"), ("tls", "s"), ("nerf", "^")):
+        for part, fill in (("fit", "none"), ("held", None)):
+            q = [r for r in rows if r["source"] == source and r["set"] == part and r["truth_lwr"]]
+            if not q:
+                continue
+            kw = {"facecolors": "none"} if fill else {}
+            sc = ax[0].scatter([r["truth_lwr"] for r in q], [r["lwr"] for r in q], marker=marker,
+                               label=f"{source} ({part})", **kw)
+            if source != "nerf":
+                ax[1].scatter([r["truth_lwr"] for r in q], [r["wood_f1"] for r in q], marker=marker,
+                              color=sc.get_edgecolor()[0] if fill else None, label=f"{source} ({part})", **kw)
+    top = max([r["truth_lwr"] for r in rows if r["truth_lwr"]] + [1.0]) * 1.1
+    x = np.array([0, top])
+    ax[0].plot(x, x, "k-", lw=0.8)
+    ax[0].fill_between(x, 0.75 * x, 1.25 * x, color="0.85", label="±25 %")
+    ax[0].set(xlabel="true LWR", ylabel="estimated LWR", title="leaf/wood ratio (voxel feature rule)")
+    ax[1].axhline(0.8, color="k", lw=0.8)
+    ax[1].set(xlabel="true LWR", ylabel="wood F1", ylim=(0, 1), title="wood F1 (goal >= 0.8)")
+    for a in ax:
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["speed", "truth", "clouds", "fit"])
-    ap.add_argument("--out", default="configs/traits/wood/demo_s01.yaml", help="fit: the model config to write")
-    ap.add_argument("--ridge", type=float, default=10.0, help="fit: ridge weight")
+    ap.add_argument("what", choices=["speed", "truth", "clouds", "fit", "leafwood"])
+    ap.add_argument("--out", default=None, help="fit: the model config to write; leafwood: folder of its JSON/PNG")
+    ap.add_argument("--model", default="configs/traits/wood/mixed.yaml", help="leafwood: the voxel wood model")
+    ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
+    ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
+    ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
+    ap.add_argument("--stages-n", type=int, default=2, help="fit: stages of the auto-context cascade")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -272,7 +472,10 @@ def main() -> None:
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
-        fit(a.paths, a.out, a.ridge, 8, 2)
+        fit({w: WORLDS[w] for w in a.worlds}, a.out or "configs/traits/wood/mixed.yaml", a.levels,
+            n_stages=a.stages_n)
+    elif a.what == "leafwood":
+        leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:
         truth(a.seeds, a.density, a.fast)
 

@@ -52,17 +52,19 @@ def quadratic(x: np.ndarray) -> np.ndarray:
 
 
 def fit_wood_model(features: np.ndarray, is_wood: np.ndarray, names: list[str], ridge: float = 10.0,
-                   iterations: int = 30) -> WoodModel:
-    """Ridge-regularised logistic regression (Newton/IRLS): ``min −Σ log p(y|x) + ridge/2 ‖w‖²``."""
-    mean = features.mean(axis=0)
-    scale = features.std(axis=0) + 1e-9
+                   iterations: int = 30, sample_weight: np.ndarray | None = None) -> WoodModel:
+    """Ridge-regularised logistic regression (Newton/IRLS): ``min −Σ_n a_n log p(y_n|x_n) + ridge/2 ‖w‖²``
+    with sample weights ``a_n`` (1 when None)."""
+    a = np.ones(len(features)) if sample_weight is None else np.asarray(sample_weight, np.float64)
+    mean = np.average(features, axis=0, weights=a)
+    scale = np.sqrt(np.average((features - mean) ** 2, axis=0, weights=a)) + 1e-9
     X = quadratic((features - mean) / scale)
     y = np.asarray(is_wood, np.float64)
     w = np.zeros(X.shape[1])
     for _ in range(iterations):
-        p = 1.0 / (1.0 + np.exp(-X @ w))
-        H = X.T @ (X * (p * (1 - p))[:, None]) + ridge * np.eye(len(w))
-        step = np.linalg.solve(H, X.T @ (p - y) + ridge * w)
+        p = 1.0 / (1.0 + np.exp(-np.clip(X @ w, -50, 50)))
+        H = X.T @ (X * (a * p * (1 - p))[:, None]) + ridge * np.eye(len(w))
+        step = np.linalg.solve(H, X.T @ (a * (p - y)) + ridge * w)
         w -= step
         if np.max(np.abs(step)) < 1e-8:
             break
@@ -97,23 +99,26 @@ def context_features(p: np.ndarray, xyz: np.ndarray, nbr: np.ndarray | None = No
     return np.stack(cols, axis=1)
 
 
-def cascade_probability(stages: list[WoodModel], features: np.ndarray, xyz: np.ndarray,
+def cascade_probability(stages: list, features: np.ndarray, xyz: np.ndarray,
                         nbr: np.ndarray | None = None) -> np.ndarray:
-    """(N,) P(wood) of the last stage; stage ``s > 0`` sees ``[features, context_features(P_{s−1})]``."""
-    p = wood_probability(stages[0], features)
+    """(N,) P(wood) of the last stage (:class:`WoodModel` or :class:`MlpWoodModel`); stage ``s > 0`` sees
+    ``[features, context_features(P_{s−1})]``."""
+    p = stage_probability(stages[0], features)
     for model in stages[1:]:
-        p = wood_probability(model, np.hstack([features, context_features(p, xyz, nbr)]))
+        p = stage_probability(model, np.hstack([features, context_features(p, xyz, nbr)]))
     return p
 
 
-def fit_cascade(clouds: list[tuple[np.ndarray, np.ndarray, np.ndarray]], names: list[str], n_stages: int = 2,
-                ridge: float = 10.0) -> list[WoodModel]:
-    """Stages fitted in turn on ``clouds`` = [(features, is_wood, xyz)], each on the previous one's output."""
-    y = np.concatenate([w for _, w, _ in clouds])
-    stages = [fit_wood_model(np.vstack([f for f, _, _ in clouds]), y, names, ridge)]
+def fit_cascade(clouds: list[tuple], names: list[str], n_stages: int = 2, ridge: float = 10.0) -> list[WoodModel]:
+    """Stages fitted in turn on ``clouds`` = [(features, is_wood, xyz)] or [(features, is_wood, xyz, weight)]
+    (weight (N,) per point: 0 leaves a point out of the fit but in its neighbours' context), each stage on
+    the previous one's output."""
+    y = np.concatenate([c[1] for c in clouds])
+    a = np.concatenate([c[3] if len(c) > 3 else np.ones(len(c[1])) for c in clouds])
+    stages = [fit_wood_model(np.vstack([c[0] for c in clouds]), y, names, ridge, sample_weight=a)]
     for _ in range(1, n_stages):
-        X = [np.hstack([f, context_features(cascade_probability(stages, f, xyz), xyz)]) for f, _, xyz in clouds]
-        stages.append(fit_wood_model(np.vstack(X), y, names + context_names(), ridge))
+        X = [np.hstack([c[0], context_features(cascade_probability(stages, c[0], c[2]), c[2])]) for c in clouds]
+        stages.append(fit_wood_model(np.vstack(X), y, names + context_names(), ridge, sample_weight=a))
     return stages
 
 
@@ -130,3 +135,101 @@ def smooth(values: np.ndarray, xyz: np.ndarray, k: int = 8, rounds: int = 2,
     for _ in range(rounds):
         values = values[j].mean(axis=1)
     return values
+
+
+@dataclass
+class MlpWoodModel:
+    """``P(wood | x) = σ(W_L h_{L−1} + b_L)``, ``h_l = relu(W_l h_{l−1} + b_l)``, ``h_0 = x̂ = (x − μ) / σ``."""
+
+    names: list[str]
+    mean: np.ndarray  # (F,) μ
+    scale: np.ndarray  # (F,) σ
+    layers: list[tuple[np.ndarray, np.ndarray]]  # (W_l (in, out), b_l (out,))
+
+    def as_dict(self) -> dict:
+        return {"kind": "mlp", "names": list(self.names), "mean": self.mean.tolist(), "scale": self.scale.tolist(),
+                "layers": [{"W": w.tolist(), "b": b.tolist()} for w, b in self.layers]}
+
+
+def stage_from_config(cfg: Mapping) -> WoodModel | MlpWoodModel:
+    """A cascade stage from its config mapping: ``kind: mlp`` or the quadratic logistic model."""
+    if cfg.get("kind") != "mlp":
+        return model_from_config(cfg)
+    layers = [(np.asarray(x["W"], np.float32), np.asarray(x["b"], np.float32)) for x in cfg["layers"]]
+    m = MlpWoodModel(list(cfg["names"]), np.asarray(cfg["mean"], np.float32), np.asarray(cfg["scale"], np.float32),
+                     layers)
+    sizes = [len(m.names)] + [w.shape[1] for w, _ in layers]
+    if layers[0][0].shape[0] != len(m.names) or sizes[-1] != 1 or any(
+            w.shape != (a, b) or len(bias) != b for (w, bias), a, b in zip(layers, sizes[:-1], sizes[1:])):
+        raise ValueError(f"wood MLP sizes disagree: {len(m.names)} names, layers "
+                         f"{[tuple(w.shape) for w, _ in layers]}")
+    return m
+
+
+def mlp_probability(model: MlpWoodModel, features: np.ndarray) -> np.ndarray:
+    h = ((features - model.mean) / model.scale).astype(np.float32)
+    for w, b in model.layers[:-1]:
+        h = np.maximum(h @ w + b, 0.0)
+    z = (h @ model.layers[-1][0] + model.layers[-1][1])[:, 0]
+    return 1.0 / (1.0 + np.exp(-np.clip(z.astype(np.float64), -50, 50)))
+
+
+def fit_mlp(features: np.ndarray, is_wood: np.ndarray, names: list[str], sample_weight: np.ndarray | None = None,
+            hidden=(64, 64), steps: int = 4000, batch: int = 4096, lr: float = 3e-3, l2: float = 1e-4,
+            seed: int = 0) -> MlpWoodModel:
+    """Weighted cross-entropy + ``l2 Σ ‖W_l‖²`` minimised by Adam (optax) on minibatches (JAX, CPU is enough)."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    x = np.asarray(features, np.float32)
+    a = np.ones(len(x), np.float32) if sample_weight is None else np.asarray(sample_weight, np.float32)
+    a = a / a.mean()
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    x = (x - mean) / scale
+    y = np.asarray(is_wood, np.float32)
+    key = jax.random.PRNGKey(seed)
+    sizes = [x.shape[1], *hidden, 1]
+    params = []
+    for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+        key, k = jax.random.split(key)
+        params.append((jax.random.normal(k, (n_in, n_out)) * np.sqrt(2.0 / n_in), jnp.zeros(n_out)))
+
+    def loss(ps, xb, yb, ab):
+        h = xb
+        for w, b in ps[:-1]:
+            h = jax.nn.relu(h @ w + b)
+        z = (h @ ps[-1][0] + ps[-1][1])[:, 0]
+        ce = jnp.sum(ab * optax.sigmoid_binary_cross_entropy(z, yb)) / jnp.sum(ab)
+        return ce + l2 * sum(jnp.sum(w**2) for w, _ in ps)
+
+    opt = optax.adam(lr)
+    state = opt.init(params)
+
+    @jax.jit
+    def step(ps, st, xb, yb, ab):
+        g = jax.grad(loss)(ps, xb, yb, ab)
+        updates, st = opt.update(g, st)
+        return optax.apply_updates(ps, updates), st
+
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        i = rng.integers(0, len(x), batch)
+        params, state = step(params, state, x[i], y[i], a[i])
+    layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in params]
+    return MlpWoodModel(list(names), mean, scale, layers)
+
+
+def stage_probability(model: WoodModel | MlpWoodModel, features: np.ndarray) -> np.ndarray:
+    return mlp_probability(model, features) if isinstance(model, MlpWoodModel) else wood_probability(model, features)
+
+
+def fit_mlp_cascade(clouds: list[tuple], names: list[str], n_stages: int = 2, **mlp) -> list[MlpWoodModel]:
+    """:func:`fit_cascade` with :func:`fit_mlp` stages."""
+    y = np.concatenate([c[1] for c in clouds])
+    a = np.concatenate([c[3] if len(c) > 3 else np.ones(len(c[1])) for c in clouds])
+    stages = [fit_mlp(np.vstack([c[0] for c in clouds]), y, names, a, **mlp)]
+    for _ in range(1, n_stages):
+        X = [np.hstack([c[0], context_features(cascade_probability(stages, c[0], c[2]), c[2])]) for c in clouds]
+        stages.append(fit_mlp(np.vstack(X), y, names + context_names(), a, **mlp))
+    return stages

@@ -67,3 +67,26 @@ def point_features(xyz: np.ndarray, scales=SCALES, line_k: int = 16, line_tol: f
     h = float(np.ptp(xyz[:, 2])) if height_m is None else float(height_m)
     cols.append(((xyz[:, 2] - z0) / max(h, 1e-9))[:, None])
     return np.concatenate(cols, axis=1)
+
+
+def ball_feature_names(radii_m) -> list[str]:
+    per = ("linearity", "planarity", "sphericity", "axis_z", "normal_z", "offset", "dimension")
+    return [f"{name}@{100 * r:g}cm" for r in radii_m for name in per]
+
+
+def ball_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float) -> np.ndarray:
+    """(N, 7) covariance features of the neighbours within the metric ``radius`` of each point (of its
+    ``nbr`` (N, k) nearest, distances ``d``): linearity, planarity, sphericity, ``|e1·z|``, ``|e3·z|``, the
+    centroid's offset over ``radius`` and the local dimension ``D = log2(n(r) / n(r/2))`` (1 on a line, 2 on a
+    surface). Unlike a ``k``-neighbourhood the ball spans the same surface at any sampling density."""
+    w = (d <= radius).astype(np.float32)
+    n = w.sum(axis=1)
+    q = (xyz[nbr] - xyz[:, None]).astype(np.float32)  # local offsets keep float32 exact enough
+    centre = np.einsum("nk,nki->ni", w, q) / n[:, None]
+    dq = (q - centre[:, None]) * np.sqrt(w)[:, :, None]
+    cov = np.matmul(dq.transpose(0, 2, 1), dq) / n[:, None, None]
+    ev, v = np.linalg.eigh(cov.astype(np.float64))
+    l3, l2, l1 = (np.maximum(ev[:, i], 1e-18) for i in range(3))
+    half = np.maximum((d <= radius / 2).sum(axis=1), 1)
+    return np.stack([(l1 - l2) / l1, (l2 - l3) / l1, l3 / l1, np.abs(v[:, 2, 2]), np.abs(v[:, 2, 0]),
+                     np.linalg.norm(centre, axis=1) / radius, np.log2(n / half)], axis=1)

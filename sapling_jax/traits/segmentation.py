@@ -32,6 +32,7 @@ class LeafWood:
     score: np.ndarray  # (N,) distance to the nearest tip (tip-radius), reach of the point's node (subtree)
     # or wood probability (features); leaf = score <= radius_m
     rule: str = "tip-radius"
+    other: np.ndarray | None = None  # (N,) bool: neither leaf nor wood (the ground under a TLS/NeRF sapling)
 
     @property
     def n_leaf(self) -> int:
@@ -39,7 +40,11 @@ class LeafWood:
 
     @property
     def n_wood(self) -> int:
-        return int((~self.leaf).sum())
+        return int((~self.leaf).sum()) - self.n_other
+
+    @property
+    def n_other(self) -> int:
+        return 0 if self.other is None else int(self.other.sum())
 
     @property
     def lwr(self) -> float:
@@ -165,26 +170,33 @@ def segment_subtrees(xyz: np.ndarray, tree: TreeGraph, contraction: tuple[np.nda
 
 def segment_features(xyz: np.ndarray, wood_p: np.ndarray, threshold: float, tree: TreeGraph,
                      contraction: tuple[np.ndarray, np.ndarray], length_m: float, min_bushiness: float = 1.6,
-                     method: str = "features") -> LeafWood:
-    """Leaf = points whose (smoothed) wood probability ``wood_p`` is at most ``threshold``.
+                     method: str = "features", other: np.ndarray | None = None) -> LeafWood:
+    """Leaf = points whose (smoothed) wood probability ``wood_p`` is at most ``threshold``; ``other`` (N,)
+    bool marks points that are neither (never leaf, not counted as wood).
 
     The same leaf-off check as :func:`segment_subtrees` (terminal subtrees of ``tree`` shorter than
     ``length_m`` whose median bushiness is below ``min_bushiness`` are bare twigs): then no point is leaf.
     """
     median = median_bushiness(tree, subtree_reach(tree), point_nodes(xyz, tree, *contraction), length_m)
     leaf = wood_p <= threshold
+    if other is not None:
+        leaf &= ~other
     method = f"{method}; terminal-subtree bushiness {median:.2f}"
     if median < min_bushiness:
         leaf = np.zeros(len(xyz), dtype=bool)
         method = f"leaf-off: terminal-subtree bushiness {median:.2f} < {min_bushiness:g} (bare twigs), no leaf"
-    return LeafWood(leaf, float(threshold), method, tree.nodes[tree.tips()], wood_p, "features")
+    return LeafWood(leaf, float(threshold), method, tree.nodes[tree.tips()], wood_p, "features", other)
 
 
-def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1) -> dict:
-    """Wood-class precision/recall/F1/IoU and balanced accuracy against labels (others ignored)."""
+def wood_scores(leaf_pred: np.ndarray, labels: np.ndarray, wood_label: int = 0, leaf_label: int = 1,
+                other_pred: np.ndarray | None = None) -> dict:
+    """Wood-class precision/recall/F1/IoU and balanced accuracy against labels (others ignored); points
+    predicted ``other_pred`` (neither class) count as not wood."""
     labelled = (labels == wood_label) | (labels == leaf_label)
     truth_wood = labels[labelled] == wood_label
     pred_wood = ~leaf_pred[labelled]
+    if other_pred is not None:
+        pred_wood &= ~other_pred[labelled]
     tp = int(np.sum(pred_wood & truth_wood))
     fp = int(np.sum(pred_wood & ~truth_wood))
     fn = int(np.sum(~pred_wood & truth_wood))
@@ -202,12 +214,13 @@ def radius_sweep(leaf_wood: LeafWood, radii_m, labels: np.ndarray | None = None)
     """n_leaf, n_wood, LWR (and wood scores when ``labels`` are given) for each threshold of the rule
     (tip radius or subtree length)."""
     rows = []
+    other = np.zeros(len(leaf_wood.score), dtype=bool) if leaf_wood.other is None else leaf_wood.other
     for r in np.asarray(radii_m, dtype=np.float64):
-        leaf = leaf_wood.score <= r
+        leaf = (leaf_wood.score <= r) & ~other
         n_leaf = int(leaf.sum())
-        row = {"radius_m": float(r), "n_leaf": n_leaf, "n_wood": len(leaf) - n_leaf,
-               "lwr": leaf_wood_ratio(n_leaf, len(leaf) - n_leaf)}
+        n_wood = len(leaf) - n_leaf - int(other.sum())
+        row = {"radius_m": float(r), "n_leaf": n_leaf, "n_wood": n_wood, "lwr": leaf_wood_ratio(n_leaf, n_wood)}
         if labels is not None:
-            row.update(wood_scores(leaf, labels))
+            row.update(wood_scores(leaf, labels, other_pred=other))
         rows.append(row)
     return rows

@@ -1,0 +1,151 @@
+"""Leaf/wood split that does not depend on the cloud's source: features on a common voxel density.
+
+Truth mesh samples lie ~3 mm apart, a TLS scan of a sapling ~9 mm, a NeRF export 6–11 mm; a ``k``-neighbour
+feature spans a different metric radius on each, so a model fitted on one source misreads the others. Every
+cloud is therefore reduced first to the centroids ``c_v`` of its occupied voxels of edge ``v`` (one point per
+``v × v`` of surface whatever the source, as long as the source is at least that dense); the features
+(``features.point_features``), the two-stage ``P(wood)`` (``classifier.cascade_probability``) and its kNN
+smoothing are computed on the ``c_v``, and every point takes the ``P(wood)`` of its voxel. The ground of a TLS
+column or a NeRF export (a plane under the sapling) is neither leaf nor wood: ``ground_mask`` sets it aside
+before the voxels are built. The model (``configs/traits/wood/*.yaml`` with a ``voxel_m`` key) is fitted by
+``python benchmarks/traits.py fit`` on a mix of sources.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sapling_jax.traits.classifier import (
+    CONTEXT_K,
+    MlpWoodModel,
+    WoodModel,
+    cascade_probability,
+    smooth,
+    stage_from_config,
+)
+from sapling_jax.traits.features import ball_feature_names, ball_features, line_support, neighbours
+from sapling_jax.traits.segmentation import LeafWood, segment_features
+from sapling_jax.traits.topology import TreeGraph
+
+
+@dataclass
+class VoxelWoodModel:
+    voxel_m: float  # v: edge of the common voxel
+    stages: list[WoodModel | MlpWoodModel]
+    threshold: float  # leaf = smoothed P(wood) <= threshold
+    smooth_k: int = 8
+    smooth_rounds: int = 2
+    ground: dict = field(default_factory=dict)  # ground_mask options; {"enabled": False} keeps every point
+    fitted_on: str = ""
+    levels_m: tuple[float, ...] = (0.005, 0.01, 0.02)  # voxel edge of each feature level (the first is v)
+    radius_factor: float = 4.0  # ball radius of a level = factor x its voxel edge
+
+
+def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
+    """:class:`VoxelWoodModel` from a ``configs/traits/wood`` mapping; ValueError when it has no ``voxel_m``."""
+    if cfg.get("voxel_m") is None:
+        raise ValueError("the wood model has no voxel_m: it was fitted on raw points (not a voxel model)")
+    return VoxelWoodModel(float(cfg["voxel_m"]), [stage_from_config(m) for m in cfg["stages"]],
+                          float(cfg["threshold"]), int(cfg.get("smooth_k", 8)), int(cfg.get("smooth_rounds", 2)),
+                          dict(cfg.get("ground") or {}), str(cfg.get("fitted_on", "")),
+                          tuple(float(v) for v in cfg.get("levels_m", (cfg["voxel_m"],))),
+                          float(cfg.get("radius_factor", 4.0)))
+
+
+def voxel_centroids(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) centroids of the occupied voxels of edge ``voxel_m`` and (N,) each point's voxel index."""
+    _, inverse, count = np.unique(cell_keys(xyz, voxel_m), return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.column_stack([np.bincount(inverse, weights=xyz[:, i], minlength=len(count)) for i in range(3)])
+    return sums / count[:, None], inverse
+
+
+def cell_keys(xyz: np.ndarray, cell_m: float) -> np.ndarray:
+    """(N,) one int64 per grid cell of edge ``cell_m`` over the columns of ``xyz`` (N, D)."""
+    ijk = np.floor((xyz - xyz.min(axis=0)) / cell_m).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = np.zeros(len(xyz), dtype=np.int64)
+    for i in range(xyz.shape[1]):
+        key = key * dims[i] + ijk[:, i]
+    return key
+
+
+def ground_mask(xyz: np.ndarray, cell_m: float = 0.1, band_m: float = 0.02, min_cover: float = 0.7,
+                iterations: int = 5) -> np.ndarray:
+    """(N,) points within ``band_m`` of the ground plane ``z = a x + b y + c`` (or below it).
+
+    The plane is fitted to the lowest point of every ``cell_m`` grid cell, keeping the cells whose lowest point
+    lies within ``2 band_m`` of the current plane (started level at the 20th percentile of those lowest points).
+    A cloud of the sapling alone has no such plane: when under ``min_cover`` of the cells' lowest points lie on
+    it, no point is ground.
+    """
+    _, inverse = np.unique(cell_keys(xyz[:, :2], cell_m), return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.lexsort((xyz[:, 2], inverse))
+    first = order[np.r_[0, np.flatnonzero(np.diff(inverse[order])) + 1]]
+    low = xyz[first]
+    if len(low) < 10:
+        return np.zeros(len(xyz), dtype=bool)
+    A = np.column_stack([low[:, :2], np.ones(len(low))])
+    w = np.array([0.0, 0.0, np.percentile(low[:, 2], 20)])
+    for _ in range(iterations):
+        on = np.abs(low[:, 2] - A @ w) <= 2 * band_m
+        if on.sum() < 3:
+            return np.zeros(len(xyz), dtype=bool)
+        w = np.linalg.lstsq(A[on], low[on, 2], rcond=None)[0]
+    if np.mean(np.abs(low[:, 2] - A @ w) <= band_m) < min_cover:
+        return np.zeros(len(xyz), dtype=bool)
+    return xyz[:, 2] - (xyz[:, :2] @ w[:2] + w[2]) <= band_m
+
+
+def feature_names(levels_m, radius_factor: float = 4.0) -> list[str]:
+    return ball_feature_names([radius_factor * v for v in levels_m]) + ["line_support", "height"]
+
+
+def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], base_z: float, top_z: float,
+                   levels_m=(0.005, 0.01, 0.02), radius_factor: float = 4.0) -> np.ndarray:
+    """(V, F) features (:func:`feature_names`) of the finest voxel centroids ``c_v`` (``knn`` their
+    neighbours): :func:`features.ball_features` in a ball of ``radius_factor × v_l`` on the centroids of
+    each coarser level ``v_l`` (taken by the fine centroid's coarse voxel), the line support of ``c_v`` within
+    ``v/2`` and the relative height ``(z − base_z) / (top_z − base_z)``."""
+    d, j = knn
+    cols = [ball_features(centroids, d, j, radius_factor * levels_m[0])]
+    for v in levels_m[1:]:
+        coarse, inverse = voxel_centroids(centroids, v)
+        cols.append(ball_features(coarse, *neighbours(coarse, j.shape[1]), radius_factor * v)[inverse])
+    cols.append(line_support(centroids, j[:, :16], levels_m[0] / 2)[:, None])
+    cols.append(((centroids[:, 2] - base_z) / max(top_z - base_z, 1e-9))[:, None])
+    return np.concatenate(cols, axis=1)
+
+
+def voxel_wood_probability(xyz: np.ndarray, model: VoxelWoodModel, base_z: float,
+                           top_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) smoothed ``P(wood)`` of each point's voxel (NaN on the ground) and (N,) the ground mask."""
+    options = {k: v for k, v in model.ground.items() if k != "enabled"}
+    ground = ground_mask(xyz, **options) if model.ground.get("enabled", True) else np.zeros(len(xyz), dtype=bool)
+    p = np.full(len(xyz), np.nan)
+    keep = np.flatnonzero(~ground)
+    if len(keep) == 0:
+        return p, ground
+    c, inverse = voxel_centroids(xyz[keep], model.voxel_m)
+    knn = neighbours(c, max(CONTEXT_K))
+    f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor)
+    pv = cascade_probability(model.stages, f, c, knn[1])
+    p[keep] = smooth(pv, c, model.smooth_k, model.smooth_rounds, knn[1])[inverse]
+    return p, ground
+
+
+def segment_voxel_features(xyz: np.ndarray, model: VoxelWoodModel, base_z: float, top_z: float, tree: TreeGraph,
+                           contraction: tuple[np.ndarray, np.ndarray], leaf_off_length_m: float = 0.2,
+                           min_bushiness: float = 1.4, threshold: float | None = None) -> LeafWood:
+    """Leaf = non-ground points whose voxel's smoothed ``P(wood)`` is at most the model's threshold (or
+    ``threshold``), with :func:`segmentation.segment_features`' leaf-off check on ``tree``; ground points are
+    ``other`` (neither leaf nor wood)."""
+    p, ground = voxel_wood_probability(xyz, model, base_z, top_z)
+    t = model.threshold if threshold is None else float(threshold)
+    return segment_features(xyz, np.where(ground, np.inf, p), t, tree, contraction, leaf_off_length_m,
+                            min_bushiness, f"features: P(wood) <= {t:.3f} on {model.voxel_m * 100:g} cm voxels, "
+                            f"model {model.fitted_on}; {int(ground.sum())} ground points", other=ground)
