@@ -8,14 +8,27 @@ colmap:
   spatial_max_neighbors: 20
   spatial_max_distance_m: 5.0
   peak_threshold: 0.001      # SIFT contrast (COLMAP 0.0067): low-texture forest images need more features
+  edge_threshold: 10.0
+  first_octave: -1           # SIFT on the image upsampled 2x first (COLMAP default; small images need it)
+  domain_size_pooling: false
+  estimate_affine_shape: false
+  max_ratio: 0.8             # Lowe's ratio test
+  guided_matching: false
+  ransac_max_trials: 10000
   min_num_inliers: 15
   init_min_num_inliers: 30   # COLMAP 100
   init_min_tri_angle_deg: 6.0   # COLMAP 16
   abs_pose_min_num_inliers: 12  # COLMAP 30
+  abs_pose_min_inlier_ratio: 0.25
+  max_reg_trials: 3
+  relax_below_frac: 0.9      # fewer registered: rerun with the ratio test at relaxed_max_ratio, keep the larger model
+  relaxed_max_ratio: 0.9     # plot preset's small saplings at 192x144: 73-85 % -> 98-100 % registered, ~3x CPU
+  relaxed_ransac_max_trials: 1000
   max_H_inlier_ratio: 0.99   # COLMAP 0.8; pairs mostly on the ground plane stay calibrated
   refine_intrinsics: false   # calibration.yaml intrinsics are trusted
   min_model_size: 3
   seed: 0
+interpolation: cubic         # SLAM positions between poses: cubic Hermite | linear (the chord shrinks a circled dome)
 max_gap_s: 1.0              # an image needs bracketing SLAM poses at most this far apart (a SLAM outage otherwise)
 min_images: 5
 min_registered_frac: 0.5     # below: exit non-zero unless allow_partial

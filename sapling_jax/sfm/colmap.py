@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,15 @@ class ColmapOptions:
     ``matchers`` run in order and add to the same match database (COLMAP skips pairs already
     matched); ``"spatial"`` needs position priors. ``refine_intrinsics=False`` keeps the calibrated
     intrinsics fixed in bundle adjustment.
+
+    Relaxed pass: when the first pass registers fewer than ``relax_below_frac`` of the images, the
+    whole run is repeated with Lowe's ratio test at ``relaxed_max_ratio`` and RANSAC capped at
+    ``relaxed_ransac_max_trials``, and the model with more images is kept. On a small sapling at
+    192 × 144 px an image has ~300 SIFT keypoints, most on smooth ground or on leaves that look alike;
+    at ratio 0.8 the approach images keep 15–27 verified matches (below the 30 an initial pair needs)
+    and do not register (plot preset: 73–85 % on seven domes). Ratio 0.9 lets the repeated-leaf matches
+    through to geometric verification, which sorts them; it costs ~3× the CPU (more putative matches,
+    mostly outliers, hence the RANSAC cap), so it runs only where the strict pass falls short.
     """
 
     max_image_size: int = 640
@@ -49,11 +58,23 @@ class ColmapOptions:
     spatial_max_neighbors: int = 20
     spatial_max_distance_m: float = 5.0
     peak_threshold: float = 0.001
+    edge_threshold: float = 10.0
+    first_octave: int = -1
+    domain_size_pooling: bool = False
+    estimate_affine_shape: bool = False
+    max_ratio: float = 0.8
+    guided_matching: bool = False
+    ransac_max_trials: int = 10000
     min_num_inliers: int = 15
     init_min_num_inliers: int = 30
     init_min_tri_angle_deg: float = 6.0
     max_H_inlier_ratio: float = 0.99
     abs_pose_min_num_inliers: int = 12
+    abs_pose_min_inlier_ratio: float = 0.25
+    max_reg_trials: int = 3
+    relax_below_frac: float = 0.9
+    relaxed_max_ratio: float = 0.9
+    relaxed_ransac_max_trials: int = 1000
     refine_intrinsics: bool = False
     min_model_size: int = 3
     seed: int = 0
@@ -76,7 +97,8 @@ class SfmModel:
         points: sparse points in ``F`` (colours in [0, 1], ``fields["error"]`` reprojection error px).
         model_sizes: registered images of every model COLMAP built, largest first.
         reconstruction: the kept ``pycolmap.Reconstruction`` (for writing the aligned model).
-        runtime_s: seconds per step (``extract``, ``match``, ``map``).
+        runtime_s: seconds per step (``extract``, ``match``, ``map``; ``relaxed_pass`` when it ran).
+        relaxed: True when the kept model comes from the relaxed pass (:class:`ColmapOptions`).
     """
 
     image_paths: list[Path]
@@ -86,6 +108,7 @@ class SfmModel:
     model_sizes: list[int]
     reconstruction: pycolmap.Reconstruction | None = None
     runtime_s: dict = field(default_factory=dict)
+    relaxed: bool = False
 
     @property
     def n_images(self) -> int:
@@ -138,6 +161,10 @@ def run_colmap(
 ) -> SfmModel:
     """Run COLMAP (extract → match → incremental map) on ``image_paths``; keep the largest model.
 
+    When that registers fewer than ``opts.relax_below_frac`` of the images, repeat it in
+    ``workdir/relaxed`` with the relaxed ratio test (:class:`ColmapOptions`) and keep the model with
+    more registered images.
+
     Args:
         image_paths: the images (any folders; they are symlinked into ``workdir/images``).
         workdir: scratch folder for the database and the models (created; reused files replaced).
@@ -150,6 +177,31 @@ def run_colmap(
         mask_paths: optional per-image masks (non-zero = use), any image format COLMAP reads.
     """
     opts = opts or ColmapOptions()
+    model = _run_once(image_paths, workdir, cameras, groups, opts, position_priors, mask_paths)
+    if model.n_registered >= opts.relax_below_frac * model.n_images or opts.max_ratio >= opts.relaxed_max_ratio:
+        return model
+    t0 = time.perf_counter()
+    relaxed_opts = replace(opts, max_ratio=opts.relaxed_max_ratio, ransac_max_trials=opts.relaxed_ransac_max_trials)
+    relaxed = _run_once(image_paths, Path(workdir) / "relaxed", cameras, groups, relaxed_opts, position_priors,
+                        mask_paths)
+    log.info("COLMAP relaxed pass (ratio %.2f): %d -> %d of %d images registered", opts.relaxed_max_ratio,
+             model.n_registered, relaxed.n_registered, model.n_images)
+    best = relaxed if relaxed.n_registered > model.n_registered else model
+    best.relaxed = best is relaxed
+    best.runtime_s = dict(model.runtime_s, relaxed_pass=time.perf_counter() - t0)
+    return best
+
+
+def _run_once(
+    image_paths: list[Path],
+    workdir: Path,
+    cameras: list[CameraModel] | None = None,
+    groups: list[str] | None = None,
+    opts: ColmapOptions | None = None,
+    position_priors: np.ndarray | None = None,
+    mask_paths: list[Path] | None = None,
+) -> SfmModel:
+    """One COLMAP run with ``opts`` (see :func:`run_colmap`)."""
     image_paths = [Path(p) for p in image_paths]
     n = len(image_paths)
     groups = ["cam0"] * n if groups is None else list(groups)
@@ -182,6 +234,10 @@ def run_colmap(
     extraction.use_gpu = False
     extraction.sift.max_num_features = opts.max_num_features
     extraction.sift.peak_threshold = opts.peak_threshold
+    extraction.sift.edge_threshold = opts.edge_threshold
+    extraction.sift.first_octave = opts.first_octave
+    extraction.sift.domain_size_pooling = opts.domain_size_pooling
+    extraction.sift.estimate_affine_shape = opts.estimate_affine_shape
     for g in dict.fromkeys(groups):
         idx = [i for i in range(n) if groups[i] == g]
         reader = pycolmap.ImageReaderOptions()
@@ -201,10 +257,13 @@ def run_colmap(
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = opts.num_threads
     matching.use_gpu = False
+    matching.guided_matching = opts.guided_matching
+    matching.sift.max_ratio = opts.max_ratio
     verification = pycolmap.TwoViewGeometryOptions()
     verification.min_num_inliers = opts.min_num_inliers
     verification.max_H_inlier_ratio = opts.max_H_inlier_ratio
     verification.ransac.random_seed = opts.seed
+    verification.ransac.max_num_trials = opts.ransac_max_trials
     for matcher in opts.matchers:
         if matcher == "sequential":
             pairing = pycolmap.SequentialPairingOptions()
@@ -233,6 +292,8 @@ def run_colmap(
     mapping.mapper.init_min_num_inliers = opts.init_min_num_inliers
     mapping.mapper.init_min_tri_angle = opts.init_min_tri_angle_deg
     mapping.mapper.abs_pose_min_num_inliers = opts.abs_pose_min_num_inliers
+    mapping.mapper.abs_pose_min_inlier_ratio = opts.abs_pose_min_inlier_ratio
+    mapping.mapper.max_reg_trials = opts.max_reg_trials
     fixed = cameras is not None and not opts.refine_intrinsics
     mapping.ba_refine_focal_length = not fixed
     mapping.ba_refine_extra_params = not fixed

@@ -39,6 +39,8 @@ class SfmConfig:
     """Settings of the SfM stage (the ``sfm`` Hydra group mirrors these keys).
 
     ``max_gap_s``: an image needs SLAM poses at most this far apart around its stamp.
+    ``interpolation``: SLAM base positions between poses, ``"cubic"`` (Hermite, central-difference
+    velocities) or ``"linear"`` (:mod:`.associate`; the chord of a circling walk shrinks the dome).
     ``min_registered_frac``: below it the stage fails unless ``allow_partial``.
     ``inlier_threshold_m``: Umeyama inlier distance in map metres (None: ``inlier_threshold_rel`` × the
     reference's scene size, for references of unknown scale). ``warn_rmse_m``: warn above this
@@ -49,6 +51,7 @@ class SfmConfig:
 
     colmap: ColmapOptions = field(default_factory=ColmapOptions)
     max_gap_s: float = 1.0
+    interpolation: str = "cubic"
     min_images: int = 5
     min_registered_frac: float = 0.5
     allow_partial: bool = False
@@ -207,6 +210,7 @@ def _aligned_result(
         "rot_max_deg": float(np.max(rot)),
         "n_models": len(model.model_sizes),
         "model_sizes": model.model_sizes,
+        "colmap_relaxed_pass": model.relaxed,
         "n_points": len(points),
         "runtime_s": model.runtime_s,
         "offset": offset,
@@ -233,7 +237,8 @@ def _flatten(images: dict[str, list[Path]], calibration: RigCalibration):
 
 def _slam_poses(paths, groups, t_ns, calibration, trajectory, cfg):
     T_base_cam = np.stack([calibration.T_base_cam[g] for g in groups]) if groups else np.zeros((0, 4, 4))
-    T_M_cam, valid = slam_camera_poses(trajectory, T_base_cam, t_ns, int(round(cfg.max_gap_s * NS_PER_S)))
+    T_M_cam, valid = slam_camera_poses(trajectory, T_base_cam, t_ns, int(round(cfg.max_gap_s * NS_PER_S)),
+                                      cfg.interpolation)
     warnings = []
     if not np.all(valid):
         bad = [paths[i].name for i in np.flatnonzero(~valid)]
