@@ -54,6 +54,9 @@ def test_run_killed_resumed_cached_and_reported(tiny_world, tmp_path):
     assert summary["failures"] == [], summary["failures"]
     assert summary["n_reconstructions"] == 2  # one sapling, two sessions
     assert not list(out.rglob(".*.tmp")), "temporary folders left behind"
+    (change,) = out.rglob("change.json")  # the two sessions' skeletons come from their traits stages
+    source = json.loads(change.read_text())["traits_source"]
+    assert {Path(v).name for v in source.values()} == {"traits"} and source["before"] != source["after"]
 
     again = subprocess.run(_cmd(tiny_world, out), capture_output=True, text=True, env=env, timeout=600)
     assert again.returncode == 0, again.stderr[-2000:]

@@ -154,6 +154,7 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
         tr = run.stage("traits", root / "traits", tr_args, upstream=[ex.key])
         result["traits"], result["keys"] = read_json(root / "traits" / "traits.json"), {"traits": tr.key,
                                                                                           "eval": ev.key}
+        result["traits_dir"] = root / "traits"
         tls = tls_reference(run, plot, sid, result["truth_id"], merged)
         if tls is not None and bool(run.cfg.get("compare_tls", True)):
             centre = dome.get("centre_M") if centre_M1 is None else centre_M1
@@ -170,7 +171,9 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
 
 
 def changes(run: PlotRun, per_sapling: dict) -> dict:
-    """Across sessions: each sapling's consecutive session pairs through ``change``."""
+    """Across sessions: each sapling's consecutive session pairs through ``change``, reusing the traits stage's
+    skeletons and leaf/wood split of both clouds (``before_traits=`` / ``after_traits=``) instead of measuring
+    them again."""
     out = {}
     by_id: dict[str, list[str]] = {}
     for (sid, session), res in per_sapling.items():
@@ -182,7 +185,8 @@ def changes(run: PlotRun, per_sapling: dict) -> dict:
             ra, rb = per_sapling[(sid, a)], per_sapling[(sid, b)]
             folder = run.out / "saplings" / sid / f"change_{a}__{b}"
             res = run.attempt(f"change {sid} {a}→{b}", lambda ra=ra, rb=rb, f=folder, a=a, b=b, sid=sid: run.stage(
-                "change", f, [f"before={ra['cloud']}", f"after={rb['cloud']}", f"name={sid}-{a}-{b}"],
+                "change", f, [f"before={ra['cloud']}", f"after={rb['cloud']}", f"name={sid}-{a}-{b}",
+                              f"before_traits={ra['traits_dir']}", f"after_traits={rb['traits_dir']}"],
                 upstream=[ra["keys"]["traits"], rb["keys"]["traits"]]))
             if res is not None:
                 out[(sid, a, b)] = {**read_json(folder / "change.json"), "dir": folder}
