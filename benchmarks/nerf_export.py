@@ -1,7 +1,8 @@
 """Exported NeRF cloud of a synthetic sapling against its truth (issue 6): accuracy / completeness / F-score at
 1/2/5 cm vs the true surface (the sapling mesh, 200k uniform samples; both clouds above ground + 2 cm) and vs
-the TLS scan inside the NeRF box, stem height vs true, and thin-branch coverage (``eval.branch_coverage``:
-length fraction of the true skeleton's <= 5 mm edges with a cloud point within 1 cm).
+the TLS scan inside the NeRF box, stem height vs true, thin-branch coverage (``eval.branch_coverage``:
+length fraction of the true skeleton's <= 5 mm edges with a cloud point within 1 cm), the held-out views' PSNR,
+and the true surface's recall at 2 cm in 10 cm height bands (where the crown is missing: ``recall_by_height``).
 
 Train on the truth poses first (``ground_truth/saplings/<id>/<session>/transforms.json``), e.g.
 
@@ -25,12 +26,14 @@ from hydra import compose, initialize_config_dir
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from experiments.eval import render_view  # noqa: E402
 from experiments.export import export_cloud, map_ground  # noqa: E402
 from experiments.train import load_frames, split_frames  # noqa: E402
 from sapling_jax.eval.branch_coverage import branch_coverage  # noqa: E402
 from sapling_jax.eval.cloud_metrics import compare_clouds  # noqa: E402
+from sapling_jax.eval.image_metrics import psnr  # noqa: E402
 from sapling_jax.io import read_cloud  # noqa: E402
-from sapling_jax.nerf.data import scaled_frames  # noqa: E402
+from sapling_jax.nerf.data import load_images, scaled_frames  # noqa: E402
 from sapling_jax.nerf.export import to_frame  # noqa: E402
 from sapling_jax.nerf.trained import load_trained  # noqa: E402
 from sapling_jax.traits.height import stem_height  # noqa: E402
@@ -45,6 +48,26 @@ def truth_surface(mesh_path: Path, n: int = 200_000) -> np.ndarray:
     return np.asarray(o3d.io.read_triangle_mesh(str(mesh_path)).sample_points_uniformly(n).points)
 
 
+def held_out_psnr(tf, frames_test) -> float:
+    """Mean PSNR of the held-out views (as ``sapling-jax eval`` renders them)."""
+    ds = int(tf.cfg.data.downscale)
+    images = load_images(frames_test, ds, bool(tf.cfg.data.white_background))
+    views = scaled_frames(frames_test, ds)
+    return float(np.mean([psnr(np.clip(render_view(tf, cam, T, 4096)["rgb"], 0, 1), gt)
+                          for cam, T, gt in zip(views.cameras, views.T_frame_cam, images, strict=True)]))
+
+
+def recall_by_height(cloud: np.ndarray, truth: np.ndarray, ground: float, tol: float = 0.02, band: float = 0.1
+                     ) -> dict[str, float]:
+    """Fraction of the true surface within ``tol`` of the cloud, per ``band`` of height above ``ground``."""
+    from scipy.spatial import cKDTree
+
+    d = cKDTree(cloud).query(truth, k=1)[0] if len(cloud) else np.full(len(truth), np.inf)
+    h = truth[:, 2] - ground
+    return {f"{b:.1f}": round(float(np.mean(d[(h >= b) & (h < b + band)] < tol)), 3)
+            for b in np.arange(0.0, h.max(), band) if np.any((h >= b) & (h < b + band))}
+
+
 def main() -> None:
     run, world, sid, session, *overrides = sys.argv[1:]
     gt = Path(world) / "ground_truth"
@@ -55,8 +78,8 @@ def main() -> None:
     with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
         cfg = compose("export", overrides=[f"run={run}", "out=unused", *overrides])
     tf = load_trained(run)
-    frames = scaled_frames(split_frames(load_frames(tf.cfg.data.path), int(tf.cfg.data.holdout_every))[0],
-                           int(tf.cfg.data.downscale))
+    frames_train, frames_test = split_frames(load_frames(tf.cfg.data.path), int(tf.cfg.data.holdout_every))
+    frames = scaled_frames(frames_train, int(tf.cfg.data.downscale))
     c0 = time.process_time()
     lidar_ground = None if cfg.get("ground") is None else map_ground(
         Path(cfg.ground), np.asarray(tf.summary["offset"], np.float64), tf.scene.aabb, float(cfg.ground_cell_m))
@@ -72,12 +95,14 @@ def main() -> None:
     keys = [f"{m}@{t:g}" for t in THRESHOLDS for m in ("precision", "recall", "fscore")]
     print(json.dumps({
         "run": run, "overrides": overrides, "n_points": len(cloud), "export_cpu_s": round(cpu, 1),
+        "psnr_held_out": round(held_out_psnr(tf, frames_test), 2) if len(frames_test) else None,
         "steps": tf.summary["steps"], "train_cpu_s": tf.summary.get("train_cpu_seconds"),
         "truth": {k: round(vs_truth[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
         "tls": {k: round(vs_tls[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
         "height_m": round(stem_height(cloud).height_m, 3),
         "true_height_m": round(info["traits"][season]["height_m"], 3),
         "top_above_ground_m": round(float(cloud[:, 2].max()) - ground, 3),
+        "recall_by_height": recall_by_height(cloud, truth[truth[:, 2] > ground + 0.02], ground),
         "thin_branch_coverage": round(branch_coverage(cloud, g["nodes_xyz"], g["edges"], g["radius_m"])["coverage"], 3),
     }))
 

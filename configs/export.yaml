@@ -10,7 +10,8 @@ jitter: false
 opacity_threshold: 0.5    # 1 - exp(-sigma * voxel)
 acc_threshold: 0.5        # depth back-projection: keep pixels with accumulation above this (ns-export 0.5; the median
                           #   depth needs A >= 0.5). nerf=cpu, 600 steps, s01: F@2cm vs true surface 0.83 vs 0.11 at 0.9
-depth: median             # median (first surface) | mean (expected depth D)
+depth: median             # median (first surface, A >= 0.5) | normalised (where A/2 is reached: any acc_threshold,
+                          #   sub-pixel twigs) | mean (expected depth D)
 depth_stride: 2
 multiview:                # depth: keep a point only where >= min_views other training views see a surface at its depth
   min_views: 0            # 0 = off. 3 at 600 steps: F@2cm vs true surface s01 0.827 vs 0.825, s02 0.42 vs 0.45

@@ -38,11 +38,14 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
         parts.append(density_cloud(tf.model, tf.params, tf.grid, tf.scene, float(cfg.voxel),
                                    float(cfg.opacity_threshold), bool(cfg.jitter), int(cfg.seed)))
     if cfg.method in ("depth", "both"):
+        if str(cfg.get("depth", "median")) not in ("median", "mean", "normalised"):
+            raise InputError(None, f"unknown export depth {cfg.depth!r} (median | mean | normalised)")
         if frames_train is None:
             raise InputError(None, "method=depth needs the training frames (data=)")
         mv = cfg.get("multiview") or {}
         c = depth_cloud(tf.model, tf.params, tf.grid, tf.scene, frames_train, float(cfg.acc_threshold),
-                        int(cfg.depth_stride), median=str(cfg.get("depth", "median")) == "median",
+                        int(cfg.depth_stride), median=str(cfg.get("depth", "median")) != "mean",
+                        normalised=str(cfg.get("depth", "median")) == "normalised",
                         min_views=int(mv.get("min_views", 0)), tol=float(mv.get("tol", 0.01)),
                         window=int(mv.get("window", 1)))
         parts.append(c)

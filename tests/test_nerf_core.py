@@ -20,6 +20,7 @@ from sapling_jax.nerf.render import (
     composite,
     packed_composite,
     packed_median_depth,
+    packed_normalised_median_depth,
     packed_weights,
     render_weights,
     segment_starts,
@@ -199,6 +200,62 @@ def test_packed_compositing_matches_dense_rows():
         for _ in range(60):
             a, b = (a, (a + b) / 2) if opacity((a + b) / 2) >= 0.5 else ((a + b) / 2, b)
         assert med[i] == pytest.approx(a, abs=1e-5)
+
+
+def test_normalised_median_is_where_opacity_reaches_half_the_accumulation():
+    """Brute force on piecewise-constant densities, half of the rays never half opaque (a sub-pixel twig):
+    ``1 − T(t*) = A/2``; ``inf`` for a ray with no sample; the median depth where ``A ≥ ½``."""
+    rng = np.random.default_rng(7)
+    r, s, delta = 8, 24, 0.02
+    counts = np.array([24, 0, 6, 13, 1, 24, 9, 3])
+    scale = np.where(np.arange(r) % 2 == 0, 40.0, 0.8)[:, None]  # dense rows and faint ones (A < ½)
+    sigma = rng.exponential(1.0, (r, s)) * scale
+    t = rng.uniform(0.5, 1.0, (r, 1)) + (np.arange(s) + 0.5) * delta
+    budget = int(counts.sum()) + 5
+    sig_p, ray, mask = _packed(sigma, counts, budget)
+    t_p = _packed(t, counts, budget)[0]
+    first = segment_starts(jnp.asarray(ray), jnp.asarray(mask))
+    tau_p = jnp.asarray(np.where(mask, sig_p * delta, 0.0))
+    w = packed_weights(tau_p, first)
+    seg = jnp.asarray(np.where(mask, ray, r))
+    acc = packed_composite(w, jnp.zeros((budget, 3)), jnp.asarray(t_p), seg, r, jnp.zeros((r, 3)))[2]
+    got = np.asarray(packed_normalised_median_depth(w, tau_p, jnp.asarray(t_p), first, seg, r, delta, acc))
+    med = np.asarray(packed_median_depth(w, tau_p, jnp.asarray(t_p), first, seg, r, delta))
+    assert np.any(np.asarray(acc)[counts > 0] < 0.5)
+    for i in range(r):
+        if counts[i] == 0:
+            assert np.isinf(got[i])
+            continue
+        edges = t[i, :counts[i]] - delta / 2
+        total = 1 - np.exp(-sigma[i, :counts[i]].sum() * delta)
+
+        def opacity(x, i=i, edges=edges):
+            return 1 - np.exp(-np.sum(sigma[i, :counts[i]] * np.clip(x - edges, 0.0, delta)))
+
+        a, b = edges[0], edges[-1] + delta
+        for _ in range(60):
+            a, b = (a, (a + b) / 2) if opacity((a + b) / 2) >= total / 2 else ((a + b) / 2, b)
+        assert got[i] == pytest.approx(a, abs=1e-4), i
+        if total >= 0.5 + 1e-3 and total > 1 - 1e-6:
+            assert med[i] == pytest.approx(got[i], abs=1e-4)
+
+
+def test_background_point_is_where_the_ray_leaves_the_sphere():
+    """``u`` lies on the ray and on the unit sphere about the centre; far away (R → ∞) it is the direction."""
+    from sapling_jax.nerf.renderer import background_point
+
+    rng = np.random.default_rng(3)
+    o = rng.uniform(-1, 1, (50, 3))
+    d = rng.normal(size=(50, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    c, R = np.array([0.2, -0.1, 0.3]), 4.0
+    u = np.asarray(background_point(jnp.asarray(o), jnp.asarray(d), jnp.asarray(c), R), np.float64)
+    x = c + R * u
+    t = np.sum((x - o) * d, axis=1)
+    assert np.all(t > 0)
+    np.testing.assert_allclose(o + t[:, None] * d, x, atol=1e-5)
+    far = np.asarray(background_point(jnp.asarray(o), jnp.asarray(d), jnp.asarray(c), 1e5))
+    np.testing.assert_allclose(far, d, atol=1e-4)
 
 
 def test_ray_box_slab_test():

@@ -144,6 +144,34 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, scene):
                              "nerf.model.grid.log2_table=11"), tmp_path / "b")
 
 
+def test_load_trained_restores_the_trained_field_and_checks_shapes(tmp_path, scene):
+    """The loaded field is the trained one (parameters and grid, without building an optimiser); a checkpoint
+    whose arrays do not fit the run's model is an InputError naming the array."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from sapling_jax.nerf.checkpoint import fingerprint
+    from sapling_jax.nerf.scene import shape_config
+    from sapling_jax.nerf.trained import load_trained
+
+    res, root = scene[2], scene[3]
+    tf = load_trained(root / "run")
+    for a, b in zip(jax.tree_util.tree_leaves(res.params), jax.tree_util.tree_leaves(tf.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(res.grid.bitfield), np.asarray(tf.grid.bitfield))
+    bad = tmp_path / "run"
+    shutil.copytree(root / "run", bad)
+    cfg = OmegaConf.load(bad / "config.yaml")
+    cfg.nerf.model.grid.log2_table = 11  # a smaller table than the saved one, under a matching fingerprint
+    OmegaConf.save(cfg, bad / "config.yaml")
+    info = json.loads((bad / "checkpoints" / "latest.json").read_text())
+    info["fingerprint"] = fingerprint(shape_config(cfg))
+    (bad / "checkpoints" / "latest.json").write_text(json.dumps(info))
+    with pytest.raises(InputError, match="hash_tables.*the model needs"):
+        load_trained(bad)
+
+
 class ShiftPoses:
     """A test pose plug-in: learnable per-camera translations added to the true poses."""
 

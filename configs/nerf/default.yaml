@@ -17,6 +17,10 @@ model:
   exposure: false         # per-image learned log-exposure
   density_bias: -1.0
   background: learned     # white | black | random (per ray, training) | learned (the forest behind)
+  background_radius: 0.0  # learned background on a sphere of this radius (m) about the box centre; 0 = at infinity
+  background_levels: 0    # > 0: a hash grid over that sphere (levels, 2 features) for the background's detail
+  background_log2_table: 14
+  background_resolution: 256
 sampler:
   n_steps: 1024           # marching steps over the box diagonal (instant-ngp: sqrt(3)/1024)
   sample_budget: 262144   # 2^18 samples per step

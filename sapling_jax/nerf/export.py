@@ -5,7 +5,9 @@
   normals ``n = −∇σ / ‖∇σ‖``; colour ``c(x, −n)`` (the surface seen head-on, mean appearance).
 - Depth back-projection: each pixel of the given views gives ``o + D·d`` where the accumulation
   ``A > acc_threshold`` (ns-export uses 0.5, SiLVR 0.98), coloured by the rendered colour; ``D`` is
-  the median depth by default (the first surface, not a blend of a twig and the ground behind it).
+  the median depth by default (the first surface, not a blend of a twig and the ground behind it), or the
+  normalised median (where the accumulation reaches ``A/2``: a twig thinner than a pixel never makes its ray
+  half opaque, so it has no median depth; with ``acc_threshold < ½`` it is kept).
 - Statistical outlier removal (open3d): drop points whose mean distance to ``k`` neighbours exceeds
   the global mean by ``std_ratio`` standard deviations.
 Coordinates are local (re-centred) until :func:`to_frame` adds ``offset`` (and optionally maps by
@@ -88,19 +90,21 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
 
 
 def depth_maps(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
-               stride: int = 1, chunk: int = 4096, median: bool = True, spread: bool = False
-               ) -> tuple[list[DepthMap], list[np.ndarray]]:
+               stride: int = 1, chunk: int = 4096, median: bool = True, spread: bool = False,
+               normalised: bool = False) -> tuple[list[DepthMap], list[np.ndarray]]:
     """Every view's rendered median depth (``inf`` where ``A < ½``; the expected depth ``D`` with
-    ``median=False``) and accumulation (and with ``spread`` the depth spread) at every ``stride``-th pixel,
-    and its colours ``(h·w, 3)``; depths are ray distances (unit directions)."""
+    ``median=False``; the normalised median, reached at ``A/2``, with ``normalised``) and accumulation (and with
+    ``spread`` the depth spread) at every ``stride``-th pixel, and its colours ``(h·w, 3)``; depths are ray
+    distances (unit directions)."""
     maps, colours = [], []
     spec = scene.eval_render()
     for cam, T in zip(frames.cameras, frames.T_frame_cam, strict=True):
         d_cam = pixel_directions(cam).reshape(cam.height, cam.width, 3)[::stride, ::stride]
         h, w = d_cam.shape[:2]
         out = render_camera_rays(model, params, T[:3, :3], T[:3, 3], d_cam.reshape(-1, 3), grid, spec, chunk,
-                                 spread=spread)
-        depth = out["depth_median" if median else "depth"].reshape(h, w).astype(np.float64)
+                                 spread=spread, normalised=normalised)
+        key = "depth_median_normalised" if normalised else "depth_median" if median else "depth"
+        depth = out[key].reshape(h, w).astype(np.float64)
         maps.append(DepthMap(cam, np.asarray(T, np.float64), stride, depth, out["acc"].reshape(h, w),
                              out["depth_spread"].reshape(h, w) if spread else None))
         colours.append(out["rgb"])
@@ -126,16 +130,19 @@ def back_project(view: DepthMap, acc_threshold: float, max_spread: float | None 
 
 def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
                 acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True,
-                min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None) -> Cloud:
+                min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None,
+                normalised: bool = False) -> Cloud:
     """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
-    the median depth (first surface; needs ``A ≥ ½``) or, with ``median=False``, the expected depth.
+    the median depth (first surface; needs ``A ≥ ½``), with ``normalised`` the depth where the accumulation
+    reaches ``A/2`` (any ``acc_threshold``), or, with ``median=False``, the expected depth.
 
     ``min_views > 0`` keeps only points that at least that many other views confirm
     (:func:`~.consistency.support` with tolerance ``tol`` and neighbourhood ``window``; median depth only);
     ``max_spread`` keeps only pixels whose opacity rises from ¼ to ¾ within that depth (no fog)."""
     if not median and min_views > 0:
         raise ValueError("the multi-view check needs the median depth (median=True)")
-    maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median, max_spread is not None)
+    maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median, max_spread is not None,
+                               normalised)
     return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window, max_spread)
 
 

@@ -6,6 +6,13 @@ optionally, ``c ← c · exp(ε_i)`` with a learned per-image log-exposure ``ε_
 box-normalised coordinates ``x ∈ [0, 1]^3``.
 
 ``image_idx < 0`` selects the evaluation appearance (mean embedding, zero exposure).
+
+The learned background (the forest behind the sapling) is ``c_bg = sigmoid(MLP([SH(u), enc_bg(u)]))`` of the
+unit vector ``u`` from the box centre to where the ray meets a sphere of radius ``R_bg`` about it (NeRF++'s
+inverted-sphere idea in its simplest form): with ``R_bg = ∞`` (``background_radius: 0``) ``u = d`` and the
+background has no parallax, so the trees and ground a few metres away — seen from cameras 2.6 m apart — can
+only be fitted by density inside the box (fog on its faces, above the crown). ``enc_bg`` is an optional small
+hash grid over ``(u + 1)/2`` (``background_levels > 0``) for detail SH degree 4 cannot hold.
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ class FieldSpec:
     exposure: bool = False
     density_bias: float = -1.0
     learned_background: bool = False
+    background_grid: HashGridSpec | None = None
 
 
 class RadianceField(nn.Module):
@@ -74,6 +82,8 @@ class RadianceField(nn.Module):
         if s.learned_background:
             self.bg_hidden = nn.Dense(32, name="background_0")
             self.bg_out = nn.Dense(3, name="background_out")
+            if s.background_grid is not None:
+                self.bg_tables = self.param("background_tables", lambda k: init_tables(k, s.background_grid))
 
     def geometry(self, x01: jax.Array) -> tuple[jax.Array, jax.Array]:
         # coarse-to-fine: the trainer passes per-level weights as variables {"c2f": {"level_weights": (L,)}}
@@ -91,9 +101,13 @@ class RadianceField(nn.Module):
             out = (*out, self.background(dirs))
         return out
 
-    def background(self, dirs: jax.Array) -> jax.Array:
-        """Learned far-field colour ``c_bg(d) = sigmoid(MLP(SH(d)))`` (the forest behind the sapling), (B, 3)."""
-        return nn.sigmoid(self.bg_out(nn.relu(self.bg_hidden(sh_encode(dirs, 4)))))
+    def background(self, u: jax.Array) -> jax.Array:
+        """Learned far-field colour at unit vectors ``u (B, 3)`` on the background sphere (the ray direction
+        when the sphere is at infinity), (B, 3)."""
+        h = [sh_encode(u, 4)]
+        if self.spec.background_grid is not None:
+            h.append(encode(self.bg_tables, 0.5 * (u + 1.0), self.spec.background_grid))
+        return nn.sigmoid(self.bg_out(nn.relu(self.bg_hidden(jnp.concatenate(h, axis=-1)))))
 
     def density(self, x01: jax.Array) -> jax.Array:
         """``σ(x)``, (B,)."""
@@ -130,8 +144,11 @@ def field_spec_from_config(model_cfg, n_images: int, grid_max_resolution: int | 
     g = model_cfg.grid
     grid = HashGridSpec(int(g.n_levels), int(g.n_features), int(g.log2_table), int(g.base_resolution),
                         int(grid_max_resolution or g.max_resolution))
+    bg_levels = int(model_cfg.get("background_levels", 0))
+    bg_grid = HashGridSpec(bg_levels, 2, int(model_cfg.get("background_log2_table", 14)), 4,
+                           int(model_cfg.get("background_resolution", 256))) if bg_levels > 0 else None
     return FieldSpec(grid, int(model_cfg.density_hidden), int(model_cfg.density_layers),
                      int(model_cfg.geo_features), int(model_cfg.color_hidden), int(model_cfg.color_layers),
                      int(model_cfg.sh_degree), int(n_images), int(model_cfg.appearance_dim),
                      bool(model_cfg.exposure), float(model_cfg.density_bias),
-                     str(model_cfg.background) == "learned")
+                     str(model_cfg.background) == "learned", bg_grid)

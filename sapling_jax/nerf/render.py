@@ -80,8 +80,9 @@ def packed_median_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, 
 
 
 def packed_quantile_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray,
-                          segment: jnp.ndarray, n_rays: int, delta: float, q: float) -> jnp.ndarray:
-    """Depth ``t_q`` of each ray where the accumulated opacity reaches ``q`` (``inf`` when ``A < q``).
+                          segment: jnp.ndarray, n_rays: int, delta: float, q: float | jnp.ndarray) -> jnp.ndarray:
+    """Depth ``t_q`` of each ray where the accumulated opacity reaches ``q`` (``inf`` when ``A < q``); ``q`` is a
+    number or one value per packed sample (a per-ray level, see :func:`packed_normalised_median_depth`).
 
     In the crossing sample (density ``σ = τ/δ`` constant over ``[t_i − δ/2, t_i + δ/2]``, entering
     transmittance ``T_i = 1 − Σ_{j<i} w_j``) ``T_i (1 − e^{−σ s}) = q − Σ_{j<i} w_j`` gives
@@ -91,3 +92,15 @@ def packed_quantile_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray
     s = jnp.clip(delta * jnp.log(jnp.maximum(trans / (1.0 - q), 1.0)) / jnp.maximum(tau, 1e-12), 0.0, delta)
     t_hit = jnp.where(before + weights >= q, t - 0.5 * delta + s, jnp.inf)
     return jax.ops.segment_min(t_hit, segment, n_rays + 1, indices_are_sorted=True)[:n_rays]
+
+
+def packed_normalised_median_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jnp.ndarray, first: jnp.ndarray,
+                                   segment: jnp.ndarray, n_rays: int, delta: float, acc: jnp.ndarray) -> jnp.ndarray:
+    """Depth where the accumulated opacity reaches ``A/2`` (the median of the ray's normalised weights ``w/A``),
+    ``inf`` when ``A = 0``; equal to the median depth for an opaque ray.
+
+    A branch thinner than a pixel covers only part of it, so its ray never becomes half opaque (``A < ½``) and
+    has no median depth; its normalised median still lies on the branch."""
+    q = 0.5 * jnp.concatenate([acc, jnp.zeros((1,), acc.dtype)])[segment]
+    d = packed_quantile_depth(weights, tau, t, first, segment, n_rays, delta, q)
+    return jnp.where(acc > 0, d, jnp.inf)

@@ -18,7 +18,14 @@ import numpy as np
 from .field import RadianceField
 from .occupancy import OccupancyGrid
 from .rays import ray_box, rays_from_poses
-from .render import packed_composite, packed_median_depth, packed_quantile_depth, packed_weights, segment_starts
+from .render import (
+    packed_composite,
+    packed_median_depth,
+    packed_normalised_median_depth,
+    packed_quantile_depth,
+    packed_weights,
+    segment_starts,
+)
 from .sampling import march
 
 
@@ -37,6 +44,7 @@ class RenderSpec:
     budget: int
     background: str = "white"
     near_min: float = 0.0
+    background_radius: float = 0.0
 
     @property
     def step(self) -> float:
@@ -44,10 +52,26 @@ class RenderSpec:
         return float(np.linalg.norm(hi - lo) / self.n_steps)
 
 
-def background_color(model: RadianceField, params, dirs: jax.Array, spec: RenderSpec) -> jax.Array:
+def background_point(origins: jax.Array, dirs: jax.Array, centre: jax.Array, radius: float) -> jax.Array:
+    """Unit vectors ``u = (o + t d − c)/R`` to where the rays leave the sphere ``|x − c| = R`` (``t`` the larger
+    root of ``t² + 2 b t + |o − c|² − R² = 0``, ``b = d·(o − c)``); origins outside it are clamped onto it."""
+    oc = origins - centre
+    b = jnp.sum(dirs * oc, axis=-1, keepdims=True)
+    c = jnp.sum(oc * oc, axis=-1, keepdims=True) - radius**2
+    t = -b + jnp.sqrt(jnp.maximum(b * b - jnp.minimum(c, 0.0), 0.0))
+    x = oc + t * dirs
+    return x / jnp.maximum(jnp.linalg.norm(x, axis=-1, keepdims=True), 1e-9)
+
+
+def background_color(model: RadianceField, params, dirs: jax.Array, spec: RenderSpec,
+                     origins: jax.Array | None = None) -> jax.Array:
     """The spec's background at inference; ``random`` (a training-time colour per ray) renders white."""
     if spec.background == "learned":
-        return model.apply(params, dirs, method=RadianceField.background)
+        u = dirs
+        if spec.background_radius > 0 and origins is not None:
+            centre = 0.5 * (jnp.asarray(spec.aabb[0], jnp.float32) + jnp.asarray(spec.aabb[1], jnp.float32))
+            u = background_point(origins, dirs, centre, spec.background_radius)
+        return model.apply(params, u, method=RadianceField.background)
     value = {"white": 1.0, "black": 0.0, "random": 1.0}[spec.background]
     return jnp.full(dirs.shape, value, jnp.float32)
 
@@ -76,18 +100,21 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
     weights = packed_weights(tau, first)
     segment = jnp.where(s.mask, s.ray, r)
     t = s.t.reshape(-1)[jnp.where(s.mask, s.flat, 0)]
-    bg = background_color(model, field_params, dirs, spec) if background is None else background
+    bg = background_color(model, field_params, dirs, spec, origins) if background is None else background
     color, depth, acc = packed_composite(weights, rgb, t, segment, r, bg)
     median = packed_median_depth(weights, tau, t, first, segment, r, spec.step)
     return {"rgb": color, "depth": depth, "depth_median": median, "acc": acc, "weights": weights, "t": t,
             "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
-@partial(jax.jit, static_argnames=("model", "spec", "spread"))
-def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec, spread=False):
+@partial(jax.jit, static_argnames=("model", "spec", "spread", "normalised"))
+def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec, spread=False, normalised=False):
     o, d = rays_from_poses(R, t, d_cam)
     out = render_rays(model, params, o, d, image_idx, grid, spec)
     res = {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
+    if normalised:
+        res["depth_median_normalised"] = packed_normalised_median_depth(
+            out["weights"], out["tau"], out["t"], out["first"], out["segment"], o.shape[0], spec.step, out["acc"])
     if not spread:
         return res
     quartiles = [packed_quantile_depth(out["weights"], out["tau"], out["t"], out["first"], out["segment"],
@@ -97,11 +124,12 @@ def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec, spread=Fals
 
 def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarray, d_cam: np.ndarray,
                        grid: OccupancyGrid, spec: RenderSpec, chunk: int = 4096, image_idx: int = -1,
-                       spread: bool = False) -> dict[str, np.ndarray]:
+                       spread: bool = False, normalised: bool = False) -> dict[str, np.ndarray]:
     """Render the rays ``d_cam (P, 3)`` of one camera at pose ``(R, t)``: ``rgb (P, 3)``, ``depth``,
     ``depth_median``, ``acc``, and with ``spread`` also ``depth_spread`` (``t_¾ − t_¼``, the depth between a
     quarter and three quarters accumulated: a surface's thickness along the ray, large in fog; ``inf``/``nan``
-    when ``A < ¾``; two more segmented scans per chunk, so only on request).
+    when ``A < ¾``; two more segmented scans per chunk, so only on request), and with ``normalised`` the depth
+    ``depth_median_normalised`` where the accumulation reaches ``A/2`` (defined for semi-transparent rays too).
 
     Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
     p = len(d_cam)
@@ -109,6 +137,8 @@ def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarra
            "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
     if spread:
         out["depth_spread"] = np.zeros(p, np.float32)
+    if normalised:
+        out["depth_median_normalised"] = np.zeros(p, np.float32)
     Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
     tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
     idx = jnp.full((chunk,), image_idx, jnp.int32)
@@ -120,7 +150,8 @@ def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarra
         d = np.zeros((chunk, 3), np.float32)
         d[:, 2] = 1.0
         d[:n] = d_cam[cursor:cursor + n]
-        res = jax.device_get(_render_chunk(model, params, Rb, tb, jnp.asarray(d), idx, grid, spec, spread))
+        res = jax.device_get(_render_chunk(model, params, Rb, tb, jnp.asarray(d), idx, grid, spec, spread,
+                                                   normalised))
         done = int(np.argmin(res["ray_complete"][:n])) if not res["ray_complete"][:n].all() else n
         for k in out:
             out[k][cursor:cursor + done] = res[k][:done]

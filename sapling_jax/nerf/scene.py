@@ -27,7 +27,8 @@ class SceneSetup:
     def eval_render(self, budget: int | None = None) -> RenderSpec:
         """The render spec for inference (no gradients): a larger sample budget per chunk of rays."""
         r = self.render
-        return RenderSpec(r.aabb, r.grid_box, r.n_steps, int(budget or self.eval_budget), r.background, r.near_min)
+        return RenderSpec(r.aabb, r.grid_box, r.n_steps, int(budget or self.eval_budget), r.background, r.near_min,
+                          r.background_radius)
 
 
 def scene_setup(nerf_cfg, aabb: np.ndarray, n_images: int) -> SceneSetup:
@@ -50,7 +51,8 @@ def scene_setup(nerf_cfg, aabb: np.ndarray, n_images: int) -> SceneSetup:
     field = field_spec_from_config(nerf_cfg.model, n_images, n_max)
     s = nerf_cfg.sampler
     render = RenderSpec(tuple(map(tuple, march.tolist())), tuple(map(tuple, gbox.tolist())), int(s.n_steps),
-                        int(s.sample_budget), str(nerf_cfg.model.background), float(s.near_min))
+                        int(s.sample_budget), str(nerf_cfg.model.background), float(s.near_min),
+                        float(nerf_cfg.model.get("background_radius", 0.0)))
     return SceneSetup(field, render, aabb, gbox, int(s.eval_budget))
 
 

@@ -1,4 +1,9 @@
-"""Loading a trained run (``config.yaml``, ``train.json``, ``checkpoints/``) back into a usable field."""
+"""Loading a trained run (``config.yaml``, ``train.json``, ``checkpoints/``) back into a usable field.
+
+Nothing is initialised to load a run: the parameter and grid templates are abstract (``jax.eval_shape``), the
+optimiser state is never built (inference does not need it), and every restored array is checked against its
+template's shape. A fresh field init plus Adam init cost 6.8 CPU s (27 s wall on the shared 2-core machine) for
+the ``nerf=cpu`` model, mostly XLA compiles; see ``tests/test_nerf_train.py`` for the round trip."""
 
 from __future__ import annotations
 
@@ -9,7 +14,6 @@ from typing import Any
 
 import jax
 import numpy as np
-import optax
 from omegaconf import DictConfig, OmegaConf
 
 from sapling_jax.io.errors import InputError
@@ -17,7 +21,6 @@ from sapling_jax.io.errors import InputError
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint
 from .field import RadianceField, init_field
 from .occupancy import OccupancyGrid, init_grid
-from .optim import make_optimizer
 from .scene import SceneSetup, scene_setup, shape_config
 
 
@@ -47,26 +50,34 @@ def load_trained(run_dir: str | Path) -> TrainedField:
     if info is None:
         raise InputError(run_dir / "checkpoints", "run has no checkpoint")
     scene = scene_setup(cfg.nerf, np.asarray(summary["aabb"]), int(summary["n_train_images"]))
-    model, params = init_field(jax.random.PRNGKey(0), scene.field)
-    tx, _ = make_optimizer(cfg.nerf.optim, int(cfg.train.max_steps))
+    model = RadianceField(scene.field)
+    params = jax.eval_shape(lambda k: init_field(k, scene.field)[1], jax.random.PRNGKey(0))
     ema = float(cfg.nerf.optim.ema) > 0
-    template = {"params": params, "opt_state": tx.init(params), "pose_params": info.get("pose_template", {}),
-                "pose_opt_state": optax.EmptyState(), "ema": params if ema else {},
-                "grid": init_grid(int(cfg.nerf.occupancy.resolution)), "step": 0, "n_rays": 0}
+    template = {"params": params, "ema": params if ema else {},
+                "grid": jax.eval_shape(lambda: init_grid(int(cfg.nerf.occupancy.resolution)))}
     state = _restore_loose(info, template, fingerprint(shape_config(cfg)))
     return TrainedField(cfg, model, state["ema"] if ema else state["params"], state["grid"], scene,
                         state["pose_params"], summary, run_dir)
 
 
 def _restore_loose(info: dict, template: dict, fp: str) -> dict:
-    """Restore with the field parts typed by ``template`` and the pose parts as saved (plug-in pytrees)."""
+    """Restore the field parts typed by the abstract ``template`` (shapes checked) and the pose parts as saved
+    (plug-in pytrees); the optimiser state in the file is skipped."""
     from flax import serialization
 
     if info.get("fingerprint") != fp:
-        return restore_checkpoint(info, template, fp)  # raises the "another config" error
-    raw = serialization.msgpack_restore(Path(info["path"]).read_bytes())
-    out = {}
-    for k in ("params", "opt_state", "ema", "grid", "step", "n_rays"):
-        out[k] = serialization.from_state_dict(template[k], raw[k]) if k in raw else template[k]
+        restore_checkpoint(info, template, fp)  # raises the "another config" error
+    path = Path(info["path"])
+    try:
+        raw = serialization.msgpack_restore(path.read_bytes())
+        out = {k: serialization.from_state_dict(template[k], raw[k]) for k in template}
+    except (ValueError, KeyError, TypeError) as err:
+        raise InputError(path, f"checkpoint does not match the model: {err}") from err
+    for (where, want), got in zip(jax.tree_util.tree_flatten_with_path(template)[0], jax.tree_util.tree_leaves(out),
+                                  strict=True):
+        if tuple(np.shape(got)) != tuple(want.shape):
+            raise InputError(path, f"checkpoint array {jax.tree_util.keystr(where)} is {np.shape(got)}, "
+                                   f"the model needs {tuple(want.shape)}")
+    out = jax.tree_util.tree_map(lambda want, got: jax.numpy.asarray(got, want.dtype), template, out)
     out["pose_params"] = raw.get("pose_params", {})
     return out
