@@ -46,7 +46,7 @@ from sapling_jax.traits.measure import measure_traits, skeletonize
 from sapling_jax.traits.segmentation import radius_sweep, segment_leaves, wood_scores
 
 PC_SKELETOR_MS_PER_POINT = (1.1, 1.7)
-STAGES = ("accurate", "over", "segmentation", "subtree-skeleton", "features")
+STAGES = ("accurate", "over", "segmentation", "subtree-skeleton", "features", "leafwood")
 
 
 def sapling_cloud(n_points: int | None, seed: int = 0, season: str = "summer", density: float | None = None):
@@ -80,7 +80,7 @@ def _stage(args) -> dict:
     elif stage == "subtree-skeleton":  # the light over-skeleton of the default config (leaf-off check)
         sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
         contracted = len(sk.contraction.points)
-    elif stage == "features":  # the default leaf rule: features, two-stage P(wood), smoothing, leaf-off check
+    elif stage == "features":  # the raw-point feature rule (demo_s01 model): features, P(wood), smoothing, leaf-off
         from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
         from sapling_jax.traits.features import neighbours
         from sapling_jax.traits.height import stem_height
@@ -96,6 +96,17 @@ def _stage(args) -> dict:
         p = smooth(cascade_probability(stages, wood_features(xyz, height, knn), xyz, knn[1]), xyz, 8, 2, knn[1])
         segment_features(xyz, p, model["threshold"], sk.tree, (sk.contraction.points, sk.contraction.contracted),
                          0.24 * height.height_m)
+        contracted = 0
+    elif stage == "leafwood":  # the voxel rule (mixed model): ground, voxel pyramid features, MLP, leaf-off check
+        from sapling_jax.traits.height import stem_height
+        from sapling_jax.traits.leafwood import segment_voxel_features, voxel_model_from_config
+
+        sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
+        height = stem_height(xyz)
+        t0, c0 = time.perf_counter(), time.process_time()
+        model = voxel_model_from_config(_config("traits/wood/mixed.yaml"))
+        segment_voxel_features(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z, sk.tree,
+                               (sk.contraction.points, sk.contraction.contracted))
         contracted = 0
     else:  # segmentation step on a given over-skeleton (built outside the timing)
         t_sk = skeletonize(xyz, {"down_sample": 0.004}).tree
@@ -123,7 +134,8 @@ def speed(sizes: list[int], stages: list[str]) -> None:
             peer = (f"PC-Skeletor {PC_SKELETOR_MS_PER_POINT[0]}-{PC_SKELETOR_MS_PER_POINT[1]} ms/pt "
                     f"(x{PC_SKELETOR_MS_PER_POINT[0] / per_c:.1f}-{PC_SKELETOR_MS_PER_POINT[1] / per_c:.1f} per "
                     f"contracted pt)" if r["contracted"] else
-                    f"limit 10 s per 1e6 pts -> {r['wall_s'] * 1e6 / r['n']:.2f} s per 1e6")
+                    f"limit 10 s per 1e6 pts (2 cores) -> {r['wall_s'] * 1e6 / r['n']:.2f} s wall, "
+                    f"{r['cpu_s'] * 1e6 / r['n']:.2f} s CPU per 1e6")
             print(f"{stage:<18} {r['n']:>8} {r['contracted']:>10} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
                   f"{per_in:>9.4f} {per_c:>11.4f} {r['peak_rss_mb']:>8.0f}   {peer}", flush=True)
 
@@ -305,23 +317,29 @@ def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_ro
             continue
         for share, sigma in AUGMENT if c["source"] == "truth" else ((1.0, 0.0),):
             keep = rng.random(len(c["xyz"])) < share
-            clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep]))
-    data = [voxel_training_set(xyz, labels, levels_m, ground) for xyz, labels in clouds]
+            clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"]))
+    data = []
+    for xyz, labels, source in clouds:  # a TLS column weighs as much as a truth cloud's len(AUGMENT) copies
+        f, y, c, w = voxel_training_set(xyz, labels, levels_m, ground)
+        data.append((f, y, c, w * (len(AUGMENT) if source == "tls" else 1.0)))
     stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed)
     model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
-    thresholds = []
-    for xyz, labels in clouds:
+    thresholds = {"truth": [], "tls": []}
+    for xyz, labels, source in clouds:
         if (labels == 1).any() and (labels == 0).any():
             xyz = xyz - xyz.mean(axis=0)
             h = stem_height(xyz)
             p, g = voxel_wood_probability(xyz, model, float(xyz[h.inliers, 2].min()), h.top_z)
             known = ~g & (labels < 2)
-            thresholds.append(float(np.quantile(p[known], np.mean(labels[known] == 1))))
-    model.threshold = float(np.median(thresholds))
+            thresholds[source].append(float(np.quantile(p[known], np.mean(labels[known] == 1))))
+    model.threshold = float(np.mean([np.median(t) for t in thresholds.values()]))  # sources weigh alike
+    per_source = ", ".join(f"{k} {np.min(t):.3f}-{np.max(t):.3f} (median {np.median(t):.3f})"
+                           for k, t in thresholds.items())
     tag = ", ".join(FIT_SAPLINGS)
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
               f"# {tag} (truth clouds as sampled / noised 3 mm / 35 % + 5 mm; TLS columns); {n_stages}-stage MLP;\n"
-              f"# threshold: median over those clouds of the P(wood) that gives each its true LWR.\n")
+              f"# a TLS column weighs as much as a truth cloud's copies; threshold: mean over the 2 sources of the\n"
+              f"# median over their clouds of the P(wood) that gives each cloud its true LWR.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
            "threshold": model.threshold,
            "smooth_k": smooth_k,
@@ -329,7 +347,7 @@ def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_ro
     write_text(out, header + yaml.safe_dump(cfg, default_flow_style=None, sort_keys=False, width=100_000))
     n_weights = sum(w.size + b.size for m in stages for w, b in m.layers)
     print(f"wrote {out}: {len(data)} clouds, {sum(len(d[1]) for d in data)} voxels, threshold {model.threshold:.3f} "
-          f"(per cloud {np.min(thresholds):.3f}-{np.max(thresholds):.3f}), {n_weights} weights", flush=True)
+          f"(per cloud: {per_source}), {n_weights} weights", flush=True)
 
 
 def rounded(obj):
@@ -423,17 +441,15 @@ def plot_leafwood(rows: list[dict], path) -> None:
     from sapling_jax.io import atomic_path
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
-    for source, marker in (("truth", "o"), ("tls", "s"), ("nerf", "^")):
-        for part, fill in (("fit", "none"), ("held", None)):
+    for source, marker, colour in (("truth", "o", "C0"), ("tls", "s", "C1"), ("nerf", "^", "C2")):
+        for part, face in (("fit", "none"), ("held", colour)):
             q = [r for r in rows if r["source"] == source and r["set"] == part and r["truth_lwr"]]
             if not q:
                 continue
-            kw = {"facecolors": "none"} if fill else {}
-            sc = ax[0].scatter([r["truth_lwr"] for r in q], [r["lwr"] for r in q], marker=marker,
-                               label=f"{source} ({part})", **kw)
+            kw = {"marker": marker, "edgecolors": colour, "facecolors": face, "label": f"{source} ({part})"}
+            ax[0].scatter([r["truth_lwr"] for r in q], [r["lwr"] for r in q], **kw)
             if source != "nerf":
-                ax[1].scatter([r["truth_lwr"] for r in q], [r["wood_f1"] for r in q], marker=marker,
-                              color=sc.get_edgecolor()[0] if fill else None, label=f"{source} ({part})", **kw)
+                ax[1].scatter([r["truth_lwr"] for r in q], [r["wood_f1"] for r in q], **kw)
     top = max([r["truth_lwr"] for r in rows if r["truth_lwr"]] + [1.0]) * 1.1
     x = np.array([0, top])
     ax[0].plot(x, x, "k-", lw=0.8)

@@ -149,3 +149,15 @@ def segment_voxel_features(xyz: np.ndarray, model: VoxelWoodModel, base_z: float
     return segment_features(xyz, np.where(ground, np.inf, p), t, tree, contraction, leaf_off_length_m,
                             min_bushiness, f"features: P(wood) <= {t:.3f} on {model.voxel_m * 100:g} cm voxels, "
                             f"model {model.fitted_on}; {int(ground.sum())} ground points", other=ground)
+
+
+def segment_from_config(xyz: np.ndarray, leaf_cfg: Mapping, base_z: float, top_z: float, tree: TreeGraph,
+                        contraction: tuple[np.ndarray, np.ndarray]) -> LeafWood:
+    """:func:`segment_voxel_features` with a traits config's ``leaf`` mapping (``rule: features``, ``model`` a
+    voxel model from ``configs/traits/wood``, ``threshold``: ``model`` or a number, the leaf-off check's
+    ``leaf_off_length_m`` and ``min_bushiness``)."""
+    threshold = leaf_cfg.get("threshold", "model")
+    return segment_voxel_features(xyz, voxel_model_from_config(leaf_cfg["model"]), base_z, top_z, tree, contraction,
+                                  float(leaf_cfg.get("leaf_off_length_m", 0.2)),
+                                  float(leaf_cfg.get("min_bushiness", 1.4)),
+                                  None if threshold == "model" else float(threshold))

@@ -1,0 +1,140 @@
+"""Source-invariant leaf/wood rule (``traits.leafwood``): voxels, ground plane, metric-ball features and the MLP
+against analytic answers; the fitted model (``configs/traits/wood/mixed.yaml``) against the truth labels of an
+unseen synthetic sapling sampled at two densities and standing on a ground plane."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sapling_jax.synth.mesh import sample_surface
+from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, season_variant
+from sapling_jax.traits.classifier import fit_mlp, mlp_probability, stage_from_config
+from sapling_jax.traits.features import ball_feature_names, ball_features, neighbours
+from sapling_jax.traits.leafwood import ground_mask, voxel_centroids, voxel_model_from_config, voxel_wood_probability
+from sapling_jax.traits.segmentation import wood_scores
+
+MODEL = Path(__file__).resolve().parents[1] / "configs" / "traits" / "wood" / "mixed.yaml"
+
+
+def column(name: str) -> int:
+    return ball_feature_names([0.08]).index(f"{name}@8cm")
+
+
+def test_voxel_centroids_are_the_means_of_their_points():
+    rng = np.random.default_rng(0)
+    cell = np.vstack([np.zeros((1, 3), int), rng.integers(0, 4, (500, 3))])
+    xyz = (cell + rng.uniform(0.01, 0.99, (501, 3))) * 0.01  # points strictly inside 1 cm voxels
+    xyz[0] = 0.0  # the grid starts at the cloud's minimum
+    c, inverse = voxel_centroids(xyz, 0.01)
+    assert len(c) == len(np.unique(cell, axis=0))
+    for v in range(len(c)):
+        assert np.allclose(c[v], xyz[inverse == v].mean(axis=0))
+        assert len(np.unique(cell[inverse == v], axis=0)) == 1
+
+
+def test_ground_plane_is_found_under_a_stem_and_absent_without_ground():
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-0.8, 0.8, (20_000, 2))
+    plane = np.column_stack([xy, 0.05 * xy[:, 0] - 0.03 * xy[:, 1] + rng.normal(0, 0.003, len(xy))])  # tilted
+    t = rng.uniform(0, 2 * np.pi, 3000)
+    stem = np.column_stack([0.01 * np.cos(t), 0.01 * np.sin(t), rng.uniform(0, 0.8, 3000)])
+    g = ground_mask(np.vstack([plane, stem]))
+    assert g[:len(plane)].mean() > 0.99
+    assert g[len(plane):].mean() < 0.03  # the stem's first 2 cm
+    assert not ground_mask(stem).any()  # a stem alone: its cells' lowest points are no plane
+
+
+def test_ball_features_of_a_line_and_a_plane_do_not_depend_on_density():
+    rng = np.random.default_rng(2)
+    for n in (2000, 8000):  # 4x the density
+        line = np.column_stack([rng.uniform(0, 1, n // 4), np.zeros(n // 4), np.zeros(n // 4)])
+        plane = np.column_stack([rng.uniform(0, 1, (n, 2)), np.zeros(n)])
+        for xyz, dim in ((line, 1.0), (plane, 2.0)):
+            inner = np.all(np.abs(xyz[:, :2] - 0.5) < 0.3, axis=1) if dim == 2 else np.abs(xyz[:, 0] - 0.5) < 0.3
+            f = ball_features(xyz, *neighbours(xyz, 400), 0.08)[inner]
+            assert np.median(f[:, column("dimension")]) == pytest.approx(dim, abs=0.15)
+            if dim == 1:
+                assert np.median(f[:, column("linearity")]) > 0.99
+            else:
+                assert np.median(f[:, column("sphericity")]) < 1e-6  # λ3 = 0: flat
+                assert np.median(f[:, column("planarity")]) > np.median(f[:, column("linearity")])
+                assert np.median(f[:, column("normal_z")]) > 0.999
+
+
+def test_mlp_recovers_a_circular_boundary_and_round_trips():
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1, 1, (20_000, 2))
+    y = np.hypot(x[:, 0], x[:, 1]) < 0.6  # no linear or quadratic-free boundary
+    model = fit_mlp(x, y, ["a", "b"], steps=1500, hidden=(32, 32))
+    test = rng.uniform(-1, 1, (5000, 2))
+    truth = np.hypot(test[:, 0], test[:, 1]) < 0.6
+    assert np.mean((mlp_probability(model, test) > 0.5) == truth) > 0.97
+    again = stage_from_config(model.as_dict())
+    assert np.allclose(mlp_probability(again, test), mlp_probability(model, test), atol=1e-6)
+    bad = model.as_dict()
+    bad["layers"] = bad["layers"][1:]
+    with pytest.raises(ValueError, match="sizes disagree"):
+        stage_from_config(bad)
+
+
+@pytest.fixture(scope="module")
+def sapling():
+    """An unseen 0.8 m broadleaf (seed 7; the model was fitted on the demo and plot worlds' saplings)."""
+    s = season_variant(grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(7)), "summer")
+    return sapling_mesh(s, 1, np.random.default_rng(8))
+
+
+def segment(xyz: np.ndarray):
+    model = voxel_model_from_config(yaml.safe_load(MODEL.read_text()))
+    p, ground = voxel_wood_probability(xyz, model, 0.0, float(xyz[:, 2].max()))
+    return (p <= model.threshold) & ~ground, ground
+
+
+def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
+    """Measured: wood F1 0.64 / 0.68, LWR +14 % / −6 % of truth at 2e4 / 9e4 points per m² (truth mesh
+    samples ~3 mm and ~1.6 mm apart); floors sit below."""
+    lwr = []
+    for density in (20_000.0, 90_000.0):
+        xyz, _, face = sample_surface(sapling, density, np.random.default_rng(9))
+        labels = sapling.labels[face]
+        leaf, _ = segment(xyz)
+        truth = (labels == 1).sum() / (labels == 0).sum()
+        lwr.append(leaf.sum() / (~leaf).sum())
+        assert wood_scores(leaf, labels)["wood_f1"] > 0.55
+        assert abs(lwr[-1] - truth) < 0.3 * truth
+    assert abs(lwr[0] - lwr[1]) < 0.3 * min(lwr)  # 4.5x the density moves the LWR by under 30 %
+
+
+def test_mixed_model_sets_the_ground_aside(sapling):
+    xyz, _, face = sample_surface(sapling, 20_000.0, np.random.default_rng(9))
+    labels = sapling.labels[face]
+    rng = np.random.default_rng(10)
+    xy = rng.uniform(-0.8, 0.8, (40_000, 2))
+    ground = np.column_stack([xy, rng.normal(-0.003, 0.002, len(xy))])  # a TLS-like ground under the stem base
+    leaf, other = segment(np.vstack([xyz, ground]))
+    assert other[len(xyz):].mean() > 0.98 and other[:len(xyz)].mean() < 0.02
+    alone, _ = segment(xyz)
+    with_ground = leaf[:len(xyz)].sum() / max((~leaf[:len(xyz)] & ~other[:len(xyz)]).sum(), 1)
+    assert with_ground == pytest.approx(alone.sum() / (~alone).sum(), rel=0.15)
+    assert wood_scores(leaf[:len(xyz)], labels, other_pred=other[:len(xyz)])["wood_f1"] > 0.5
+
+
+def test_winter_sapling_is_wood():
+    """Bare twigs: measured LWR 0.011 from the voxel rule itself (the bushiness check, 1.66 here, does not fire)."""
+    from sapling_jax.traits.leafwood import segment_from_config
+    from sapling_jax.traits.measure import skeletonize
+
+    s = season_variant(grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(7)), "winter")
+    mesh = sapling_mesh(s, 1, np.random.default_rng(8))
+    xyz, _, face = sample_surface(mesh, 40_000.0, np.random.default_rng(9))
+    assert (mesh.labels[face] == 0).all()  # bare twigs only
+    cfg = yaml.safe_load((MODEL.parents[1] / "default.yaml").read_text())["leaf"]
+    cfg.update(model=yaml.safe_load(MODEL.read_text()), threshold="model")
+    sk = skeletonize(xyz, yaml.safe_load((MODEL.parents[1] / "skeleton" / "subtree.yaml").read_text()))
+    lw = segment_from_config(xyz, cfg, 0.0, float(xyz[:, 2].max()), sk.tree,
+                             (sk.contraction.points, sk.contraction.contracted))
+    assert lw.lwr < 0.05 and lw.rule == "features"
