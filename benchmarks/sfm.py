@@ -3,6 +3,7 @@
     python benchmarks/sfm.py real               # COLMAP on all 81 fruit_nerf images vs its transforms.json
     python benchmarks/sfm.py synth [--world D]  # a synthetic dome vs ground truth (renders a 192×144 world if no D)
     python benchmarks/sfm.py synth --world D --merge RUN/map/merge  # aligned to the merged trajectory in M1
+    python benchmarks/sfm.py synth --world D --merge M --dome all     # every dome: one table row each
 
 Real: registration rate, aligned camera-centre RMSE relative to the scene size, runtime (wall and process
 CPU seconds: on a shared machine the wall time says little, CPU / 2 bounds the idle 2-core wall time).
@@ -80,7 +81,7 @@ def synth_world(args) -> Path:
 def synth(args) -> dict:
     world_dir = synth_world(args)
     gt = world_dir / "ground_truth"
-    dome = json.loads((gt / "domes.json").read_text())[args.dome]
+    dome = json.loads((gt / "domes.json").read_text())[int(args.dome)]
     world = json.loads((gt / "world.json").read_text())
     T_M_W = np.asarray(world["sessions"][dome["session"]]["T_M_W"])
     session = read_session(world_dir / "sessions" / dome["session"])
@@ -137,6 +138,22 @@ def synth(args) -> dict:
             "runtime_s": res.stats["runtime_s"], "wall_s": wall, "cpu_s": cpu}
 
 
+def table(args) -> None:
+    """One row per dome of ``--world``: the issue's figures beside the SLAM floor at the dome."""
+    n = len(json.loads((Path(args.world) / "ground_truth" / "domes.json").read_text()))
+    print(f"{'dome':>4} {'reg %':>6} {'centre cm':>9} {'max cm':>6} {'rot° med':>8} {'rot° max':>8} {'scale %':>7} "
+          f"{'SLAM floor cm':>13} {'drift-removed cm':>16} {'CPU s':>6}")
+    for k in range(n):
+        r = synth(argparse.Namespace(**{**vars(args), "dome": k}))
+        print(f"{k:>4} {100 * r['registration_rate']:6.1f} {100 * r['centre_rmse_m']:9.2f} "
+              f"{100 * r['centre_max_m']:6.1f} {r['rot_median_deg']:8.2f} {r['rot_max_deg']:8.2f} "
+              f"{100 * r['scale_error']:7.2f} "
+              f"{100 * r['slam_centre_rmse_m']:13.2f} {100 * r['drift_removed_centre_rmse_m']:16.2f} {r['cpu_s']:6.1f}",
+              flush=True)
+    print("target: ≥ 90 % registered; centre < 2 cm, rotation < 0.5°, scale error < 1 % (floor: the merged SLAM's own "
+          "camera-centre error at the dome, which an alignment to it inherits)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("which", choices=["real", "synth"])
@@ -146,10 +163,13 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=192)
     ap.add_argument("--height", type=int, default=144)
     ap.add_argument("--merge", help="synth: a merge stage's output folder (align to its trajectories in M1)")
-    ap.add_argument("--dome", type=int, default=0)
+    ap.add_argument("--dome", default="0", help="synth: index in domes.json, or 'all' (needs --world)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cfg", default="{}", help='synth: SfmConfig overrides as JSON, e.g. \'{"colmap": {...}}\'')
     args = ap.parse_args()
+    if args.which == "synth" and args.dome == "all":
+        table(args)
+        return
     out = real(args) if args.which == "real" else synth(args)
     targets = {"real": "report (no target): registration rate, RMSE / scene size, runtime on 2 cores",
                "synth": "≥ 90 % registered; centre < 0.02 m, rotation < 0.5°, scale error < 1 %"}

@@ -187,3 +187,24 @@ def test_reference_frames_are_the_slam_poses_of_the_kept_images():
     T_abs = ref.T_frame_cam.copy()
     T_abs[:, :3, 3] += ref.offset
     np.testing.assert_allclose(T_abs, T_slam[[0, 1, 2, 4]], atol=1e-9)
+
+
+def test_mad_tightened_threshold_rejects_near_misses_the_fixed_one_keeps():
+    # 40 SLAM centres with 1 cm noise; four wrong registrations 6–8 cm off, inside the fixed 0.1 m threshold
+    rng = np.random.default_rng(7)
+    T_M = _dome_poses(40, rng, radius=1.2)
+    S_true = _sim3(0.25, Rotation.from_euler("xyz", [0.3, -0.2, 1.1]).as_matrix(), [3.0, -1.0, 0.5])
+    T_F = T_M.copy()
+    T_F[:, :3, 3] = (T_M[:, :3, 3] - S_true[:3, 3]) @ S_true[:3, :3] / 0.25**2  # inverse Sim(3) of the centres
+    noisy = T_M.copy()
+    noisy[:, :3, 3] += rng.normal(0, 0.01 / np.sqrt(3), (40, 3))
+    wrong = [3, 11, 22, 35]
+    d = rng.normal(size=(4, 3))
+    noisy[wrong, :3, 3] += 0.07 * d / np.linalg.norm(d, axis=1, keepdims=True)
+    fixed = align_to_slam(T_F, noisy, threshold_m=0.1, mad_k=None)
+    tight = align_to_slam(T_F, noisy, threshold_m=0.1, mad_k=3.0)
+    assert fixed.inliers[wrong].all() and fixed.threshold_m == 0.1
+    assert not tight.inliers[wrong].any() and tight.inliers.sum() >= 34
+    # residual norms of 1 cm RMS noise have a median ≈ 0.9 cm: 3 × 1.4826 × median ≈ 4 cm
+    assert 0.03 < tight.threshold_m < 0.05
+    assert abs(tight.scale / 0.25 - 1) < abs(fixed.scale / 0.25 - 1) + 1e-4

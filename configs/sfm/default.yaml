@@ -36,6 +36,8 @@ allow_partial: false
 inlier_threshold_m: 0.1      # Umeyama inlier distance in map metres (null: inlier_threshold_rel x scene size)
 inlier_threshold_rel: 0.05
 ransac_iterations: 1000
+mad_k: 3.0                   # then tighten the inlier distance to 3 x the MAD spread of the residuals (null: fixed)
+max_rot_deg: 2.0             # dome mode: registered images whose rotation misses the SLAM camera's by more are outliers
 min_spread: 0.01             # camera centres flatter than this (2nd/1st singular value) count as collinear
 warn_rmse_m: 0.1
 drop_outliers: true          # registered images that are Umeyama outliers are left out of transforms.json

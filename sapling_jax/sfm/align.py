@@ -59,11 +59,17 @@ def align_to_slam(
     iterations: int = 1000,
     seed: int = 0,
     min_spread: float = 0.01,
+    mad_k: float | None = 3.0,
+    min_threshold_frac: float = 0.3,
 ) -> Alignment:
     """Robust Umeyama ``c^M ≈ s R c^F + t`` over the centres of paired camera poses (N, 4, 4).
 
     The inlier threshold is ``threshold_m`` in target units, or ``threshold_rel`` × the target's
-    :func:`scene_extent` when ``threshold_m`` is None (a reference of unknown scale).
+    :func:`scene_extent` when ``threshold_m`` is None (a reference of unknown scale). With ``mad_k``
+    the fit is repeated with the threshold tightened to ``mad_k · σ``, ``σ = 1.4826 · median`` of the
+    first fit's inlier residuals (the MAD estimate of their spread), no lower than ``min_threshold_frac``
+    of the first threshold: a fixed 0.1 m lets a wrong registration 8–10 cm off its SLAM centre weigh in
+    when the good ones sit within ~1.5 cm (plot preset: σ ≈ 1.5 cm, tightened threshold ≈ 4.5 cm).
     Raises ``sapling_jax.geometry.DegenerateError`` for < 3 pairs or (near-)collinear centres: the
     second singular value of the centred target centres below ``min_spread`` × the first leaves the
     rotation about their line unobservable (noise would pick it).
@@ -81,6 +87,16 @@ def align_to_slam(
     mu_F, mu_M = c_F.mean(0), c_M.mean(0)
     R, t, s, inliers = robust_umeyama(c_F - mu_F, c_M - mu_M, with_scale=True, threshold=thr, iterations=iterations,
                                       seed=seed)
+    if mad_k is not None:
+        r = np.linalg.norm(s * (c_F - mu_F) @ R.T + t - (c_M - mu_M), axis=1)
+        tight = min(thr, max(min_threshold_frac * thr, mad_k * 1.4826 * float(np.median(r[inliers]))))
+        if tight < thr and (r < tight).sum() >= 3:
+            try:
+                R, t, s, inliers = robust_umeyama(c_F - mu_F, c_M - mu_M, with_scale=True, threshold=tight,
+                                                  iterations=iterations, seed=seed)
+                thr = tight
+            except DegenerateError:  # the tight inliers alone are degenerate: keep the first fit
+                pass
     S = sim3_matrix(s, R, t + mu_M - s * R @ mu_F)
     residuals = np.linalg.norm(sim3_transform_points(S, c_F) - c_M, axis=1)
     return Alignment(S, float(s), np.asarray(inliers, bool), residuals, thr)

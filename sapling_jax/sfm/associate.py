@@ -5,8 +5,9 @@ the position, either a straight line (``"linear"``) or a cubic Hermite curve who
 central-difference velocities at the two poses (``"cubic"``, Catmull–Rom for non-uniform stamps).
 A walker circling a sapling at radius ``r`` with a pose every ``h`` s turns ``θ = ω h`` between
 poses; the chord cuts the arc by up to ``r (1 − cos θ/2) ≈ r θ² / 8`` and on average pulls the
-cameras inwards by ``≈ r θ² / 12`` — a dome that looks ``θ²/12`` smaller to Umeyama (plot preset,
-1 Hz poses, ``θ ≈ 0.3``: −0.3 … −0.8 % scale, 1.2–1.3 cm RMS). The cubic's error is ``O(h⁴)``.
+cameras inwards by ``≈ r θ² / 12`` — a dome that looks ``θ²/12`` smaller to Umeyama. Plot preset
+(1 Hz poses, true poses sampled and interpolated at the 18 domes' image stamps): linear −0.27 … −0.76 %
+scale, 0.8–1.4 cm RMS on the 14 smooth windows; cubic −0.08 … +0.08 %, 0.4–0.9 cm (``O(h⁴)`` on smooth motion).
 An image has no SLAM pose when it lies outside the trajectory or its bracketing poses are more than
 ``max_gap_ns`` apart (a gap in the SLAM output, not something to bridge by interpolation).
 """
