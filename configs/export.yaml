@@ -24,6 +24,8 @@ ground: null              # a LiDAR map in the run's frame (the merged map in M1
 ground_tol: 0.05          # … by more than this (m)
 ground_cell_m: 0.25       # ground grid cell (2nd-percentile height, then a 3x3 minimum)
 floaters_above_eps: 0.03  # drop eps-graph components wholly above the largest one (a sheet on the box top); 0 = off
+floaters_gap: 0.0         # ... starting more than this (m) above its top (the leader's tip is often a piece of its own)
+floaters_box_top: false   # ... and every other component that reaches the box's top face (the background's fog)
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
 normals: true
 seed: 0

@@ -59,7 +59,9 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
         cloud = drop_below_ground(cloud, ground, float(cfg.get("ground_tol", 0.05)))
     if float(cfg.outliers.std_ratio) > 0:
         cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
-    return drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)))
+    box_top = float(np.asarray(tf.scene.aabb)[1, 2]) if bool(cfg.get("floaters_box_top", False)) else None
+    return drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)), float(cfg.get("floaters_gap", 0.0)),
+                               box_top)
 
 
 def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> GroundGrid:

@@ -130,3 +130,21 @@ def test_pieces_floating_above_the_crown_are_dropped_not_those_beside_it():
     assert len(kept) == len(stem) + len(twig)
     assert kept[:, 2].max() == pytest.approx(0.9)  # the height is the twig's, not the sheet's 0.97
     assert len(drop_floaters_above(cloud, eps=0.0)) == len(cloud)
+
+
+def test_the_leaders_tip_above_a_gap_is_kept_and_fog_reaching_the_box_top_is_not():
+    """A tip piece starting 4 cm above the crown's top is kept with ``gap = 5 cm``; a fog piece starting as low
+    reaches the box top (0.98) and is dropped with ``box_top``; without them the old rule drops both."""
+    from sapling_jax.io import Cloud
+    from sapling_jax.nerf.export import drop_floaters_above
+
+    rng = np.random.default_rng(1)
+    stem = np.column_stack([rng.normal(0, 0.003, 2000), rng.normal(0, 0.003, 2000), rng.uniform(0, 0.7, 2000)])
+    tip = np.column_stack([np.zeros(20), np.zeros(20), np.linspace(0.74, 0.84, 20)])  # 4 cm above the top
+    fog = np.stack(np.meshgrid(*[np.arange(0.2, 0.41, 0.02)] * 2, np.arange(0.74, 0.981, 0.02)), -1).reshape(-1, 3)
+    cloud = Cloud(np.concatenate([stem, tip, fog]))  # the fog: a 2 cm lattice up to the box top
+    assert len(drop_floaters_above(cloud, eps=0.03).xyz) == len(stem)
+    kept = drop_floaters_above(cloud, eps=0.03, gap=0.05, box_top=0.98).xyz
+    assert len(kept) == len(stem) + len(tip)
+    assert kept[:, 2].max() == pytest.approx(0.84)
+    assert len(drop_floaters_above(cloud, eps=0.03, gap=0.05).xyz) == len(cloud)  # no box: the fog stays

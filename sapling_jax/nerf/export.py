@@ -177,12 +177,15 @@ def remove_outliers(cloud: Cloud, k: int = 20, std_ratio: float = 2.0) -> Cloud:
     return cloud.select(np.sort(np.asarray(idx, dtype=np.int64)))
 
 
-def drop_floaters_above(cloud: Cloud, eps: float = 0.03) -> Cloud:
-    """Without the pieces floating above the crown: the connected components of the ``eps``-radius graph
-    lying wholly above the top of the largest one (the sapling with its ground) are dropped.
+def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_top: float | None = None) -> Cloud:
+    """Without the pieces floating above the crown: of the connected components of the ``eps``-radius graph,
+    those starting more than ``gap`` above the top ``z_top`` of the largest one (the sapling with its ground)
+    are dropped, and with ``box_top`` also every other component reaching within ``eps`` of the box's top face.
 
     Height is measured from the cloud (``traits``), so one sheet of density at the top of the box sets it;
-    a piece beside or below the crown, such as a twig the export found unconnected, is kept."""
+    a piece beside or below the crown, such as a twig the export found unconnected, is kept. The leader's last
+    centimetres are often such a piece, a few cm above ``z_top`` (hence ``gap``); the fog the background paints
+    above the crown reaches up to the box top, which the sapling, boxed with a margin, does not."""
     if len(cloud) < 2 or eps <= 0:
         return cloud
     from scipy.sparse import coo_matrix
@@ -194,10 +197,16 @@ def drop_floaters_above(cloud: Cloud, eps: float = 0.03) -> Cloud:
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     z = cloud.xyz[:, 2]
-    top = z[label == np.argmax(np.bincount(label))].max()
+    main = np.argmax(np.bincount(label))
+    top = z[label == main].max()
     lowest = np.full(label.max() + 1, np.inf)
+    highest = np.full(label.max() + 1, -np.inf)
     np.minimum.at(lowest, label, z)
-    return cloud.select(np.flatnonzero(lowest[label] <= top))
+    np.maximum.at(highest, label, z)
+    keep = lowest <= top + gap
+    if box_top is not None:
+        keep &= (highest < box_top - eps) | (np.arange(len(keep)) == main)
+    return cloud.select(np.flatnonzero(keep[label]))
 
 
 def drop_below_ground(cloud: Cloud, ground: GroundGrid, tol: float = 0.05) -> Cloud:
