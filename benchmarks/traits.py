@@ -453,7 +453,7 @@ def plot_leafwood(rows: list[dict], path) -> None:
     top = max([r["truth_lwr"] for r in rows if r["truth_lwr"]] + [1.0]) * 1.1
     x = np.array([0, top])
     ax[0].plot(x, x, "k-", lw=0.8)
-    ax[0].fill_between(x, 0.75 * x, 1.25 * x, color="0.85", label="±25 %")
+    ax[0].fill_between(x, 0.75 * x, 1.25 * x, color="0.85", label="±25 %", zorder=0)
     ax[0].set(xlabel="true LWR", ylabel="estimated LWR", title="leaf/wood ratio (voxel feature rule)")
     ax[1].axhline(0.8, color="k", lw=0.8)
     ax[1].set(xlabel="true LWR", ylabel="wood F1", ylim=(0, 1), title="wood F1 (goal >= 0.8)")

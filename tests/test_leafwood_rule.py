@@ -95,7 +95,7 @@ def segment(xyz: np.ndarray):
 
 
 def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
-    """Measured: wood F1 0.64 / 0.68, LWR +14 % / −6 % of truth at 2e4 / 9e4 points per m² (truth mesh
+    """Measured: wood F1 0.62 / 0.66, LWR −7 % / −22 % of truth at 2e4 / 9e4 points per m² (truth mesh
     samples ~3 mm and ~1.6 mm apart); floors sit below."""
     lwr = []
     for density in (20_000.0, 90_000.0):
@@ -124,7 +124,7 @@ def test_mixed_model_sets_the_ground_aside(sapling):
 
 
 def test_winter_sapling_is_wood():
-    """Bare twigs: measured LWR 0.011 from the voxel rule itself (the bushiness check, 1.66 here, does not fire)."""
+    """Bare twigs: a low LWR from the voxel rule itself (the bushiness check, 1.66 here, does not fire)."""
     from sapling_jax.traits.leafwood import segment_from_config
     from sapling_jax.traits.measure import skeletonize
 
