@@ -1,7 +1,13 @@
 """Accurate skeleton against synthetic ground truth: bifurcations (deg ≥ 3 and Σ(deg − 2)), height, time.
 
     python benchmarks/skeleton.py [WORLD ...] [--config configs/traits/skeleton/accurate.yaml] [--set key=value]
-                                  [--fit plot:summer] [--out /tmp/skeleton_bench.json]
+                                  [--fit plotw:summer] [--out /tmp/skeleton_bench.json]
+    python benchmarks/skeleton.py [WORLD ...] --change [--set match_tol_m=0.02]
+
+``--change``: each sapling's summer → late-summer pair of truth clouds (one first-order branch broken off
+between them) through the traits (``configs/traits.yaml``) and ``detect_change`` (``configs/change.yaml``);
+the truth break is the summer graph's nodes missing from the late-summer graph. A lost part counts as the
+broken branch when its centroid lies within 5 cm of those nodes; its base is compared with the break point.
 
 For every truth cloud ``WORLD/ground_truth/saplings/<id>/<season>/cloud.ply`` (default worlds: the demo's
 ``/tmp/demo_run/world`` and the plot's ``/tmp/plotw``) the height (above the world's ground under the sapling)
@@ -55,14 +61,68 @@ def measure(cloud_path: Path, sap: dict, cfg: dict) -> dict:
             "n_contracted": len(sk.contraction.points), "cpu_s": cpu, "wall_s": wall}
 
 
+def change(worlds: list[Path], overrides: list[str]) -> None:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+    from scipy.spatial import cKDTree
+
+    from sapling_jax.traits.change import ChangeParams, detect_change
+    from sapling_jax.traits.measure import measure_traits
+
+    with initialize_config_dir(str(REPO / "configs"), version_base=None):
+        tcfg = OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits, resolve=True)
+        ccfg = OmegaConf.to_container(compose("change", overrides=["before=none", "after=none", *overrides]).change)
+    pairs: dict = {}
+    for world, sid, season, path, truth, sap in truth_clouds(worlds):
+        pairs.setdefault((world, sid), {})[season] = (path, truth, sap)
+    found = 0
+    for (world, sid), by_season in pairs.items():
+        if not {"summer", "late_summer"} <= set(by_season):
+            continue
+        clouds, traits, graphs = [], [], []
+        for season in ("summer", "late_summer"):
+            path, truth, sap = by_season[season]
+            cloud = read_cloud(path)
+            clouds.append(cloud)
+            t = time.process_time()
+            traits.append(measure_traits(cloud, {**tcfg, "ground_z": float(sap["position_W"][2])}, name=season))
+            graphs.append(json.loads((path.parent / "graph.json").read_text()))
+            print(f"  {world.name} {sid} {season}: traits in {time.process_time() - t:.1f} s CPU", flush=True)
+        summer, late = (np.asarray(g["nodes_xyz"]) for g in graphs)
+        d, _ = cKDTree(late).query(summer)
+        lost = d > 1e-6  # summer graph nodes missing from late summer: the broken branch
+        gone = summer[lost]
+        d_stub, i_stub = cKDTree(late).query(gone)
+        break_xyz = late[i_stub[np.argmin(d_stub)]]
+        edges = np.asarray(graphs[0]["edges"])
+        cut = edges[lost[edges[:, 1]]]
+        truth_len = float(np.linalg.norm(summer[cut[:, 1]] - summer[cut[:, 0]], axis=1).sum())
+        ch = detect_change(clouds[0].xyz, traits[0], clouds[1].xyz, traits[1], ChangeParams(**ccfg),
+                           clouds[0].labels, clouds[1].labels)
+        near = [float(np.min(np.linalg.norm(gone - b.centroid_xyz, axis=1))) for b in ch.lost]
+        hit = [b for b, n in zip(ch.lost, near) if n < 0.05]
+        found += bool(hit)
+        where = (f"base {100 * np.linalg.norm(hit[0].base_xyz - break_xyz):.1f} cm from the break, length "
+                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m)") if hit else "missed"
+        print(f"{world.name:10s} {sid}: {len(ch.lost)} lost, {len(ch.new)} new parts; broken branch "
+              f"{'DETECTED' if hit else 'MISSED'}: {where}", flush=True)
+    print(f"broken branch detected in {found}/{sum({'summer', 'late_summer'} <= set(v) for v in pairs.values())} "
+          f"saplings")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("worlds", nargs="*", type=Path, default=[Path("/tmp/demo_run/world"), Path("/tmp/plotw")])
     ap.add_argument("--config", type=Path, default=REPO / "configs/traits/skeleton/accurate.yaml")
-    ap.add_argument("--set", nargs="*", default=[], help="key=value (YAML value) over the config")
+    ap.add_argument("--set", nargs="*", default=[], help="key=value (YAML value) over the config (with --change: "
+                    "over configs/change.yaml's change:)")
     ap.add_argument("--fit", nargs="*", default=["plotw:summer"], help="WORLD-DIR-NAME:SEASON of the fit clouds")
     ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
+    ap.add_argument("--change", action="store_true", help="the summer -> late-summer broken-branch check")
     args = ap.parse_args()
+    if args.change:
+        change(args.worlds, [f"change.{kv}" for kv in args.set])
+        return
     cfg = yaml.safe_load(args.config.read_text())
     for kv in args.set:
         k, v = kv.split("=", 1)

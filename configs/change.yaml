@@ -18,5 +18,6 @@ change:
   icp_max_distance_m: 0.05
   icp_iterations: 50
   icp_min_gain: 0.1         # ICP is kept only where it lowers the stable-part RMSE of the identity by 10 %
+  icp_max_rotation_deg: 5.0 # yaw about a stem on flat ground is unobservable: above this, translation-only ICP
   match_tol_m: 0.03         # a skeleton node is matched when the other cloud has a point this close
   min_branch_m: 0.08        # a lost subtree of unmatched nodes shorter than this is noise

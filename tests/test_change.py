@@ -72,3 +72,18 @@ def test_precomputed_traits_read_back_give_the_same_change(sessions, tmp_path):
     (tmp_path / "b" / "traits.json").write_text("{}")
     with pytest.raises(InputError, match="no height_m"):
         read_traits(tmp_path / "b")
+
+
+def test_translation_only_icp_recovers_a_known_shift_and_rotation_angle():
+    from sapling_jax.traits.change import rotation_deg, translation_icp
+
+    rng = np.random.default_rng(3)
+    target = np.c_[rng.uniform(-0.3, 0.3, (2000, 2)), np.zeros(2000)]  # ground disc ...
+    target = np.vstack([target, np.c_[0.012 * np.cos(t := rng.uniform(0, 6.3, 800)), 0.012 * np.sin(t),
+                                      rng.uniform(0, 0.5, 800)]])  # ... and a stem
+    shift = np.array([0.01, -0.015, 0.007])
+    np.testing.assert_allclose(translation_icp(target + shift, target, 0.05, 50), -shift, atol=0.002)
+    c, s = np.cos(np.radians(7.0)), np.sin(np.radians(7.0))
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    assert rotation_deg(T) == pytest.approx(7.0)

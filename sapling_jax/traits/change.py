@@ -1,8 +1,9 @@
 """Change of one sapling between two sessions (before ``B``, after ``A``).
 
 1. Registration ``T_B_A`` by point-to-point ICP (open3d) on the stable parts only: points within
-   ``stem_radius_m`` of the stem (branch order 0 of the accurate skeleton) and ground points (label 2 or
-   the lowest ``ground_band_m``), so lost branches and leaves do not pull the alignment.
+   ``stem_radius_m`` of the bole (branch order 0 of the accurate skeleton, below its lowest branch point) and
+   ground points (label 2 or the lowest ``ground_band_m``), so lost branches and leaves do not pull the
+   alignment; a rotation above ``icp_max_rotation_deg`` (yaw drift about the stem) → translation only.
 2. Cloud-to-cloud distances ``d(a, B)`` and ``d(b, A)`` (nearest neighbour) after registration.
 3. Skeleton matching: skeleton nodes of ``B`` farther than ``match_tol_m`` from the registered ``A``
    cloud are missing; each maximal missing subtree at least ``min_branch_m`` long is a lost branch,
@@ -63,6 +64,7 @@ class ChangeParams:
     icp_max_distance_m: float = 0.05
     icp_iterations: int = 50
     icp_min_gain: float = 0.1
+    icp_max_rotation_deg: float = 5.0
     match_tol_m: float = 0.03
     min_branch_m: float = 0.08
 
@@ -107,9 +109,16 @@ class Change:
 
 def stable_mask(xyz: np.ndarray, traits: SessionTraits, p: ChangeParams,
                 labels: np.ndarray | None = None) -> np.ndarray:
-    """Points on the stem (near order-0 skeleton nodes) or on the ground; ``xyz`` in the input frame."""
-    _, order = branches(traits.tree)
-    d, _ = cKDTree(traits.tree.nodes[order == 0]).query(xyz, k=1, workers=-1)
+    """Points on the bole (near order-0 skeleton nodes below the stem's lowest branch point) or on the ground;
+    ``xyz`` in the input frame. Higher up the stem runs through the crown, whose leaves change between
+    sessions (summer → late summer moved a translation-only fit 4.8 cm off on the synthetic demo's s02)."""
+    tree = traits.tree
+    _, order = branches(tree)
+    stem = order == 0
+    z = tree.nodes[:, 2]
+    forks = stem & (tree.degree >= 3) & (z > traits.ground_z + 2 * p.ground_band_m)  # not the ground's star
+    bole = stem & (z <= z[forks].min()) if forks.any() else stem
+    d, _ = cKDTree(tree.nodes[bole]).query(xyz, k=1, workers=-1)
     mask = (d < p.stem_radius_m) | (xyz[:, 2] < traits.ground_z + p.ground_band_m)
     if labels is not None:
         mask |= labels == 2
@@ -119,8 +128,11 @@ def stable_mask(xyz: np.ndarray, traits: SessionTraits, p: ChangeParams,
 def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Point-to-point ICP ``T_target_source`` (open3d), computed about ``centre`` for float precision.
 
-    A bare stem is a cylinder: rotation about its axis is unobservable and ICP drifts along it. The ICP
-    result is therefore kept only where it lowers the inlier RMSE of the identity by ``min_gain``.
+    A stem is a vertical cylinder and the ground a plane: the yaw about the stem is unobservable and ICP
+    drifts along it (24° on the synthetic demo's s02 summer → late summer, which turned every branch into a
+    lost and a new one). Sessions share the plot map's frame, so a rotation above ``icp_max_rotation_deg``
+    is drift: the fit falls back to a translation-only ICP. The result is kept only where it lowers the
+    inlier RMSE of the identity by ``min_gain``.
     """
     reg_ = o3d.pipelines.registration
 
@@ -130,6 +142,11 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
     reg = reg_.registration_icp(src, dst, p.icp_max_distance_m, np.eye(4),
                                 reg_.TransformationEstimationPointToPoint(),
                                 reg_.ICPConvergenceCriteria(max_iteration=p.icp_iterations))
+    if rotation_deg(np.asarray(reg.transformation)) > p.icp_max_rotation_deg:
+        T = np.eye(4)
+        T[:3, 3] = translation_icp(source - centre, target - centre, p.icp_max_distance_m, p.icp_iterations)
+        reg = reg_.evaluate_registration(src, dst, p.icp_max_distance_m, T)
+        reg.transformation = T
     still = reg_.evaluate_registration(src, dst, p.icp_max_distance_m, np.eye(4))
     if still.fitness >= reg.fitness and still.inlier_rmse * (1 - p.icp_min_gain) <= reg.inlier_rmse:
         reg = still
@@ -137,6 +154,26 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
     C = np.eye(4)
     C[:3, 3] = centre
     return C @ T_c @ np.linalg.inv(C), float(reg.fitness), float(reg.inlier_rmse)
+
+
+def rotation_deg(T: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1.0, 1.0))))
+
+
+def translation_icp(source: np.ndarray, target: np.ndarray, max_distance: float, iterations: int) -> np.ndarray:
+    """``t`` minimising Σ ||s + t − nn(s + t)||² over pairs closer than ``max_distance`` (rotation fixed)."""
+    tree = cKDTree(target)
+    t = np.zeros(3)
+    for _ in range(iterations):
+        d, j = tree.query(source + t, distance_upper_bound=max_distance, workers=-1)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
+            break
+        step = (target[j[ok]] - source[ok] - t).mean(axis=0)
+        t += step
+        if np.linalg.norm(step) < 1e-7:
+            break
+    return t
 
 
 def branch_changes(tree: TreeGraph, other: np.ndarray, T_other: np.ndarray, p: ChangeParams) -> list[BranchChange]:
