@@ -6,10 +6,10 @@
 ``speed``: a synthetic 1 m sapling (``sapling_jax.synth``) sampled to N points; each stage runs in a fresh
 process so its peak RSS is its own: the accurate skeleton (contraction at 8 mm, tree, pruning), the
 over-skeleton contraction (1 mm, capped at ``max_points``), and the segmentation step (tip distances and
-the radius sweep), the light over-skeleton of the default config and the default feature leaf rule
-(features, two-stage P(wood), smoothing, leaf-off check). Peers: PC-Skeletor ≈ 1.1–1.7 ms per point on
-2 cores (REFERENCES.md); goal ≥ 10× faster, segmentation ≤ 10 s per 10⁶ points. Wall and CPU seconds
-are both printed (a shared machine inflates wall time).
+the radius sweep), the light over-skeleton of the default config, the raw-point feature leaf rule
+(features, two-stage P(wood), smoothing, leaf-off check) and the voxel rule ``leafwood``. Peers:
+PC-Skeletor ≈ 1.1–1.7 ms per point on 2 cores (REFERENCES.md); goal ≥ 10× faster, segmentation ≤ 10 s
+per 10⁶ points. Wall and CPU seconds are both printed (a shared machine inflates wall time).
 
 ``clouds``: labelled clouds (the synthetic world's ``ground_truth/saplings/<id>/<season>/cloud.ply`` with
 its ``traits.json``, or the real palm ``pytlidar_tree_1.las`` against a geometric reference: trunk below
@@ -19,10 +19,15 @@ wall and CPU seconds of the whole traits measurement.
 
     python benchmarks/traits.py clouds PATH... [--configs default subtree] [--override traits.accurate.max_points=30000]
 
-``fit``: the wood model of the ``features`` leaf rule from labelled clouds of one sapling:
+``fit``: the source-invariant voxel wood model (``traits.leafwood``) from the synthetic worlds' saplings
+``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned; their TLS columns); the rest is held out:
 
-    python benchmarks/traits.py fit /tmp/demo_run/world/ground_truth/saplings/s01/*/cloud.ply \\
-        --out configs/traits/wood/demo_s01.yaml
+    python benchmarks/traits.py fit [--out configs/traits/wood/mixed.yaml] [--levels 0.005 0.01 0.02 0.04]
+
+``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
+recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
+
+    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed.yaml] [--out DIR] [--no-leaf-off]
 
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
 height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
@@ -298,7 +303,7 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
 
 
 def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2,
-        n_stages: int = 2, seed: int = 0) -> None:
+        n_stages: int = 2, seed: int = 0, hidden=(64, 64)) -> None:
     """Fit the voxel wood model on ``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned: ``AUGMENT``;
     their TLS columns) and write its config. Threshold: the median over the fit clouds with leaves of the
     smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1)."""
@@ -322,7 +327,7 @@ def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_ro
     for xyz, labels, source in clouds:  # a TLS column weighs as much as a truth cloud's len(AUGMENT) copies
         f, y, c, w = voxel_training_set(xyz, labels, levels_m, ground)
         data.append((f, y, c, w * (len(AUGMENT) if source == "tls" else 1.0)))
-    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed)
+    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed, hidden=tuple(hidden))
     model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
     thresholds = {"truth": [], "tls": []}
     for xyz, labels, source in clouds:
@@ -337,7 +342,7 @@ def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_ro
                            for k, t in thresholds.items())
     tag = ", ".join(FIT_SAPLINGS)
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
-              f"# {tag} (truth clouds as sampled / noised 3 mm / 35 % + 5 mm; TLS columns); {n_stages}-stage MLP;\n"
+              f"# {tag} (truth as sampled / noised 3 mm / 35 % + 5 mm; TLS columns); {n_stages}-stage MLP {hidden};\n"
               f"# a TLS column weighs as much as a truth cloud's copies; threshold: mean over the 2 sources of the\n"
               f"# median over their clouds of the P(wood) that gives each cloud its true LWR.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
@@ -474,6 +479,7 @@ def main() -> None:
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
     ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
     ap.add_argument("--stages-n", type=int, default=2, help="fit: stages of the auto-context cascade")
+    ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="fit: MLP hidden layer widths")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -489,7 +495,7 @@ def main() -> None:
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
         fit({w: WORLDS[w] for w in a.worlds}, a.out or "configs/traits/wood/mixed.yaml", a.levels,
-            n_stages=a.stages_n)
+            n_stages=a.stages_n, hidden=a.hidden)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:

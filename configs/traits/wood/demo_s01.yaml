@@ -1,5 +1,6 @@
 # Wood model (sapling_jax.traits.classifier): fitted by `python benchmarks/traits.py fit` on /tmp/demo_run/world/ground_truth/saplings/s01/late_summer, /tmp/demo_run/world/ground_truth/saplings/s01/summer
 # (ridge 10, 21824 labelled points with leaves); threshold: pooled LWR = truth there.
+# (The raw-point fit that wrote it was replaced by the voxel model's fit in e4876dd; its code is in 25369d8.)
 fitted_on: /tmp/demo_run/world/ground_truth/saplings/s01/late_summer, /tmp/demo_run/world/ground_truth/saplings/s01/summer
 threshold: 0.4176546051090308
 smooth_k: 8
