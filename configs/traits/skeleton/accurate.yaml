@@ -20,7 +20,8 @@ fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
 join_voxels: 2.0           # junctions within 2 x the voxel (16 mm) along the tree are one bifurcation
 prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
-# fitted with tau, node and join sizes on the synthetic plot's 6 summer clouds (0.54-2.55 m, one conifer) only;
-# reported on the other 16 truth clouds by benchmarks/skeleton.py
+# freeze on/off, node grid (12/16 mm vs FPS), join (0/16 mm) and this fraction were chosen together on the synthetic
+# plot's 6 summer clouds (0.54-2.55 m, one conifer) only; tau 0.9 a priori (0.8 also freezes leaf points: +106..+161 %
+# on plot s01-s03 summer). Reported on the other 16 truth clouds by benchmarks/skeleton.py
 prune_height_fraction: 0.02
 prune_voxels: 4.0          # prune_length_m: auto -> this x the contraction voxel (3.2 cm)
