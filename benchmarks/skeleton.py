@@ -170,11 +170,11 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in rows:
         ax.scatter(r["truth_deg3"], r["deg3"], c="tab:green" if leafy(r) else "tab:brown",
-                   marker="s" if r["fit"] else "o")
+                   marker="s" if r["fit"] else "o", zorder=3)
     lim = max(max(r["truth_deg3"] for r in rows), max(r["deg3"] for r in rows)) * 1.1
     x = np.linspace(0, lim, 2)
     ax.plot(x, x, "k-", lw=0.8)
-    ax.fill_between(x, 0.9 * x, 1.1 * x, color="0.85")
+    ax.fill_between(x, 0.9 * x, 1.1 * x, color="0.85", zorder=0)
     ax.set(xlabel="truth bifurcations (deg >= 3)", ylabel="measured", xlim=(0, lim), ylim=(0, lim),
            title="accurate skeleton: green leafy, brown bare winter, squares = fit set")
     write_figure(args.out.with_suffix(".png"), fig)
