@@ -73,7 +73,7 @@ def test_relative_threshold_for_a_reference_of_unknown_scale():
     T_M_cam = _dome_poses(20, rng)
     T_ref = T_M_cam.copy()
     T_ref[:, :3, 3] *= 1000.0  # same capture in millimetres
-    al = align_to_slam(T_M_cam, T_ref, threshold_m=None, threshold_rel=0.01)
+    al = align_to_slam(T_M_cam, T_ref, threshold_m=None, threshold_rel=0.01, mad_k=None)
     assert al.threshold_m == pytest.approx(0.01 * scene_extent(T_ref[:, :3, 3]))
     assert al.scale == pytest.approx(1000.0, rel=1e-9) and al.n_inliers == 20
 

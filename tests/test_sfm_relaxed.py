@@ -1,5 +1,6 @@
-"""The relaxed COLMAP pass (ratio test 0.9 when the strict pass registers < 90 %), on real images (fruit_nerf)
-starved of features, aligned to the capture's own poses (an independent COLMAP run)."""
+"""The relaxed COLMAP pass (ratio test 0.9 when the strict pass registers < ``relax_below_frac``; off by
+default), on real images (fruit_nerf) starved of features, aligned to the capture's own poses (an
+independent COLMAP run)."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def test_relaxed_pass_runs_below_the_fraction_and_keeps_a_model_that_fits_the_re
     strict = run_colmap(images, tmp_path / "strict", cams, opts=ColmapOptions(**STARVED, relax_below_frac=0.0))
     assert "relaxed_pass" not in strict.runtime_s and not strict.relaxed
     assert strict.n_registered < 0.9 * len(images)  # the case the relaxed pass is for
-    both = run_colmap(images, tmp_path / "both", cams, opts=ColmapOptions(**STARVED))
+    both = run_colmap(images, tmp_path / "both", cams, opts=ColmapOptions(**STARVED, relax_below_frac=0.9))
     assert "relaxed_pass" in both.runtime_s and (tmp_path / "both" / "relaxed" / "database.db").is_file()
     assert both.n_registered >= strict.n_registered and both.relaxed == (both.n_registered > strict.n_registered)
     # the kept model, robustly aligned to the capture's poses, has at least as many cameras consistent with them

@@ -21,8 +21,9 @@ colmap:
   abs_pose_min_num_inliers: 12  # COLMAP 30
   abs_pose_min_inlier_ratio: 0.25
   max_reg_trials: 3
-  relax_below_frac: 0.9      # fewer registered: rerun with the ratio test at relaxed_max_ratio, keep the larger model
-  relaxed_max_ratio: 0.9     # plot preset's small saplings at 192x144: 73-85 % -> 98-100 % registered, ~3x CPU
+  relax_below_frac: 0.0      # > 0: fewer registered -> rerun with the ratio test at relaxed_max_ratio, keep the larger
+  relaxed_max_ratio: 0.9     # model (plot small saplings: 73-85 -> 98-100 % registered, but the added images are
+                             # Sim(3) outliers vs SLAM: 0-1 more kept per dome, 3x CPU; off)
   relaxed_ransac_max_trials: 1000
   max_H_inlier_ratio: 0.99   # COLMAP 0.8; pairs mostly on the ground plane stay calibrated
   refine_intrinsics: false   # calibration.yaml intrinsics are trusted
@@ -37,7 +38,6 @@ inlier_threshold_m: 0.1      # Umeyama inlier distance in map metres (null: inli
 inlier_threshold_rel: 0.05
 ransac_iterations: 1000
 mad_k: 3.0                   # then tighten the inlier distance to 3 x the MAD spread of the residuals (null: fixed)
-max_rot_deg: 2.0             # dome mode: registered images whose rotation misses the SLAM camera's by more are outliers
 min_spread: 0.01             # camera centres flatter than this (2nd/1st singular value) count as collinear
 warn_rmse_m: 0.1
 drop_outliers: true          # registered images that are Umeyama outliers are left out of transforms.json

@@ -40,14 +40,15 @@ class ColmapOptions:
     matched); ``"spatial"`` needs position priors. ``refine_intrinsics=False`` keeps the calibrated
     intrinsics fixed in bundle adjustment.
 
-    Relaxed pass: when the first pass registers fewer than ``relax_below_frac`` of the images, the
-    whole run is repeated with Lowe's ratio test at ``relaxed_max_ratio`` and RANSAC capped at
-    ``relaxed_ransac_max_trials``, and the model with more images is kept. On a small sapling at
-    192 × 144 px an image has ~300 SIFT keypoints, most on smooth ground or on leaves that look alike;
-    at ratio 0.8 the approach images keep 15–27 verified matches (below the 30 an initial pair needs)
-    and do not register (plot preset: 73–85 % on seven domes). Ratio 0.9 lets the repeated-leaf matches
-    through to geometric verification, which sorts them; it costs ~3× the CPU (more putative matches,
-    mostly outliers, hence the RANSAC cap), so it runs only where the strict pass falls short.
+    Relaxed pass (off by default, ``relax_below_frac`` 0): when the first pass registers fewer than
+    ``relax_below_frac`` of the images, the whole run is repeated with Lowe's ratio test at
+    ``relaxed_max_ratio`` and RANSAC capped at ``relaxed_ransac_max_trials``, and the model with more
+    images is kept. Measured on the plot preset's small saplings (192 × 144 px, ~300 SIFT keypoints, the
+    lowest-ring images keep 15–27 verified matches at ratio 0.8): with ``relax_below_frac`` 0.9 COLMAP
+    registers 98–100 % instead of 73–85 %, but the model is wrong: the images it adds (the lowest ring,
+    cameras 0.05–0.25 m above the ground looking level: grazing ground and distant trees) land 0.25–1.3 m
+    off the truth and bend the rest by 5–22 cm; after the Sim(3) to SLAM drops them, 0–1 more image per
+    dome is kept, at ~3× the CPU. Hence off.
     """
 
     max_image_size: int = 640
@@ -72,7 +73,7 @@ class ColmapOptions:
     abs_pose_min_num_inliers: int = 12
     abs_pose_min_inlier_ratio: float = 0.25
     max_reg_trials: int = 3
-    relax_below_frac: float = 0.9
+    relax_below_frac: float = 0.0
     relaxed_max_ratio: float = 0.9
     relaxed_ransac_max_trials: int = 1000
     refine_intrinsics: bool = False

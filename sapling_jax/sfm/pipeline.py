@@ -46,9 +46,7 @@ class SfmConfig:
     reference's scene size, for references of unknown scale). ``warn_rmse_m``: warn above this
     aligned RMSE (the Oxford Spires recipe's 0.1 m). ``mad_k``: tighten the inlier threshold to
     ``mad_k`` × the MAD spread of the first fit's residuals (:func:`.align.align_to_slam`; None: fixed).
-    ``max_rot_deg``: in dome mode a registered image whose aligned rotation differs from its SLAM camera's
-    by more is an outlier too (SLAM rotations are good to a few tenths of a degree; a marginal
-    registration can be off by degrees with its centre in place). ``drop_outliers``: leave registered
+    ``drop_outliers``: leave registered
     images that are outliers out of the frames (a wrong registration or a bad SLAM stamp; either way
     the pose is not trustworthy).
     """
@@ -63,7 +61,6 @@ class SfmConfig:
     inlier_threshold_rel: float = 0.05
     ransac_iterations: int = 1000
     mad_k: float | None = 3.0
-    max_rot_deg: float | None = 2.0
     min_spread: float = 0.01
     warn_rmse_m: float = 0.1
     drop_outliers: bool = True
@@ -150,7 +147,6 @@ def _aligned_result(
     frame: str,
     offset: np.ndarray | None = None,
     warnings: list[str] | None = None,
-    max_rot_deg: float | None = None,
     **frames_kw,
 ) -> SfmResult:
     """Align the registered SfM cameras to the reference poses ``T_ref_cam`` (N, 4, 4; NaN = none)."""
@@ -169,22 +165,12 @@ def _aligned_result(
         raise InputError(where, f"cannot align SfM to the reference poses: {err}") from None
     inlier = np.zeros(len(reg), bool)
     inlier[np.flatnonzero(pairs)[al.inliers]] = True
-    n_rot_outliers = 0
-    if max_rot_deg is not None:
-        rot_all = rotation_errors_deg(apply_to_poses(al.S_M_F, model.T_F_cam[inlier]), T_ref_cam[inlier])
-        bad = np.flatnonzero(inlier)[rot_all > max_rot_deg]
-        n_rot_outliers = len(bad)
-        if len(bad) and inlier.sum() - len(bad) >= 3:
-            inlier[bad] = False
-        else:
-            n_rot_outliers = 0
     outlier = pairs & ~inlier  # registered, with a reference pose, but inconsistent with it
     keep = reg & ~outlier if cfg.drop_outliers else reg
     if outlier.any():
         names = [model.image_paths[i].name for i in np.flatnonzero(outlier)]
         warnings.append(f"{len(names)} registered images disagree with their reference pose by more than "
-                        f"{al.threshold_m:.3g}" + (f" or {max_rot_deg}°" if max_rot_deg is not None else "")
-                        + (" and were dropped" if cfg.drop_outliers else "")
+                        f"{al.threshold_m:.3g}" + (" and were dropped" if cfg.drop_outliers else "")
                         + f" (first: {', '.join(names[:3])})")
         log.warning(warnings[-1])
     idx = np.flatnonzero(keep)
@@ -223,7 +209,6 @@ def _aligned_result(
         "inlier_threshold": al.threshold_m,
         "n_kept": len(idx),
         "n_dropped_outliers": int((reg & ~keep).sum()),
-        "n_rotation_outliers": n_rot_outliers,
         "rot_median_deg": float(np.median(rot)),
         "rot_max_deg": float(np.max(rot)),
         "n_models": len(model.model_sizes),
@@ -316,8 +301,7 @@ def run_dome(
     t0 = time.perf_counter()
     model = run_colmap(paths, workdir, cameras, groups, cfg.colmap, position_priors=T_M_cam_slam[:, :3, 3])
     res = _aligned_result(model, T_M_cam_slam, cameras, t_ns, cfg, where, trajectory.frame or "M", warnings=warnings,
-                          max_rot_deg=cfg.max_rot_deg, epsg=epsg, T_E_frame=T_E_M,
-                          meta=dict(meta or {}, source="colmap+umeyama"))
+                          epsg=epsg, T_E_frame=T_E_M, meta=dict(meta or {}, source="colmap+umeyama"))
     res.stats.update(mode="dome", n_no_slam_pose=int((~valid).sum()), runtime_total_s=time.perf_counter() - t0)
     return res
 
