@@ -141,15 +141,17 @@ def synth(args) -> dict:
 def table(args) -> None:
     """One row per dome of ``--world``: the issue's figures beside the SLAM floor at the dome."""
     n = len(json.loads((Path(args.world) / "ground_truth" / "domes.json").read_text()))
-    print(f"{'dome':>4} {'reg %':>6} {'centre cm':>9} {'max cm':>6} {'rot° med':>8} {'rot° max':>8} {'scale %':>7} "
-          f"{'SLAM floor cm':>13} {'drift-removed cm':>16} {'CPU s':>6}")
+    print(f"{'dome':>4} {'kept':>7} {'reg %':>6} {'centre cm':>9} {'max cm':>6} {'rot° med':>8} {'rot° max':>8} "
+          f"{'scale %':>7} {'SLAM floor cm':>13} {'drift-removed cm':>16} {'CPU s':>6}")
     for k in range(n):
         r = synth(argparse.Namespace(**{**vars(args), "dome": k}))
-        print(f"{k:>4} {100 * r['registration_rate']:6.1f} {100 * r['centre_rmse_m']:9.2f} "
+        kept = f"{r['kept_of_truth']}/{r['truth_images']}"
+        print(f"{k:>4} {kept:>7} {100 * r['registration_rate']:6.1f} {100 * r['centre_rmse_m']:9.2f} "
               f"{100 * r['centre_max_m']:6.1f} {r['rot_median_deg']:8.2f} {r['rot_max_deg']:8.2f} "
               f"{100 * r['scale_error']:7.2f} "
               f"{100 * r['slam_centre_rmse_m']:13.2f} {100 * r['drift_removed_centre_rmse_m']:16.2f} {r['cpu_s']:6.1f}",
               flush=True)
+    print("kept: images in transforms.json (registered and consistent with SLAM) of the true dome images")
     print("target: ≥ 90 % registered; centre < 2 cm, rotation < 0.5°, scale error < 1 % (floor: the merged SLAM's own "
           "camera-centre error at the dome, which an alignment to it inherits)")
 
