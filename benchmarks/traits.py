@@ -303,7 +303,7 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
 
 
 def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2,
-        n_stages: int = 2, seed: int = 0, hidden=(64, 64)) -> None:
+        n_stages: int = 2, seed: int = 0, hidden=(64, 64), l2: float = 1e-4) -> None:
     """Fit the voxel wood model on ``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned: ``AUGMENT``;
     their TLS columns) and write its config. Threshold: the median over the fit clouds with leaves of the
     smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1)."""
@@ -327,7 +327,7 @@ def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_ro
     for xyz, labels, source in clouds:  # a TLS column weighs as much as a truth cloud's len(AUGMENT) copies
         f, y, c, w = voxel_training_set(xyz, labels, levels_m, ground)
         data.append((f, y, c, w * (len(AUGMENT) if source == "tls" else 1.0)))
-    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed, hidden=tuple(hidden))
+    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed, hidden=tuple(hidden), l2=l2)
     model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
     thresholds = {"truth": [], "tls": []}
     for xyz, labels, source in clouds:
@@ -480,6 +480,7 @@ def main() -> None:
     ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
     ap.add_argument("--stages-n", type=int, default=2, help="fit: stages of the auto-context cascade")
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="fit: MLP hidden layer widths")
+    ap.add_argument("--l2", type=float, default=1e-4, help="fit: MLP weight decay")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -495,7 +496,7 @@ def main() -> None:
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
         fit({w: WORLDS[w] for w in a.worlds}, a.out or "configs/traits/wood/mixed.yaml", a.levels,
-            n_stages=a.stages_n, hidden=a.hidden)
+            n_stages=a.stages_n, hidden=a.hidden, l2=a.l2)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:
