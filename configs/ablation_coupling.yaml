@@ -1,12 +1,12 @@
-# sapling-jax ablation -m coupling=loose,joint,slam_only noise=exact,realistic seed=0,1 out=DIR [world=DIR]
-# Defaults: the demo preset's sapling s01 (192×144 images, 42 train / 6 held-out views) for 500 steps — a field forms
-# (density export F@2cm ≈ 0.4, held-out PSNR ≈ 20.5 dB); the tiny preset's 64×48 dome does not. ~17 min a job on
-# 2 shared cores (about 6 min training, the rest test-pose refinement, renders, LPIPS and the cloud export).
-# CPU-sized sweep (issue 7 table, ~2 min CPU / 13 min wall a job on 2 shared cores): train.max_steps=300
-# nerf.sampler.sample_budget=8192 nerf.sampler.max_rays=1024 eval.refine_steps=50 eval.refine_rays=256 — at that
-# budget the density export is (nearly) empty, so the F-score column is '–'.
+# sapling-jax ablation -m coupling=loose,joint,slam_only noise=exact,colmap seed=0,1,2 out=DIR [world=DIR]
 # Loose vs joint coupling on the synthetic world; each job writes out/<n>/ablation.json, the multirun's end
-# writes out/ablation.{csv,md,tex} (mean ± std over seeds). `collect=DIR` only rebuilds the table of DIR.
+# writes out/ablation.{csv,md,tex,png} (mean ± std over seeds). `collect=DIR` only rebuilds the table of DIR.
+# Defaults: the demo preset's sapling s01 (192×144 images, fx 96 px: 1 px ≈ 1.25 cm at the dome's 1.2 m; 42 train /
+# 6 held-out views) for 500 steps at the sampler sizes below.
+# CPU-sized sweep (issue 7 table, 2.8 min CPU a job; 14 min wall with 3 jobs on the 2 cores shared by ~5 engineers):
+# train.max_steps=600 nerf.sampler.sample_budget=8192 nerf.sampler.max_rays=1024 eval.refine_steps=50
+# eval.refine_rays=256 — training 62 s CPU, depth export 21 s (F@2cm vs the true surface ≈ 0.6), the rest test-pose
+# refinement, renders and LPIPS.
 defaults:
   - pipeline/stage@_here_
   - coupling: joint

@@ -11,7 +11,8 @@ synthetic world's truth; the map frame M is the world frame W). The simulated in
 
 Then the NeRF is trained with the mode's :class:`.JointCoupling` plug-in, the test views' poses are
 refined with the field frozen (:func:`sapling_jax.nerf.pose_refine.refine_poses`), and PSNR/SSIM/LPIPS, pose errors
-vs truth and the exported cloud's accuracy/completeness/F-score are measured.
+vs truth and the exported cloud's accuracy/completeness/F-score (in M, against the true surface, no re-alignment)
+are measured.
 """
 
 from __future__ import annotations
