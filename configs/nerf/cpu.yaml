@@ -11,6 +11,9 @@ model:
   color_hidden: 32
   appearance_dim: 8
   density_bias: -1.0      # demo s01, 75 s: F@2cm 0.55 vs 0.32 and accuracy 8.1 vs 10.9 cm against +1.0 (fog)
+  background_radius: 4.0  # parallax background, 600 steps, true poses: s01 F@1/2/5cm 0.58/0.84/0.90 vs 0.57/0.82/0.93,
+  background_levels: 8    #   thin-branch coverage 0.64 vs 0.50, PSNR 20.95 vs 20.59; s02 0.31/0.48/0.58 vs 0.28/0.45/0.54,
+                          #   0.26 vs 0.24, PSNR 20.25 vs 20.27 (direction-only background: radius 0, levels 0)
 sampler:
   n_steps: 192
   sample_budget: 32768

@@ -31,5 +31,11 @@ API other stages use:
   remove_outliers / drop_floaters_above / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud``
   back-projects the median depth by default; ``min_views=k`` keeps points that ``k`` other views see at the
   same depth, off by default; ``sapling-jax export`` defaults to ``acc_threshold=0.5`` and drops the pieces
-  floating above the crown). ``render_camera_rays(spread=True)`` also returns ``depth_spread`` (``t_¾ − t_¼``).
+  floating above the crown; ``drop_floaters_above(cloud, eps, gap, box_top)`` keeps a tip starting within ``gap``
+  above the crown and drops other pieces reaching the box top). ``render_camera_rays(spread=True)`` also returns
+  ``depth_spread`` (``t_¾ − t_¼``), ``normalised=True`` ``depth_median_normalised`` (where ``A/2`` is reached;
+  ``depth_cloud(normalised=True)`` back-projects it for any ``acc_threshold``: twigs thinner than a pixel).
+- ``trained.load_trained`` builds no field and no optimiser (abstract templates; restored shapes are checked).
+- ``nerf.model.background_radius/background_levels``: the learned background on a sphere about the box (parallax)
+  with a small hash grid over it (``RenderSpec.background_radius``; ``renderer.background_point``).
 """
