@@ -142,7 +142,9 @@ def test_gnss_rate_noise_dropouts(tiny_world):
         err = np.hypot(e - (antenna[:, 0] + T_E_W[0, 3]), n - (antenna[:, 1] + T_E_W[1, 3]))
         assert 1.0 < np.median(err) < 6.0  # metre-level consumer GNSS under canopy
         reported = np.sqrt(fixes.cov_enu[:, 0, 0])
-        assert np.all((reported > 0.5) & (reported < 8.0))  # the receiver reports metre-level sigmas
+        # the receiver reports metre-level sigmas: sigma_open_m (1.2) x lognormal(-0.2, 0.25) stays above 0.3 to 4.4 std
+        assert np.all((reported > 0.3) & (reported < 8.0))
+        assert 0.7 < np.median(reported) < 3.0
 
 
 def test_slam_output_drifts_in_its_own_map_frame(tiny_world):

@@ -17,6 +17,7 @@ walk:
   hold_height_m: 1.3
   dome_radii_m: [1.0, 1.25]
   dome_heights_m: [-0.2, 0.35]
+  dome_min_height_m: 0.3   # lowest camera height in a dome, above the ground
   walk_pitch_deg: 12.0
 camera: {width: 64, height: 48, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 1.0, noise_sigma: 0.01, exposure_sigma: 0.08,
          exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}

@@ -74,7 +74,8 @@ def plan_walk(
     plot: Plot, sapling_heights: np.ndarray, cfg: dict, t0_ns: int, rng: np.random.Generator, variant: int = 0
 ) -> Walk:
     """The session's walk; ``cfg`` holds rate_hz, walk_speed, dome_speed, hold_height_m, dome_radii_m,
-    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``); rows span
+    dome_heights_m (fractions of sapling height are added: ``h + 0.5·height``, never under
+    dome_min_height_m above the ground: a handheld camera is not swept along the ground); rows span
     ``|x| ≤ plot.row_half_length``.
 
     ``variant`` (the session index) alternates the row order, so revisits start elsewhere; each session
@@ -108,7 +109,7 @@ def plan_walk(
             legs.append(_Leg(seg, np.full(len(seg), hold), cfg["walk_speed"], None))
             hk = float(sapling_heights[k])
             radii = [r * max(1.0, hk) ** 0.5 for r in cfg["dome_radii_m"]]
-            heights = [h + 0.5 * hk for h in cfg["dome_heights_m"]]
+            heights = [max(h + 0.5 * hk, float(cfg["dome_min_height_m"])) for h in cfg["dome_heights_m"]]
             legs += _dome_legs(plot.sapling_xy[k], entry, 0.45 * hk, radii, heights, cfg, k, hold)
             cur = entry
         seg = _line(cur, np.array([x_b, y]), 0.02)
@@ -124,7 +125,8 @@ def _sample(plot: Plot, legs: list[_Leg], cfg: dict, t0_ns: int, rng: np.random.
     tgt = np.concatenate(
         [np.broadcast_to(np.nan if leg.target is None else leg.target, (len(leg.xy), 3)) for leg in legs]
     )
-    ds = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]
+    # path length in 3D: a height change (into or out of a dome ring) takes its time too
+    ds = np.r_[0.0, np.linalg.norm(np.diff(np.c_[xy, h], axis=0), axis=1)]
     t = np.cumsum(ds / speed)
     keep = np.r_[True, np.diff(t) > 1e-9]
     xy, h, dome, tgt, t = xy[keep], h[keep], dome[keep], tgt[keep], t[keep]
