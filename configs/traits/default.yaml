@@ -1,10 +1,13 @@
 # Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
-# (P(wood) from local geometric features, a quadratic logistic model fitted once on the demo world's sapling s01
-# by `python benchmarks/traits.py fit`); the paper's tip-radius rule: traits=paper; terminal subtrees: traits=subtree.
+# (sapling_jax.traits.leafwood: ground plane set aside, P(wood) from geometric features in metric balls on a 5-40 mm
+# voxel pyramid, so that truth, TLS and NeRF clouds look alike; a 2-stage MLP fitted once by
+# `python benchmarks/traits.py fit` on 4 synthetic saplings' truth clouds and TLS columns, configs/traits/wood/mixed.yaml);
+# the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
+# terminal subtrees: traits=subtree.
 defaults:
   - skeleton@accurate: accurate
   - skeleton@segmentation: subtree   # light over-skeleton: only the leaf-off (bare twigs) check uses it
-  - wood@leaf.model: demo_s01
+  - wood@leaf.model: mixed
   - _self_
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base

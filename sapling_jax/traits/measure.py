@@ -23,6 +23,7 @@ from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bi
 from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
 from sapling_jax.traits.features import neighbours, point_features
 from sapling_jax.traits.height import Height, stem_height
+from sapling_jax.traits.leafwood import segment_from_config
 from sapling_jax.traits.profile import Profile, vertical_profile
 from sapling_jax.traits.segmentation import (
     LeafWood,
@@ -234,6 +235,9 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         radius = lcfg.get("radius_m", 0.012)
         leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
                                    contraction, float(lcfg.get("extent_quantile", 0.9)))
+    elif rule == "features" and lcfg["model"].get("voxel_m") is not None:  # the source-invariant voxel model
+        leaf_wood = segment_from_config(xyz, lcfg, float(xyz[height.inliers, 2].min()), height.top_z, over.tree,
+                                        contraction)
     elif rule == "features":
         stages = [model_from_config(m) for m in lcfg["model"]["stages"]]
         knn = neighbours(xyz, max(CONTEXT_K))  # one query serves the features, the context and the smoothing
@@ -257,6 +261,6 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
     pcfg = dict(cfg.get("profile", {}))
     profile = vertical_profile(xyz[leaf_wood.leaf], height.ground_z, height.height_m, **pcfg)
     seconds["profile"] = time.perf_counter() - t
-    scores = None if labels is None else wood_scores(leaf_wood.leaf, labels)
+    scores = None if labels is None else wood_scores(leaf_wood.leaf, labels, other_pred=leaf_wood.other)
     return Traits(name, len(cloud), n_bad, offset, height, accurate, over, leaf_wood, profile, sweep,
                   seconds, scores)
