@@ -2,8 +2,8 @@
 # level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
 defaults:
   - config
-  # the terminal-subtree leaf rule: the default feature rule's model saw only synthetic truth clouds and on the
-  # demo's TLS clouds gives LWR 51 / 29 (truth 6.7 / 5.3; subtree 3.3 / 4.7), which wrecks the NeRF-vs-TLS table
+  # the terminal-subtree leaf rule: on the demo's own clouds it is closer to the truth clouds' LWR (6.7 / 5.3) than
+  # the default voxel feature model: TLS 3.3 / 4.7 vs 18.7 / 8.5; NeRF (4 clouds) -30...-54 % vs -39...-72 %
   - override traits: subtree
   - _self_
 
