@@ -162,9 +162,9 @@ def collect(sweep: Path) -> list[Path]:
                            caption="Loose vs joint coupling (synthetic world; mean ± std over seeds). PSNR/SSIM/"
                                    "LPIPS(alex) on held-out views after frozen-field test-pose refinement "
                                    "(psnr_unrefined: before it); Sim(3) and camera errors vs truth of the training "
-                                   "cameras; fscore@0.02: exported NeRF cloud vs the true surface ('–' when the "
-                                   "density export is empty); reg_fscore: the true surface moved by the cameras' "
-                                   "Sim(3) frame error, vs itself (the coupling's effect alone).")
+                                   "cameras; fscore@0.02/0.01: exported NeRF cloud vs the true surface in M, no "
+                                   "re-alignment ('–' when the export is empty); reg_fscore: the true surface moved "
+                                   "by the cameras' Sim(3) frame error, vs itself (the coupling's effect alone).")
     write_json(Path(sweep) / "ablation_rows.json", rows)
     paths = write_table(table, Path(sweep) / "ablation")
     _plot_rows(Path(sweep) / "ablation.png", rows)
