@@ -11,9 +11,13 @@ model:
   color_hidden: 32
   appearance_dim: 8
   density_bias: -1.0      # demo s01, 75 s: F@2cm 0.55 vs 0.32 and accuracy 8.1 vs 10.9 cm against +1.0 (fog)
-  background_radius: 4.0  # parallax background, 600 steps, true poses: s01 F@1/2/5cm 0.58/0.84/0.90 vs 0.57/0.82/0.93,
-  background_levels: 8    #   thin-branch coverage 0.64 vs 0.50, PSNR 20.95 vs 20.59; s02 0.31/0.48/0.58 vs 0.28/0.45/0.54,
-                          #   0.26 vs 0.24, PSNR 20.25 vs 20.27 (direction-only background: radius 0, levels 0)
+  # Background at infinity (direction only). The parallax background (background_radius 4.0, background_levels 8)
+  # helps on true poses at 600 steps: s01 F@1/2/5cm 0.58/0.84/0.90 vs 0.57/0.82/0.93, thin-branch coverage 0.64 vs
+  # 0.50, PSNR 20.95 vs 20.59; s02 0.31/0.48/0.58 vs 0.28/0.45/0.54. But in the demo (COLMAP poses, 65 s) it takes
+  # the crown into the background: s01-07's export 3625 points reaching 0.22 m above the ground vs 10399 points and
+  # 0.75 m without it (true height 0.84 m), though its held-out PSNR was 21.96 dB.
+  background_radius: 0.0
+  background_levels: 0
 sampler:
   n_steps: 192
   sample_budget: 32768
