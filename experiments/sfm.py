@@ -135,7 +135,10 @@ def _run_reference(cfg: DictConfig, scfg: SfmConfig, work: Path) -> SfmResult:
 def main(cfg: DictConfig, out: Path) -> dict:
     if cfg.mode not in ("colmap", "slam"):
         raise InputError(None, f"mode must be colmap or slam, got {cfg.mode!r}")
-    scfg = SfmConfig.from_dict(to_container(cfg.sfm))
+    try:  # a bad setting is refused before any image is read
+        scfg = SfmConfig.from_dict(to_container(cfg.sfm))
+    except (ValueError, TypeError) as err:
+        raise InputError(None, f"sfm: {err}") from None
     work = out / "colmap_work"
     reference_mode = cfg.images is not None or cfg.reference is not None
     try:

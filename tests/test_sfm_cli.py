@@ -97,3 +97,14 @@ def test_unregistrable_dome_exits_2_with_one_line(tiny_world, tmp_path):
     m = re.search(r"COLMAP registered (\d+)/96 images \((\d+\.\d) % < 50 %", err[0])
     assert m and int(m.group(1)) < 48 and float(m.group(2)) == round(100 * int(m.group(1)) / 96, 1)
     assert not (tmp_path / "transforms.json").exists()
+
+
+@pytest.mark.parametrize("setting", ["sfm.interpolation=spline", "sfm.mad_k=0"])
+def test_bad_alignment_setting_exits_2_before_any_work(tiny_world, tmp_path, setting):
+    dome = json.loads((tiny_world / "ground_truth" / "domes.json").read_text())[0]
+    r = sfm_cli(f"domes={tiny_world / 'ground_truth' / 'domes.json'}", f"dome={dome['sapling_id']}",
+                f"session={dome['session']}", setting, f"out={tmp_path}")
+    assert r.returncode == 2
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("sapling-jax sfm: error:")]
+    assert len(err) == 1 and setting.split("=")[0].split(".")[1] in err[0], r.stderr[-1000:]
+    assert not (tmp_path / "transforms.json").exists() and not (tmp_path / "colmap_work").exists()

@@ -27,7 +27,7 @@ from sapling_jax.io.frames import Frames
 from sapling_jax.io.stamps import NS_PER_S
 from sapling_jax.io.trajectory import Trajectory
 from sapling_jax.sfm.align import Alignment, align_to_slam, apply_to_poses, rotation_errors_deg, scene_extent
-from sapling_jax.sfm.associate import slam_camera_poses
+from sapling_jax.sfm.associate import INTERPOLATIONS, slam_camera_poses
 from sapling_jax.sfm.colmap import ColmapOptions, SfmModel, run_colmap
 from sapling_jax.sfm.dome import dome_centre, in_view, object_aabb
 
@@ -65,6 +65,12 @@ class SfmConfig:
     warn_rmse_m: float = 0.1
     drop_outliers: bool = True
     aabb_margin_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.interpolation not in INTERPOLATIONS:
+            raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {self.interpolation!r}")
+        if self.mad_k is not None and not self.mad_k > 0:
+            raise ValueError(f"mad_k must be positive or null, got {self.mad_k!r}")
 
     @classmethod
     def from_dict(cls, d) -> SfmConfig:
