@@ -1,7 +1,7 @@
 """Accurate skeleton against synthetic ground truth: bifurcations (deg ≥ 3 and Σ(deg − 2)), height, time.
 
     python benchmarks/skeleton.py [WORLD ...] [--config configs/traits/skeleton/accurate.yaml] [--set key=value]
-                                  [--fit plotw:summer] [--out /tmp/skeleton_bench.json]
+                                  [--fit plotw:summer plotw:winter:s01] [--out /tmp/skeleton_bench.json]
     python benchmarks/skeleton.py [WORLD ...] --change [--set match_tol_m=0.02]
 
 ``--change``: each sapling's summer → late-summer pair of truth clouds (one first-order branch broken off
@@ -13,8 +13,11 @@ For every truth cloud ``WORLD/ground_truth/saplings/<id>/<season>/cloud.ply`` (d
 ``/tmp/demo_run/world`` and the plot's ``/tmp/plotw``) the height (above the world's ground under the sapling)
 and the accurate skeleton of ``configs/traits/skeleton/accurate.yaml`` are measured and set beside the truth
 ``traits.json``. ``--fit WORLD:SEASON`` names the clouds the config's constants were fitted on: they are
-listed apart, the goal (bifurcations within ±10 %) is counted on the others. Skeleton CPU seconds per input
-point are printed beside PC-Skeletor's ≈ 1.1–1.7 ms per point on 2 cores (REFERENCES.md; goal ≥ 10× faster).
+listed apart (``WORLD:SEASON:SAPLING`` names one cloud), the goal (bifurcations within ±10 %) is counted
+on the others. Skeleton CPU seconds per input
+point and per contracted (voxel-sampled) point are printed beside PC-Skeletor's ≈ 1.1–1.7 ms per point on 2
+cores (REFERENCES.md; goal ≥ 10× faster). REFERENCES.md does not say which points its figure counts; the
+contraction's cost grows with the contracted points, so per contracted point is the conservative basis.
 """
 
 from __future__ import annotations
@@ -116,7 +119,8 @@ def main() -> None:
     ap.add_argument("--config", type=Path, default=REPO / "configs/traits/skeleton/accurate.yaml")
     ap.add_argument("--set", nargs="*", default=[], help="key=value (YAML value) over the config (with --change: "
                     "over configs/change.yaml's change:)")
-    ap.add_argument("--fit", nargs="*", default=["plotw:summer"], help="WORLD-DIR-NAME:SEASON of the fit clouds")
+    ap.add_argument("--fit", nargs="*", default=["plotw:summer", "plotw:winter:s01", "plotw:winter:s03"],
+                    help="WORLD-DIR-NAME:SEASON[:SAPLING] of the fit clouds")
     ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
     ap.add_argument("--change", action="store_true", help="the summer -> late-summer broken-branch check")
     args = ap.parse_args()
@@ -130,11 +134,13 @@ def main() -> None:
     fit = {tuple(f.split(":")) for f in args.fit}
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
-          f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'cpu s':>6s} {'ms/pt':>6s}")
+          f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
+          f"{'ms/cpt':>6s}")
     for world, sid, season, path, truth, sap in truth_clouds(args.worlds):
         r = measure(path, sap, cfg)
         row = {"world": world.name, "sapling": sid, "season": season, "species": truth["species"],
-               "fit": (world.name, season) in fit, "truth_deg3": truth["bifurcations_deg3"],
+               "fit": bool({(world.name, season), (world.name, season, sid)} & fit),
+               "truth_deg3": truth["bifurcations_deg3"],
                "truth_sum": truth["bifurcations_sum"], "truth_height_m": truth["height_m"], **r}
         row["deg3_err"] = (r["deg3"] - row["truth_deg3"]) / row["truth_deg3"]
         row["sum_err"] = (r["sum"] - row["truth_sum"]) / row["truth_sum"]
@@ -144,7 +150,9 @@ def main() -> None:
               f"{r['deg3']:4d}/{row['truth_deg3']:<4d} {100 * row['deg3_err']:+5.0f}% "
               f"{r['sum']:4d}/{row['truth_sum']:<4d} "
               f"{100 * row['sum_err']:+5.0f}% {100 * row['height_err_m']:+8.1f}cm {r['n_points']:6d} "
-              f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f}", flush=True)
+              f"{r['n_contracted']:6d} "
+              f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f} {1e3 * r['cpu_s'] / r['n_contracted']:6.3f}",
+              flush=True)
 
     def leafy(r):  # the broadleaf winter clouds are bare twigs; the conifer keeps its needles
         return not (r["season"] == "winter" and r["species"] == "broadleaf")
@@ -163,9 +171,11 @@ def main() -> None:
     h = np.array([abs(r["height_err_m"]) for r in rows])
     ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
     print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
-    print(f"accurate skeleton CPU {ms.min():.3f}-{ms.max():.3f} ms per point (median {np.median(ms):.3f}); "
-          f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
-          f"{PC_SKELETOR_MS[0] / np.median(ms):.0f}-{PC_SKELETOR_MS[1] / np.median(ms):.0f}x faster (goal >= 10x)")
+    mc = np.array([1e3 * r["cpu_s"] / r["n_contracted"] for r in rows])
+    for basis, v in (("input", ms), ("contracted", mc)):
+        print(f"accurate skeleton CPU {v.min():.3f}-{v.max():.3f} ms per {basis} point (median {np.median(v):.3f}); "
+              f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
+              f"{PC_SKELETOR_MS[0] / np.median(v):.1f}-{PC_SKELETOR_MS[1] / np.median(v):.1f}x faster (goal >= 10x)")
     write_json(args.out, {"config": cfg, "rows": rows})
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in rows:

@@ -52,6 +52,8 @@ class LbcParams:
     max_points: int = 200_000  # the voxel is grown until at most this many points are contracted
     linear_freeze: float | None = None  # τ on σ = λ₁/Σλ: input points this linear stay put (None: none)
     linear_neighbors: int = 10
+    bare_share: float | None = None  # a cloud with this share of σ >= τ points is leaf-off: freeze at bare_freeze
+    bare_freeze: float = 0.7
 
 
 @dataclass
@@ -112,6 +114,22 @@ def linearity(xyz: np.ndarray, k: int) -> np.ndarray:
     return ev[:, 2] / np.maximum(ev.sum(axis=1), 1e-300)
 
 
+def linear_points(xyz: np.ndarray, k: int, tau: float, bare_share: float | None = None,
+                  bare_tau: float = 0.7) -> np.ndarray:
+    """Points on a curve, ``σ ≥ τ``; in a leaf-off cloud (a share ``≥ bare_share`` of the points with ``σ ≥ τ``)
+    ``σ ≥ bare_tau``.
+
+    A bare twig sampled near the voxel is not straight within k neighbours everywhere (bends, a sibling in the
+    neighbourhood): ``σ`` dips below ``τ`` along it, and those stretches are contracted into their neighbours,
+    taking whole twigs with them. Leaves reach ``σ ≥ bare_tau`` too (narrow leaves, edges), so the lower
+    threshold only holds where the cloud has no leaves: there the share of ``σ ≥ τ`` points is 8x higher
+    (0.16–0.37 on the synthetic bare winter saplings, ≤ 0.02 on every leafy one)."""
+    sigma = linearity(xyz, k)
+    if bare_share is not None and np.mean(sigma >= tau) >= bare_share:
+        return sigma >= min(bare_tau, tau)
+    return sigma >= tau
+
+
 def _laplacian(P: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
     L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5, n_neighbors=min(k, len(P) - 1))
     return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
@@ -145,7 +163,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
 
     frozen = np.zeros(len(P), dtype=bool)
     if p.linear_freeze is not None:
-        frozen = linearity(P, p.linear_neighbors) >= p.linear_freeze
+        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.bare_share, p.bare_freeze)
     free = ~frozen
     L, m = _laplacian(P, p.n_neighbors)
     m0 = m.copy()

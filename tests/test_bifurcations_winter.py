@@ -1,0 +1,86 @@
+"""Bifurcations of the accurate skeleton on bare winter saplings against the synthetic truth graphs.
+
+Three 0.6 m broadleaf saplings in their winter variant (no leaves) sampled at the synthetic plot's winter
+density (18 000 points/m² of bark: 540–650 points, as the plot's s01 winter). Bare twigs are thinner than
+the 8 mm voxel, so they are already their own skeleton; the leaf-off rule (``bare_share``) freezes every
+point with ``σ ≥ 0.7``. Measured: deg3 31/37 and Σ(deg − 2) 36/37 pooled (without the rule 9/37, 10/37).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sapling_jax.synth.mesh import sample_surface
+from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, sapling_traits, season_variant
+from sapling_jax.traits.measure import skeletonize
+from sapling_jax.traits.skeleton import linear_points, linearity
+
+ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
+
+
+def bare_sapling(seed: int, density: float = 18_000.0) -> tuple[np.ndarray, dict]:
+    s = season_variant(grow_sapling("s", SaplingSpec(height_m=0.6), np.zeros(3), np.random.default_rng(seed)),
+                       "winter")
+    mesh = sapling_mesh(s, 1, np.random.default_rng(seed + 1))
+    xyz, _, face = sample_surface(mesh, density, np.random.default_rng(seed + 2))
+    return xyz, sapling_traits(s, mesh, mesh.labels[face])
+
+
+@pytest.fixture(scope="module")
+def winter():
+    return [bare_sapling(seed) for seed in range(3)]
+
+
+def counts(clouds, cfg) -> np.ndarray:
+    out = []
+    for xyz, t in clouds:
+        b = skeletonize(xyz - xyz.mean(axis=0), cfg, height_m=t["height_m"]).bifurcations
+        out.append((b.deg3, b.sum, t["bifurcations_deg3"], t["bifurcations_sum"]))
+    return np.array(out)
+
+
+def test_bare_winter_bifurcations_near_truth(winter):
+    c = counts(winter, ACCURATE)
+    assert all(t["n_leaves"] == 0 for _, t in winter)
+    deg3, total, t3, tsum = c.sum(axis=0)
+    assert abs(total - tsum) <= 0.1 * tsum, c  # Σ(deg − 2) = tips − 1: every twig found
+    assert abs(deg3 - t3) <= 0.25 * t3, c  # a few twigs leave next to each other and are joined (16 mm)
+    assert np.all(np.abs(c[:, 1] - c[:, 3]) <= 0.25 * c[:, 3]), c
+
+
+def test_without_the_leaf_off_rule_bare_twigs_are_contracted_away(winter):
+    c = counts(winter, {**ACCURATE, "bare_share": None})
+    assert c[:, 1].sum() < 0.5 * c[:, 3].sum(), c
+
+
+def twig_and_leaf_points(rng: np.random.Generator, n_leaves: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bent twigs (points 8 mm apart, 3 mm jitter: voxel means of a thin twig) and flat 4 × 2 cm leaves (3 mm grid)."""
+    twigs = []
+    for k in range(6):
+        s = np.arange(0.0, 0.3, 0.008)
+        a = 2 * np.pi * k / 6
+        axis = np.stack([np.cos(a) * s, np.sin(a) * s, 0.5 * s + 0.05 * np.sin(20 * s)], axis=1)
+        twigs.append(axis + rng.normal(0.0, 0.003, axis.shape))
+    twig = np.concatenate(twigs)
+    u, v = np.meshgrid(np.arange(0, 0.04, 0.003), np.arange(0, 0.02, 0.003))
+    leaf = np.stack([u.ravel(), v.ravel(), np.zeros(u.size)], axis=1)
+    leaves = [leaf + rng.uniform(-0.3, 0.3, 3) for _ in range(n_leaves)]
+    xyz = np.concatenate([twig, *leaves]) if leaves else twig
+    return xyz, np.arange(len(xyz)) < len(twig)
+
+
+def test_leaf_off_threshold_holds_only_where_curves_dominate():
+    rng = np.random.default_rng(0)
+    bare, is_twig = twig_and_leaf_points(rng, 0)
+    strict = linear_points(bare, 10, 0.9)
+    frozen = linear_points(bare, 10, 0.9, bare_share=0.05, bare_tau=0.7)
+    assert np.array_equal(frozen, linearity(bare, 10) >= 0.7) and frozen.sum() > strict.sum()
+    leafy, is_twig = twig_and_leaf_points(rng, 60)
+    assert (linearity(leafy, 10)[~is_twig] >= 0.7).mean() > 0.1  # leaf edges are linear enough for τ = 0.7 ...
+    frozen = linear_points(leafy, 10, 0.9, bare_share=0.05, bare_tau=0.7)
+    assert np.array_equal(frozen, linear_points(leafy, 10, 0.9))  # ... so with leaves present τ stays 0.9
+    assert not frozen[~is_twig].any() and frozen[is_twig].mean() > 0.5
