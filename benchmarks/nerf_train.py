@@ -9,6 +9,13 @@ Peers (REFERENCES.md): pure-JAX hash grid on a 2-core CPU ≈ 0.1–0.4 M sample
 step; instant-ngp ≈ 35 M samples/s on an RTX 3090-class GPU.
 
     python benchmarks/nerf_train.py [--config cpu] [--steps 100] [--psnr 25] [--quick] [--data transforms.json]
+
+``--compile A/transforms.json B/transforms.json``: the demo's chain in one process (``sapling-jax train`` then
+``sapling-jax eval`` per sapling, stage functions as ``sapling-jax demo`` calls them, ``nerf=cpu``,
+``--steps`` steps) with a fresh persistent compilation cache: seconds spent tracing, lowering and compiling
+per jitted function and stage, first vs second sapling, and each stage's wall and CPU seconds.
+
+    python benchmarks/nerf_train.py --compile A/transforms.json B/transforms.json [--steps 30]
 """
 
 from __future__ import annotations
@@ -73,8 +80,50 @@ def held_out_psnr(res, frames, imgs) -> float:
     return float(np.mean(vals))
 
 
+def compile_chain(paths: list[str], config: str, steps: int) -> None:
+    """Train + eval of each sapling in turn in this process; compile seconds per stage and function."""
+    import jax.experimental.compilation_cache.compilation_cache as cc
+
+    from experiments.eval import _app as eval_app
+    from experiments.train import _app as train_app
+    from sapling_jax.nerf.compile_log import CompileLog
+
+    train_fn, eval_fn = train_app().run, eval_app().run
+    with tempfile.TemporaryDirectory() as tmp:
+        cc.reset_cache()  # this run's cache only (empty): the first sapling compiles everything
+        rows = []
+        with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+            for i, path in enumerate(paths):
+                run = Path(tmp) / f"s{i}"
+                tcfg = compose("train", overrides=[f"nerf={config}", f"data.path={path}", f"out={run}",
+                                                   f"train.max_steps={steps}", "train.val_every=0",
+                                                   "train.checkpoint_every=500", "train.progress=false",
+                                                   f"train.compile_cache={tmp}/xla"])
+                ecfg = compose("eval", overrides=[f"run={run}", f"out={run}/eval", "orbit_frames=12"])
+                for stage, fn, cfg, out in (("train", train_fn, tcfg, run), ("eval", eval_fn, ecfg, run / "eval")):
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    with CompileLog() as log:
+                        fn(cfg, out)
+                    rows.append((i, stage, log, time.perf_counter() - t0, time.process_time() - c0))
+    print("stage         wall s   CPU s   trace s  lower s  XLA compile s (n)  persistent cache hits/requests")
+    for i, stage, log, wall, cpu in rows:
+        print(f"s{i} {stage:<8} {wall:8.1f} {cpu:7.1f} {log.total('trace'):9.1f} {log.total('lower'):8.1f} "
+              f"{log.total('compile'):9.1f} ({log.count('compile'):3d})      "
+              f"{log.cache['hits']}/{log.cache['requests']}")
+        top = sorted(log.seconds("compile").items(), key=lambda kv: -kv[1])[:4]
+        print("      " + ", ".join(f"{k} {v:.1f} s" for k, v in top))
+    for stage in ("train", "eval"):
+        c = [r[2].total("compile") + r[2].total("lower") + r[2].total("trace") for r in rows if r[1] == stage]
+        if len(c) > 1:
+            print(f"{stage}: trace+lower+compile first sapling {c[0]:.1f} s, second {c[1]:.1f} s")
+    print(f"all stages: JIT {sum(r[2].total('compile') + r[2].total('lower') + r[2].total('trace') for r in rows):.1f}"
+          f" s of {sum(r[3] for r in rows):.1f} s wall ({sum(r[4] for r in rows):.1f} CPU s)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--compile", nargs="+", default=None, metavar="TRANSFORMS",
+                    help="compile seconds of train+eval, sapling after sapling (the demo's chain)")
     ap.add_argument("--config", default="cpu")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--psnr", type=float, default=25.0)
@@ -82,6 +131,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="split-step throughput only")
     ap.add_argument("--data", default=None, help="a transforms.json to train on instead of the sphere")
     a = ap.parse_args()
+    if a.compile:
+        return compile_chain(a.compile, a.config, a.steps)
     print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind} x{jax.device_count()}), "
           f"config nerf={a.config}, repo {REPO}")
     frames, imgs, test, test_imgs = scene() if a.data is None else demo_scene(a.data)

@@ -256,3 +256,85 @@ def test_train_cli_data_override(tmp_path, scene):
                            "data.downscale=2"], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 2
     assert "missing.png" in proc.stderr.strip().splitlines()[-1]
+
+
+# --- one compiled program for every sapling of a preset ----------------------------------------------------------
+SHARED = ["nerf.model.appearance_dim=4", "nerf.model.grid.finest_cell=0.02", "train.max_steps=10", "train.log_every=1"]
+
+
+def _sphere_scene(n: int, box: list[list[float]], radius: float = 1.6, size: int = 32):
+    """``n`` in-memory views (no files) of the sphere from distance ``radius``, with the sapling box ``box``."""
+    cam = CameraModel(size, size, 1.1 * size, 1.1 * size, size / 2, size / 2)
+    poses = [look_at(radius * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)]))
+             for a, el in ((2 * np.pi * i / n, 0.2 + 0.25 * (i % 3)) for i in range(n))]
+    frames = Frames([f"view{i}.png" for i in range(n)], [cam] * n, np.stack(poses), aabb=np.array(box))
+    return frames, [sphere_view(cam, T)[0] for T in poses]
+
+
+@pytest.fixture(scope="module")
+def two_saplings(tmp_path_factory):
+    """Scenes A (15 views, unit box) and B (12 views, another box and hash N_max) trained in turn with a fresh
+    persistent compilation cache, each run's compiles logged; the cache is switched off again afterwards."""
+    import jax.experimental.compilation_cache.compilation_cache as cc
+
+    from sapling_jax.nerf.compile_log import CompileLog
+
+    root = tmp_path_factory.mktemp("buckets")
+    a = _sphere_scene(15, [[-0.5] * 3, [0.5] * 3])
+    b = _sphere_scene(12, [[-0.6, -0.45, -0.55], [0.55, 0.6, 0.5]], radius=1.7)
+    min_s = jax.config.jax_persistent_cache_min_compile_time_secs
+    cc.reset_cache()
+    jax.config.update("jax_compilation_cache_dir", str(root / "xla"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    runs = {}
+    try:
+        for name, (frames, images) in (("a", a), ("b", b)):
+            with CompileLog() as log:
+                res = train(frames, config(root / name, *SHARED), root / name, images=images)
+                T = frames.T_frame_cam[0]
+                view = render_camera_rays(res.model, res.params, T[:3, :3], T[:3, 3],
+                                          pixel_directions(frames.cameras[0]), res.grid, res.scene.eval_render())
+            runs[name] = (frames, images, res, view, log)
+    finally:
+        jax.config.update("jax_compilation_cache_dir", None)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", min_s)
+        cc.reset_cache()
+    return runs, root
+
+
+def test_second_sapling_compiles_nothing_new(two_saplings):
+    """B differs from A in image count, box, hash N_max and pixels, but pads to the same shapes: every program it
+    needs (train step, Adam update, occupancy update, render chunk) comes from the cache A filled."""
+    runs, _ = two_saplings
+    ra, rb = runs["a"][2], runs["b"][2]
+    assert ra.scene.field.grid.max_resolution != rb.scene.field.grid.max_resolution  # 50 vs 58
+    assert ra.scene.render.aabb != rb.scene.render.aabb and ra.scene.field.n_images != rb.scene.field.n_images
+    log_a, log_b = runs["a"][4], runs["b"][4]
+    for name in ("loss_fn", "apply_update", "occ_fn", "_render_chunk"):
+        assert log_a.count("compile", f"jit({name})") >= 1, (name, log_a.seconds())  # A compiled it
+        assert log_b.count("compile", f"jit({name})") <= 1, (name, log_b.seconds())  # B read it back (or had it)
+    assert log_a.cache["hits"] < log_a.cache["requests"]  # A missed
+    assert log_b.cache["requests"] > 0, log_b.events["compile"]
+    assert log_b.cache["hits"] == log_b.cache["requests"], log_b.events["compile"]  # ... and B never missed
+
+
+def test_padding_never_changes_the_math(two_saplings, tmp_path):
+    """A trained without any padding (table rows = images, pixel arrays = pixels) gives the padded run's losses,
+    parameters (the real table rows) and held-out render."""
+    runs, _ = two_saplings
+    frames, images, padded, view, _ = runs["a"]
+    plain = train(frames, config(tmp_path, *SHARED, "nerf.model.image_bucket=1", "nerf.sampler.pad_rays=false"),
+                  tmp_path, images=images)
+    assert plain.params["params"]["appearance"].shape == (15, 4)
+    assert padded.params["params"]["appearance"].shape == (16, 4)
+    np.testing.assert_array_equal(np.asarray(padded.params["params"]["appearance"][15:]), 0.0)
+    for key in ("loss", "psnr", "samples_per_ray"):
+        np.testing.assert_allclose([h[key] for h in padded.history], [h[key] for h in plain.history], rtol=1e-5)
+    pp, pq = padded.params["params"], plain.params["params"]
+    np.testing.assert_allclose(np.asarray(pp["appearance"][:15]), np.asarray(pq["appearance"]), rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(pp["hash_tables"]), np.asarray(pq["hash_tables"]), rtol=1e-4, atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(padded.grid.bitfield), np.asarray(plain.grid.bitfield))
+    T = frames.T_frame_cam[0]
+    ref = render_camera_rays(plain.model, plain.params, T[:3, :3], T[:3, 3], pixel_directions(frames.cameras[0]),
+                             plain.grid, plain.scene.eval_render())
+    np.testing.assert_allclose(view["rgb"], ref["rgb"], atol=1e-5)

@@ -15,6 +15,8 @@ model:
   sh_degree: 4
   appearance_dim: 32      # per-image appearance embedding (0 = off); mean embedding at evaluation
   exposure: false         # per-image learned log-exposure
+  image_bucket: 16        # per-image tables padded to a multiple of this many images (one shape, one compile, for
+                          # saplings with 41 or 48 training images; padded rows are never used)
   density_bias: -1.0
   background: learned     # white | black | random (per ray, training) | learned (the forest behind)
   background_radius: 0.0  # learned background on a sphere of this radius (m) about the box centre; 0 = at infinity
@@ -28,6 +30,8 @@ sampler:
   adapt_rays: true
   min_rays: 1024
   max_rays: 16384         # the ray arrays' static size (n_rays is traced: no recompiles)
+  pad_rays: true          # training pixels padded to the next power of two (never drawn): one compiled step for
+                          # saplings of similar image counts
   near_min: 0.05
   grid_margin: 0.0        # cube around the box: extra margin (fraction)
   march_scale: 1.0        # march a box this many times the sapling box (room for what lies around it; export stays inside)

@@ -36,6 +36,8 @@ class HashGridSpec:
     @property
     def resolutions(self) -> tuple[int, ...]:
         """``N_l = floor(N_min · b^l)`` for each level."""
+        if self.max_resolution <= 0:
+            raise ValueError("this grid spec has no N_max (its levels are traced): pass encode(..., levels=...)")
         if self.n_levels == 1:
             return (self.base_resolution,)
         b = np.exp((np.log(self.max_resolution) - np.log(self.base_resolution)) / (self.n_levels - 1))
@@ -49,6 +51,14 @@ class HashGridSpec:
     @property
     def out_dim(self) -> int:
         return self.n_levels * self.n_features
+
+    def levels(self) -> dict[str, np.ndarray]:
+        """``N_l`` (L,) float32 and the dense flags (L,) as arrays: :func:`encode`'s traced ``levels``."""
+        return {"resolution": np.asarray(self.resolutions, np.float32), "dense": np.asarray(self.dense_levels)}
+
+    def shared(self) -> HashGridSpec:
+        """This spec without ``N_max`` (``max_resolution = 0``): the static part, the same for every scene."""
+        return HashGridSpec(self.n_levels, self.n_features, self.log2_table, self.base_resolution, 0)
 
 
 def init_tables(key: jax.Array, spec: HashGridSpec, scale: float = 1e-4) -> jax.Array:
@@ -80,11 +90,36 @@ def _level_corners(pos: jax.Array, resolution: int, dense: bool, table_size: int
     return idx, w
 
 
-def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec, level_weights: jax.Array | None = None) -> jax.Array:
+def _traced_corners(pos: jax.Array, resolution: jax.Array, dense: jax.Array, table_size: int
+                    ) -> tuple[list[jax.Array], list[jax.Array]]:
+    """:func:`_level_corners` with ``N_l`` and the dense flag as traced scalars: both index forms are formed
+    and one is selected, so one compiled program serves every ``N_max``."""
+    base = jnp.clip(jnp.floor(pos), 0, resolution - 1)
+    frac = pos - base
+    b = base.astype(jnp.uint32)
+    n1 = (resolution + 1).astype(jnp.uint32)
+    one = np.uint32(1)
+    lin = [one, n1, n1 * n1]
+    lin_t = [(b[:, a] * lin[a], (b[:, a] + one) * lin[a]) for a in range(3)]
+    hsh_t = [(b[:, a] * np.uint32(PRIMES[a]), (b[:, a] + one) * np.uint32(PRIMES[a])) for a in range(3)]
+    weights = [(1.0 - frac[:, a], frac[:, a]) for a in range(3)]
+    idx, w = [], []
+    for i, j, k in _OFFSETS:
+        h_lin = lin_t[0][i] + lin_t[1][j] + lin_t[2][k]
+        h_hash = (hsh_t[0][i] ^ hsh_t[1][j] ^ hsh_t[2][k]) & np.uint32(table_size - 1)
+        idx.append(jnp.where(dense, h_lin, h_hash).astype(jnp.int32))
+        w.append(weights[0][i] * weights[1][j] * weights[2][k])
+    return idx, w
+
+
+def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec, level_weights: jax.Array | None = None,
+           levels: dict[str, jax.Array] | None = None) -> jax.Array:
     """Features ``(..., L·F)`` of points ``x (..., 3)`` in the unit cube (clamped to it).
 
     ``level_weights (L,)`` scales level ``l``'s features by ``w_l`` (BARF-style coarse-to-fine during pose
     refinement, :func:`sapling_jax.coupling.schedule.c2f_level_weights`); None = all levels on.
+    ``levels`` (:meth:`HashGridSpec.levels`, possibly traced) gives ``N_l`` and the dense flags as arrays
+    instead of the spec's constants (which then need no ``N_max``): the same result, one program for all scenes.
 
     ``f_l(x) = Σ_c w_c(x) θ_l[h_l(c)]`` over the 8 corners ``c``. On XLA:CPU the 8-term sum is written out
     as a fused multiply-add chain over the corner-major ``(8, B, F)`` gather: a reduction over the corner axis
@@ -92,8 +127,13 @@ def encode(tables: jax.Array, x: jax.Array, spec: HashGridSpec, level_weights: j
     batch_shape = x.shape[:-1]
     x = jnp.clip(x.reshape(-1, 3), 0.0, 1.0)
     feats = []
-    for level, (res, dense) in enumerate(zip(spec.resolutions, spec.dense_levels, strict=True)):
-        idx, w = _level_corners(x * res, res, dense, spec.table_size)
+    for level in range(spec.n_levels):
+        if levels is None:
+            res, dense = spec.resolutions[level], spec.dense_levels[level]
+            idx, w = _level_corners(x * res, res, dense, spec.table_size)
+        else:
+            res = levels["resolution"][level]
+            idx, w = _traced_corners(x * res, res, levels["dense"][level], spec.table_size)
         corners = tables[level][jnp.stack(idx)]  # (8, B, F): one gather (one scatter-add in the gradient)
         f = w[0][:, None] * corners[0]
         for c in range(1, 8):

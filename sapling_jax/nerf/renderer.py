@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .field import RadianceField
+from .field import RadianceField, shared_field
 from .occupancy import OccupancyGrid
 from .rays import ray_box, rays_from_poses
 from .render import (
@@ -31,11 +31,16 @@ from .sampling import march
 
 @dataclass(frozen=True)
 class RenderSpec:
-    """Static marching/rendering parameters; boxes as ``((min), (max))`` tuples in local coordinates.
+    """Marching/rendering parameters; boxes as ``((min), (max))`` tuples in local coordinates.
 
     ``aabb`` bounds marching (the sapling box); ``grid_box`` is the cube the hash and occupancy grids
-    cover. ``step = diag(aabb) / n_steps``. ``background`` is ``white``, ``black``, ``learned``
-    or ``random`` (a uniform colour per ray while training, instant-ngp; white at inference).
+    cover. ``step = diag(aabb) / n_steps`` (``delta``, computed in float64 when not given). ``background`` is
+    ``white``, ``black``, ``learned`` or ``random`` (a uniform colour per ray while training, instant-ngp;
+    white at inference).
+
+    A pytree: the boxes and ``delta`` are its leaves (traced under ``jit``, so saplings with other boxes run
+    the same compiled program), ``n_steps``, ``budget``, ``background``, ``near_min`` and
+    ``background_radius`` are static. Hashable too, for callers that pass it as a static argument.
     """
 
     aabb: tuple
@@ -45,11 +50,35 @@ class RenderSpec:
     background: str = "white"
     near_min: float = 0.0
     background_radius: float = 0.0
+    delta: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.delta is None:
+            lo, hi = np.asarray(self.aabb, np.float64)
+            object.__setattr__(self, "delta", float(np.linalg.norm(hi - lo) / self.n_steps))
 
     @property
     def step(self) -> float:
-        lo, hi = np.asarray(self.aabb)
-        return float(np.linalg.norm(hi - lo) / self.n_steps)
+        return self.delta
+
+    def static(self) -> tuple:
+        """The fields a compiled program depends on (the pytree's static part)."""
+        return self.n_steps, self.budget, self.background, self.near_min, self.background_radius
+
+
+def _spec_flatten(spec: RenderSpec):
+    return (spec.aabb, spec.grid_box, spec.delta), spec.static()
+
+
+def _spec_unflatten(static: tuple, leaves) -> RenderSpec:
+    spec = object.__new__(RenderSpec)  # no __post_init__: the leaves may be tracers or placeholders
+    for name, value in zip(("aabb", "grid_box", "delta", "n_steps", "budget", "background", "near_min",
+                            "background_radius"), (*leaves, *static), strict=True):
+        object.__setattr__(spec, name, value)
+    return spec
+
+
+jax.tree_util.register_pytree_node(RenderSpec, _spec_flatten, _spec_unflatten)
 
 
 def background_point(origins: jax.Array, dirs: jax.Array, centre: jax.Array, radius: float) -> jax.Array:
@@ -107,8 +136,10 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
             "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
 
 
-@partial(jax.jit, static_argnames=("model", "spec", "spread", "normalised"))
+@partial(jax.jit, static_argnames=("model", "spread", "normalised"))
 def _render_chunk(model, params, R, t, d_cam, image_idx, grid, spec, spread=False, normalised=False):
+    # model: a shared_field model (params carry the "scene" variables); spec: traced boxes. One program per
+    # preset and chunk size, whatever the sapling.
     o, d = rays_from_poses(R, t, d_cam)
     out = render_rays(model, params, o, d, image_idx, grid, spec)
     res = {k: out[k] for k in ("rgb", "depth", "depth_median", "acc", "ray_complete")}
@@ -131,7 +162,9 @@ def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarra
     when ``A < ¾``; two more segmented scans per chunk, so only on request), and with ``normalised`` the depth
     ``depth_median_normalised`` where the accumulation reaches ``A/2`` (defined for semi-transparent rays too).
 
-    Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk."""
+    Chunks of ``chunk`` rays; rays beyond the last complete one are carried to the next chunk. The chunks run
+    one compiled program per preset and chunk size: the boxes are traced and the field's scene constants are
+    moved into variables (:func:`~.field.shared_field`), so another sapling compiles nothing new."""
     p = len(d_cam)
     out = {"rgb": np.zeros((p, 3), np.float32), "depth": np.zeros(p, np.float32),
            "depth_median": np.zeros(p, np.float32), "acc": np.zeros(p, np.float32)}
@@ -142,6 +175,8 @@ def render_camera_rays(model: RadianceField, params, R: np.ndarray, t: np.ndarra
     Rb = jnp.broadcast_to(jnp.asarray(R, jnp.float32), (chunk, 3, 3))
     tb = jnp.broadcast_to(jnp.asarray(t, jnp.float32), (chunk, 3))
     idx = jnp.full((chunk,), image_idx, jnp.int32)
+    model, scene = shared_field(model)
+    params = {**params, **scene}
     if spec.budget < spec.n_steps:
         raise ValueError(f"sample budget {spec.budget} < n_steps {spec.n_steps}: one ray may not fit")
     cursor = 0

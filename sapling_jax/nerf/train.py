@@ -38,7 +38,7 @@ from sapling_jax.io.frames import Frames
 
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
 from .data import RayData, build_rays, check_frames, load_images, scaled_frames, scene_box
-from .field import RadianceField, init_field
+from .field import RadianceField, init_field, shared_field
 from .losses import depth_l1, masked_mean, opacity_entropy, packed_distortion, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
@@ -79,11 +79,41 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
 
 
-def _device_rays(rays: RayData) -> dict[str, jax.Array]:
-    out = {"d_cam": jnp.asarray(rays.d_cam), "rgb": jnp.asarray(rays.rgb), "cam": jnp.asarray(rays.cam_idx)}
+def padded_size(n: int, pad: bool) -> int:
+    """``n`` rounded up to the next power of two (``pad``), else ``n``: the ray arrays' size bucket."""
+    return 1 << max(int(n) - 1, 0).bit_length() if pad else int(n)
+
+
+def device_data(rays: RayData, scene: SceneSetup | None = None, model: RadianceField | None = None,
+                size: int | None = None, poses: np.ndarray | None = None) -> dict[str, Any]:
+    """What the jitted step reads of one scene, all as arrays, so that another scene with the same shapes runs
+    the same compiled step: the pixels ``d_cam, rgb, cam[, depth]`` zero-padded to ``size`` rows with
+    ``n_pixels`` the real ones (padded rows are never drawn), the render spec (traced boxes), the field's
+    scene variables (:func:`~.field.shared_field`) and, for fixed poses, ``R, t`` of the ``T_local_cam``
+    ``poses (N', 4, 4)`` (the appearance table's rows; data, not constants of the program)."""
+    n = len(rays.rgb)
+    size = n if size is None else int(size)
+
+    def pad(a: np.ndarray, fill: float = 0.0) -> jax.Array:
+        return jnp.asarray(np.concatenate([a, np.full((size - n, *a.shape[1:]), fill, a.dtype)]))
+
+    out: dict[str, Any] = {"d_cam": pad(rays.d_cam, 1.0), "rgb": pad(rays.rgb), "cam": pad(rays.cam_idx),
+                           "n_pixels": jnp.int32(n)}
     if rays.depth is not None:
-        out["depth"] = jnp.asarray(rays.depth)
+        out["depth"] = pad(rays.depth)
+    if scene is not None:
+        out["spec"] = scene.render
+    if model is not None:
+        out["field"] = jax.tree_util.tree_map(jnp.asarray, shared_field(model)[1])
+    if poses is not None:
+        T = jnp.asarray(np.asarray(poses, np.float64), jnp.float32)  # as FixedPoses.camera_poses casts them
+        out["R"], out["t"] = T[:, :3, :3], T[:, :3, 3]
     return out
+
+
+def _device_rays(rays: RayData) -> dict[str, jax.Array]:
+    """The pixels only (the scene's spec and field constants then stay compiled into the step)."""
+    return device_data(rays)
 
 
 def _tree_bad_leaves(tree) -> list[str]:
@@ -112,23 +142,32 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
     """``loss_fn(params, pose_params, grid, rays, key, step, n_rays)``: ``n_rays ≤ max_rays`` is traced
     (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles.
 
+    ``rays`` is :func:`device_data`: what it carries (``n_pixels``, ``spec``, ``field``, fixed poses ``R, t``)
+    is read from it, traced, instead of from ``n_pixels``/``scene``/``coupling`` (compiled in), so one
+    compiled step serves every scene of a preset with the same padded shapes.
+
     With a device ``mesh`` (:mod:`.parallel`) the rays are rendered ``max_rays/n`` per device; the active
     rays are the first ``n_rays/n`` of every device's share, so each device gets the same load."""
-    spec = scene.render
     n_dev = 1 if mesh is None else mesh.size
-    check_divisible(max_rays, spec.budget, mesh)
+    check_divisible(max_rays, scene.render.budget, mesh)
     share = jnp.arange(max_rays) % (max_rays // n_dev)  # position of each ray in its device's share
+    shared, own_scene = shared_field(model)
+    n_levels = scene.field.grid.n_levels
 
     def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
+        spec = rays.get("spec", scene.render)
         k_idx, k_march, k_bg = jax.random.split(key, 3)
-        idx = jax.random.randint(k_idx, (max_rays,), 0, n_pixels)
+        idx = jax.random.randint(k_idx, (max_rays,), 0, rays.get("n_pixels", n_pixels))
         cam, target = rays["cam"][idx], rays["rgb"][idx]
-        R, t = coupling.camera_poses(pose_params, cam)
+        if "R" in rays:  # fixed poses as data
+            R, t = rays["R"][cam], rays["t"][cam]
+        else:
+            R, t = coupling.camera_poses(pose_params, cam)
         o, d = rays_from_poses(R, t, rays["d_cam"][idx])
         active = share < n_rays // n_dev
         bg = jax.random.uniform(k_bg, (max_rays, 3)) if spec.background == "random" else None
-        fvars = field_variables(params, coupling, step, scene.field.grid.n_levels)  # + c2f level weights
-        out = render_sharded(model, fvars, o, d, cam, grid, spec, mesh, key=k_march, background=bg, active=active)
+        fvars = {**field_variables(params, coupling, step, n_levels), **rays.get("field", own_scene)}  # + c2f
+        out = render_sharded(shared, fvars, o, d, cam, grid, spec, mesh, key=k_march, background=bg, active=active)
         mask = out["ray_complete"] & active
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
         loss = l_rgb + coupling.loss(pose_params, step)
@@ -210,7 +249,11 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
         log.info("data parallel: the ray batch is split over %d devices", mesh.size)
         for k in ("params", "opt_state", "pose_params", "pose_opt_state", "ema", "grid"):
             state[k] = replicate(state[k], mesh)
-    rays_dev = replicate(_device_rays(rays), mesh)
+    fixed = type(coupling) is FixedPoses
+    if fixed:  # the same poses FixedPoses.init stored, padded to the table rows
+        T_rows = np.concatenate([coupling.T, np.repeat(np.eye(4)[None], scene.field.rows - len(frames), 0)])
+    size = padded_size(len(rays.rgb), bool(ncfg.sampler.get("pad_rays", False)))
+    rays_dev = replicate(device_data(rays, scene, model, size, T_rows if fixed else None), mesh)
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
     loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb), max_rays, mesh)
@@ -236,11 +279,15 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     occ_cfg = ncfg.occupancy
     n_cells = min(int(occ_cfg.n_cells), int(occ_cfg.resolution) ** 3)
 
+    shared = shared_field(model)[0]
+
     @jax.jit
-    def occ_fn(params, grid, key):
-        dens = partial(model.apply, params, method=RadianceField.density)
-        return update_grid(grid, dens, key, n_cells, scene.render.step, float(occ_cfg.decay),
+    def occ_fn(params, grid, key, data):
+        dens = partial(shared.apply, {**params, **data["field"]}, method=RadianceField.density)
+        return update_grid(grid, dens, key, n_cells, data["spec"].step, float(occ_cfg.decay),
                            float(occ_cfg.threshold), all_cells=n_cells >= int(occ_cfg.resolution) ** 3)
+
+    occ_data = {k: rays_dev[k] for k in ("spec", "field")}
 
     writer = _tb_writer(out_dir / "tb") if bool(tcfg.tensorboard) else None
     fused = bool(tcfg.fused_step)
@@ -258,7 +305,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     t_budget = math.inf  # max_seconds starts after the first step (its compile would eat a loaded machine's budget)
     while step < max_steps and time.perf_counter() - t_budget < max_seconds:
         if _occupancy_due(step, occ_cfg):
-            grid = occ_fn(p, grid, jax.random.fold_in(k_occ, step))
+            grid = occ_fn(p, grid, jax.random.fold_in(k_occ, step), occ_data)
         key = jax.random.fold_in(k_steps, step)
         if fused:
             p, o, pp, po, ema, aux = fused_fn(p, o, pp, po, ema, grid, rays_dev, key, step, n_rays)
