@@ -10,11 +10,20 @@ Train on the truth poses first (``ground_truth/saplings/<id>/<session>/transform
         train.max_steps=600 train.val_every=0
     python benchmarks/nerf_export.py RUN WORLD s01 2026-07 [export.yaml overrides, e.g. multiview.min_views=0]
 
-Prints one JSON line. The export runs as ``sapling-jax export`` would (configs/export.yaml + overrides).
+A demo run (``sapling-jax demo``: COLMAP poses aligned to the merged SLAM map ``M1``) is scored with the truth and
+the TLS moved into ``M1`` by the true ``T_M_W`` of the session given with ``--map-session`` (as the pipeline places
+its TLS reference; SLAM drift at the sapling stays in the figures), e.g.
+
+    python benchmarks/nerf_export.py --map-session 2026-07 --no-psnr DEMO/saplings/s01/2026-08/nerf DEMO/world \
+        s01 2026-08 ground=DEMO/map/merge/merged_map.ply
+
+Prints one JSON line (``--save PLY`` also writes the exported cloud). The export runs as ``sapling-jax export``
+would (configs/export.yaml + overrides).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
@@ -32,7 +41,7 @@ from experiments.train import load_frames, split_frames  # noqa: E402
 from sapling_jax.eval.branch_coverage import branch_coverage  # noqa: E402
 from sapling_jax.eval.cloud_metrics import compare_clouds  # noqa: E402
 from sapling_jax.eval.image_metrics import psnr  # noqa: E402
-from sapling_jax.io import read_cloud  # noqa: E402
+from sapling_jax.io import read_cloud, write_cloud  # noqa: E402
 from sapling_jax.nerf.data import load_images, scaled_frames  # noqa: E402
 from sapling_jax.nerf.export import to_frame  # noqa: E402
 from sapling_jax.nerf.trained import load_trained  # noqa: E402
@@ -69,12 +78,28 @@ def recall_by_height(cloud: np.ndarray, truth: np.ndarray, ground: float, tol: f
 
 
 def main() -> None:
-    run, world, sid, session, *overrides = sys.argv[1:]
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run")
+    ap.add_argument("world")
+    ap.add_argument("sapling")
+    ap.add_argument("session")
+    ap.add_argument("overrides", nargs="*", help="configs/export.yaml overrides k=v")
+    ap.add_argument("--map-session", help="the cloud is in this session's SLAM map frame: truth moved by its T_M_W")
+    ap.add_argument("--no-psnr", action="store_true", help="skip rendering the held-out views")
+    ap.add_argument("--save", help="write the exported cloud (scored frame) to this PLY")
+    args = ap.parse_args()
+    run, world, sid, session, overrides = args.run, args.world, args.sapling, args.session, args.overrides
     gt = Path(world) / "ground_truth"
+    world_json = json.loads((gt / "world.json").read_text())
     tj = json.loads((gt / "saplings" / sid / session / "transforms.json").read_text())
     season, off = tj["season"], np.asarray(tj["offset"])
-    info = next(s for s in json.loads((gt / "world.json").read_text())["saplings"] if s["id"] == sid)
-    ground = float(info["position_W"][2])
+    info = next(s for s in world_json["saplings"] if s["id"] == sid)
+    T_M_W = np.eye(4) if args.map_session is None else np.asarray(world_json["sessions"][args.map_session]["T_M_W"])
+
+    def to_m(xyz: np.ndarray) -> np.ndarray:
+        return xyz @ T_M_W[:3, :3].T + T_M_W[:3, 3]
+
+    ground = float(to_m(np.asarray(info["position_W"], np.float64)[None])[0, 2])
     with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
         cfg = compose("export", overrides=[f"run={run}", "out=unused", *overrides])
     tf = load_trained(run)
@@ -83,19 +108,22 @@ def main() -> None:
     c0 = time.process_time()
     lidar_ground = None if cfg.get("ground") is None else map_ground(
         Path(cfg.ground), np.asarray(tf.summary["offset"], np.float64), tf.scene.aabb, float(cfg.ground_cell_m))
-    cloud = to_frame(export_cloud(tf, cfg, frames, lidar_ground), np.asarray(tf.summary["offset"])).xyz
+    exported = to_frame(export_cloud(tf, cfg, frames, lidar_ground), np.asarray(tf.summary["offset"]))
     cpu = time.process_time() - c0
-    truth = truth_surface(gt / "saplings" / sid / season / "mesh.ply")
+    if args.save:
+        write_cloud(Path(args.save), exported)
+    cloud = exported.xyz
+    truth = to_m(truth_surface(gt / "saplings" / sid / season / "mesh.ply"))
     lo, hi = np.asarray(tj["aabb"][0]) + off, np.asarray(tj["aabb"][1]) + off
     tls = read_cloud(gt / "tls" / f"{sid}.las").xyz
-    tls = tls[np.all((tls >= lo) & (tls <= hi), axis=1)]
+    tls = to_m(tls[np.all((tls >= lo) & (tls <= hi), axis=1)])
     vs_truth = compare_clouds(cloud[cloud[:, 2] > ground + 0.02], truth[truth[:, 2] > ground + 0.02], THRESHOLDS)
     vs_tls = compare_clouds(cloud, tls, THRESHOLDS)
     g = json.loads((gt / "saplings" / sid / season / "graph.json").read_text())
     keys = [f"{m}@{t:g}" for t in THRESHOLDS for m in ("precision", "recall", "fscore")]
     print(json.dumps({
         "run": run, "overrides": overrides, "n_points": len(cloud), "export_cpu_s": round(cpu, 1),
-        "psnr_held_out": round(held_out_psnr(tf, frames_test), 2) if len(frames_test) else None,
+        "psnr_held_out": round(held_out_psnr(tf, frames_test), 2) if len(frames_test) and not args.no_psnr else None,
         "steps": tf.summary["steps"], "train_cpu_s": tf.summary.get("train_cpu_seconds"),
         "truth": {k: round(vs_truth[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
         "tls": {k: round(vs_tls[k], 4) for k in ("accuracy_m", "completeness_m", *keys)},
@@ -103,7 +131,8 @@ def main() -> None:
         "true_height_m": round(info["traits"][season]["height_m"], 3),
         "top_above_ground_m": round(float(cloud[:, 2].max()) - ground, 3),
         "recall_by_height": recall_by_height(cloud, truth[truth[:, 2] > ground + 0.02], ground),
-        "thin_branch_coverage": round(branch_coverage(cloud, g["nodes_xyz"], g["edges"], g["radius_m"])["coverage"], 3),
+        "thin_branch_coverage": round(branch_coverage(cloud, to_m(np.asarray(g["nodes_xyz"], np.float64)), g["edges"],
+                                                      g["radius_m"])["coverage"], 3),
     }))
 
 

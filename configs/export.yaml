@@ -17,6 +17,10 @@ multiview:                # depth: keep a point only where >= min_views other tr
   min_views: 0            # 0 = off. 3 at 600 steps: F@2cm vs true surface s01 0.827 vs 0.825, s02 0.42 vs 0.45
   tol: 0.01               # metres, plus one pixel's footprint at the point's distance
   window: 1               # pixel neighbourhood half-size of the look-up (thin branches narrower than a pixel)
+  max_see_through: 1.0    # keep a point only where at most this fraction of the views observing it look past it
+                          #   (space carving; tol as above); 1 = off
+background_exit_gap: 0.0  # depth: drop pixels whose depth is within this ray length (m) of where the ray leaves the
+                          #   marching box (the background painted on its far faces); 0 = off
 outliers:
   k: 20
   std_ratio: 1.0          # <= 0 disables statistical outlier removal (demo s01: F@2cm 0.32 vs 0.27 at 2.0/A>0.5)

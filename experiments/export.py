@@ -47,7 +47,8 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
                         int(cfg.depth_stride), median=str(cfg.get("depth", "median")) != "mean",
                         normalised=str(cfg.get("depth", "median")) == "normalised",
                         min_views=int(mv.get("min_views", 0)), tol=float(mv.get("tol", 0.01)),
-                        window=int(mv.get("window", 1)))
+                        window=int(mv.get("window", 1)), min_exit_gap=float(cfg.get("background_exit_gap", 0.0)),
+                        max_see_through=float(mv.get("max_see_through", 1.0)))
         parts.append(c)
     if not parts:
         raise InputError(None, f"unknown export method {cfg.method!r} (density | depth | both)")

@@ -8,6 +8,9 @@
   the median depth by default (the first surface, not a blend of a twig and the ground behind it), or the
   normalised median (where the accumulation reaches ``A/2``: a twig thinner than a pixel never makes its ray
   half opaque, so it has no median depth; with ``acc_threshold < ½`` it is kept).
+- Background and fog (:mod:`.visibility`): pixels whose depth lies within ``min_exit_gap`` of where their ray
+  leaves the marching box (the background painted on the box's far faces) are dropped, and optionally points
+  that more than ``max_see_through`` of the views observing them look past (space carving).
 - Statistical outlier removal (open3d): drop points whose mean distance to ``k`` neighbours exceeds
   the global mean by ``std_ratio`` standard deviations.
 Coordinates are local (re-centred) until :func:`to_frame` adds ``offset`` (and optionally maps by
@@ -32,6 +35,7 @@ from .occupancy import OccupancyGrid, lookup
 from .rays import pixel_directions
 from .renderer import render_camera_rays
 from .scene import SceneSetup
+from .visibility import box_exit_gap, see_through_fraction
 
 
 @partial(jax.jit, static_argnames=("model",))
@@ -131,37 +135,49 @@ def back_project(view: DepthMap, acc_threshold: float, max_spread: float | None 
 def depth_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, frames: Frames,
                 acc_threshold: float = 0.98, stride: int = 1, chunk: int = 4096, median: bool = True,
                 min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None,
-                normalised: bool = False) -> Cloud:
+                normalised: bool = False, min_exit_gap: float = 0.0, max_see_through: float = 1.0) -> Cloud:
     """Back-projected depths of the views of ``frames`` (every ``stride``-th pixel), local coordinates:
     the median depth (first surface; needs ``A ≥ ½``), with ``normalised`` the depth where the accumulation
     reaches ``A/2`` (any ``acc_threshold``), or, with ``median=False``, the expected depth.
 
     ``min_views > 0`` keeps only points that at least that many other views confirm
     (:func:`~.consistency.support` with tolerance ``tol`` and neighbourhood ``window``; median depth only);
-    ``max_spread`` keeps only pixels whose opacity rises from ¼ to ¾ within that depth (no fog)."""
+    ``max_spread`` keeps only pixels whose opacity rises from ¼ to ¾ within that depth (no fog);
+    ``min_exit_gap`` / ``max_see_through``: :func:`fuse_depth_maps`."""
     if not median and min_views > 0:
         raise ValueError("the multi-view check needs the median depth (median=True)")
     maps, colours = depth_maps(model, params, grid, scene, frames, stride, chunk, median, max_spread is not None,
                                normalised)
-    return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window, max_spread)
+    return fuse_depth_maps(maps, colours, scene.aabb, acc_threshold, min_views, tol, window, max_spread,
+                           march_box=np.asarray(scene.render.aabb), min_exit_gap=min_exit_gap,
+                           max_see_through=max_see_through)
 
 
 def fuse_depth_maps(maps: list[DepthMap], colours: list[np.ndarray], aabb, acc_threshold: float,
-                    min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None
-                    ) -> Cloud:
+                    min_views: int = 0, tol: float = 0.01, window: int = 1, max_spread: float | None = None,
+                    march_box=None, min_exit_gap: float = 0.0, max_see_through: float = 1.0) -> Cloud:
     """The back-projected points (:func:`back_project`) of ``maps`` inside ``aabb`` with support
-    ``n(p) ≥ min_views``, coloured."""
+    ``n(p) ≥ min_views``, coloured. With ``min_exit_gap > 0`` a point must lie more than that ray length before
+    its ray leaves ``march_box`` (default ``aabb``; :func:`~.visibility.box_exit_gap`: not the background), and
+    with ``max_see_through < 1`` at most that fraction of the views observing it may look past it
+    (:func:`~.visibility.see_through_fraction`, tolerance ``tol``, neighbourhood ``window``)."""
     lo, hi = np.asarray(aabb)
+    box = np.asarray(aabb if march_box is None else march_box, np.float64)
     xs, cs, src = [], [], []
     for j, (view, rgb) in enumerate(zip(maps, colours, strict=True)):
         p, idx = back_project(view, acc_threshold, max_spread)
         keep = np.all((p >= lo) & (p <= hi), axis=1)
+        if min_exit_gap > 0:
+            keep &= box_exit_gap(p, np.broadcast_to(view.T_local_cam[:3, 3], p.shape), box) > min_exit_gap
         xs.append(p[keep])
         cs.append(rgb[idx[keep]])
         src.append(np.full(int(keep.sum()), j))
     xyz, rgb, source = np.concatenate(xs), np.concatenate(cs), np.concatenate(src)
     if min_views > 0:
         keep = support(xyz, source, maps, tol, window) >= min_views
+        xyz, rgb = xyz[keep], rgb[keep]
+    if max_see_through < 1.0:
+        keep = see_through_fraction(xyz, maps, tol, window)[0] <= max_see_through
         xyz, rgb = xyz[keep], rgb[keep]
     return Cloud(xyz, np.clip(rgb, 0, 1))
 
