@@ -19,10 +19,11 @@ wall and CPU seconds of the whole traits measurement.
 
     python benchmarks/traits.py clouds PATH... [--configs default subtree] [--override traits.accurate.max_points=30000]
 
-``fit``: the source-invariant voxel wood model (``traits.leafwood``) from the synthetic worlds' saplings
-``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned; their TLS columns); the rest is held out:
+``fit``: the source-invariant voxel wood model (``traits.leafwood``) from ``--n-saplings`` generated saplings
+(``generated_clouds``: seeded, disjoint from every world sapling; truth clouds as sampled, noised and thinned,
+TLS scans); every demo and plot sapling is held out:
 
-    python benchmarks/traits.py fit [--out configs/traits/wood/mixed.yaml] [--levels 0.005 0.01 0.02 0.04]
+    python benchmarks/traits.py fit [--out configs/traits/wood/mixed.yaml] [--n-saplings 48] [--steps 6000]
 
 ``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
 recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
@@ -236,10 +237,9 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 
-WORLDS = {"demo": "/tmp/demo_run/world", "plot": "/tmp/plotw"}
-NERF = "/tmp/fresh7/demo_out/saplings"  # NeRF exports of the demo saplings: <id>/<2026-07|2026-08>/export/cloud.ply
+WORLDS = {"demo": "/tmp/fresh10/demo_out/world", "plot": "/tmp/plotw2"}
+NERF = "/tmp/fresh10/demo_out/saplings"  # NeRF exports of the demo saplings: <id>/<2026-07|2026-08>/export/cloud.ply
 NERF_SEASON = {"2026-07": "summer", "2026-08": "late_summer", "2026-12": "winter"}
-FIT_SAPLINGS = ("demo/s01", "demo/s02", "plot/s01", "plot/s04")  # the rest is held out
 TLS_COLUMN = (0.8, 2.5)  # half width, height (m): the pipeline's tls_column defaults (configs/config.yaml)
 AUGMENT = ((1.0, 0.0), (1.0, 0.003), (0.35, 0.005))  # truth clouds for the fit: (kept share, noise sigma m)
 
@@ -277,13 +277,81 @@ def labelled_clouds(worlds: dict[str, str], nerf: str | None = NERF) -> list[dic
     return out
 
 
+FIT_SEED = 2026  # generated fit saplings grow from stream(FIT_SEED, "fit-sapling", i): no world sapling's stream
+FIT_N = 48
+GEN_DENSITY = 20_000.0  # truth samples per m², as the worlds' cloud_density_per_m2
+GEN_TLS = {"stations": 3, "distance_m": 3.5, "height_m": 1.6, "angular_step_deg": 0.15, "footprint_rays": 7,
+           "divergence_mrad": 0.3, "exit_diameter_m": 0.0035, "range_sigma_m": 0.002, "min_energy": 0.3,
+           "max_range_m": 30.0}  # the demo world's TLS (configs/synth/demo.yaml)
+
+
+def generated_spec(i: int, seed: int = FIT_SEED):
+    """(SaplingSpec, rng) of generated sapling ``i``: every third a conifer, heights stratified over 0.4–2.5 m
+    (golden-ratio sequence), stem radius, branch angle, leaf size and branching order drawn."""
+    from sapling_jax.synth.seeding import stream
+
+    rng = stream(seed, "fit-sapling", i)
+    h = 0.4 + 2.1 * ((0.5 + i * 0.6180339887) % 1.0)
+    spec = SaplingSpec(height_m=h, species="conifer" if i % 3 == 2 else "broadleaf",
+                       stem_radius_m=0.015 * (h / 1.2) ** 0.3 * rng.uniform(0.75, 1.3),
+                       max_order=int(rng.choice([2, 2, 3])) if h > 1.0 else 2,
+                       branch_angle_deg=rng.uniform(35, 65), leaf_length_m=rng.uniform(0.045, 0.08))
+    return spec, rng
+
+
+def generated_clouds(n: int = FIT_N, seed: int = FIT_SEED, seasons=("summer", "late_summer"),
+                     tls_every: int = 2) -> list[dict]:
+    """Labelled clouds of ``n`` generated saplings standing on the plane ``z = 0`` (:func:`generated_spec`):
+    truth mesh samples per season at ``GEN_DENSITY`` (the buried base cut), and for every ``tls_every``-th
+    sapling a TLS scan of its summer state (``GEN_TLS`` stations around it, a 6 m ground square in the scene;
+    labels 0 wood, 1 leaf, 2 ground) cut to the pipeline's column, as :func:`labelled_clouds` gives them."""
+    from sapling_jax.eval.cloud_metrics import reference_column
+    from sapling_jax.synth.lidar import tls_scan
+    from sapling_jax.synth.mesh import GROUND, TriMesh, concat
+    from sapling_jax.synth.scene import Scene
+    from sapling_jax.synth.seeding import stream
+    from sapling_jax.traits.compare import crop
+
+    out = []
+    for i in range(n):
+        spec, rng = generated_spec(i, seed)
+        s0 = grow_sapling(f"g{i:02d}", spec, np.zeros(3), rng)
+        for season in seasons:
+            s = season_variant(s0, season)
+            mesh = sapling_mesh(s, 1, stream(seed, "fit-albedo", i, season))
+            xyz, _, face = sample_surface(mesh, GEN_DENSITY, stream(seed, "fit-cloud", i, season))
+            above = xyz[:, 2] >= 0.0
+            out.append({"sapling": f"gen/{s0.id}", "season": season, "source": "truth", "species": spec.species,
+                        "xyz": xyz[above], "labels": mesh.labels[face[above]]})
+            if season != "summer" or i % tls_every:
+                continue
+            g = 3.0
+            ground = TriMesh([[-g, -g, 0], [g, -g, 0], [g, g, 0], [-g, g, 0]], [[0, 1, 2], [0, 2, 3]], GROUND, 0,
+                             (0.3, 0.25, 0.2))
+            scene, t_rng = Scene(concat([mesh, ground])), stream(seed, "fit-tls", i)
+            a0, h = t_rng.uniform(0, 2 * np.pi), float(spec.height_m)
+            parts = []
+            for j in range(GEN_TLS["stations"]):
+                a = a0 + 2 * np.pi * j / GEN_TLS["stations"]
+                st = np.array([GEN_TLS["distance_m"] * np.cos(a), GEN_TLS["distance_m"] * np.sin(a),
+                               GEN_TLS["height_m"]])
+                p, lab, _, _ = tls_scan(scene, st, np.zeros(3), 0.6 * max(h, 0.5), h, GEN_TLS, t_rng)
+                parts.append(Cloud(p, labels=lab))
+            tls = Cloud(np.concatenate([c.xyz for c in parts]), labels=np.concatenate([c.labels for c in parts]))
+            col = crop(tls, reference_column(tls.xyz, np.zeros(2), *TLS_COLUMN))
+            out.append({"sapling": f"gen/{s0.id}", "season": season, "source": "tls", "species": spec.species,
+                        "xyz": col.xyz, "labels": col.labels})
+    return out
+
+
 def lwr_of(labels: np.ndarray) -> float:
     return float((labels == 1).sum() / max((labels == 0).sum(), 1))
 
 
 def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: dict):
-    """(features, is_wood, centroids, weight) of one cloud's voxels: a voxel's label is the majority of its
-    wood/leaf points; voxels with none (ground, unlabelled) weigh 0; each cloud's labelled voxels weigh 1 in all."""
+    """(features, is_wood, centroids, weight) of one cloud's voxels, the labels of its non-ground points and
+    their voxel index: a voxel's label is the majority of its wood/leaf points; voxels with none (ground,
+    unlabelled) weigh 0; each cloud's labelled voxels weigh 1 in all."""
     from sapling_jax.traits.classifier import CONTEXT_K
     from sapling_jax.traits.features import neighbours
     from sapling_jax.traits.height import stem_height
@@ -299,52 +367,54 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
     base = float(xyz[h.inliers, 2].min())
     weight = (wood + leaf > 0).astype(np.float64)
     f = voxel_features(c, neighbours(c, max(CONTEXT_K)), base, h.top_z, levels_m)
-    return f, wood > leaf, c, weight / max(weight.sum(), 1.0)
+    return f, wood > leaf, c, weight / max(weight.sum(), 1.0), lab, inverse
 
 
-def fit(worlds: dict[str, str], out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2,
-        n_stages: int = 2, seed: int = 0, hidden=(64, 64), l2: float = 1e-4) -> None:
-    """Fit the voxel wood model on ``FIT_SAPLINGS`` (truth clouds as sampled, noised and thinned: ``AUGMENT``;
-    their TLS columns) and write its config. Threshold: the median over the fit clouds with leaves of the
+def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages: int = 2, seed: int = 0,
+        hidden=(64, 64), l2: float = 1e-4, n_saplings: int = FIT_N, fit_seed: int = FIT_SEED,
+        steps: int = 6000) -> None:
+    """Fit the voxel wood model on ``n_saplings`` generated saplings (:func:`generated_clouds`: summer and late
+    summer truth, each cloud with one of ``AUGMENT`` in turn; TLS scans of every other one) and write its
+    config; every world sapling stays held out. Threshold: the median over the fit clouds with leaves of the
     smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1)."""
     import yaml
+    from tqdm import tqdm
 
     from sapling_jax.io import write_text
-    from sapling_jax.traits.classifier import fit_mlp_cascade
-    from sapling_jax.traits.height import stem_height
-    from sapling_jax.traits.leafwood import VoxelWoodModel, feature_names, voxel_wood_probability
+    from sapling_jax.traits.classifier import cascade_probability, fit_mlp_cascade, smooth
+    from sapling_jax.traits.leafwood import VoxelWoodModel, feature_names
 
     ground = {"cell_m": 0.1, "band_m": 0.02, "min_cover": 0.7}
     rng = np.random.default_rng(seed)
     clouds = []
-    for c in labelled_clouds(worlds, None):
-        if c["sapling"] not in FIT_SAPLINGS:
-            continue
-        for share, sigma in AUGMENT if c["source"] == "truth" else ((1.0, 0.0),):
-            keep = rng.random(len(c["xyz"])) < share
-            clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"]))
-    data = []
-    for xyz, labels, source in clouds:  # a TLS column weighs as much as a truth cloud's len(AUGMENT) copies
-        f, y, c, w = voxel_training_set(xyz, labels, levels_m, ground)
-        data.append((f, y, c, w * (len(AUGMENT) if source == "tls" else 1.0)))
-    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed, hidden=tuple(hidden), l2=l2)
-    model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
+    for k, c in enumerate(generated_clouds(n_saplings, fit_seed)):
+        share, sigma = AUGMENT[k % len(AUGMENT)] if c["source"] == "truth" else (1.0, 0.0)
+        keep = rng.random(len(c["xyz"])) < share
+        clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"]))
+    data, points = [], []
+    tls_weight = 2.0  # 2 truth clouds per sapling, a TLS scan every other one: TLS is 1/3 of the weight
+    for xyz, labels, source in tqdm(clouds, desc="voxel features", unit="cloud"):
+        f, y, c, w, lab, inverse = voxel_training_set(xyz, labels, levels_m, ground)
+        data.append((f, y, c, w * (tls_weight if source == "tls" else 1.0)))
+        points.append((lab, inverse, source))
+    stages = fit_mlp_cascade(data, feature_names(levels_m), n_stages, seed=seed, hidden=tuple(hidden), l2=l2,
+                             steps=steps)
     thresholds = {"truth": [], "tls": []}
-    for xyz, labels, source in clouds:
-        if (labels == 1).any() and (labels == 0).any():
-            xyz = xyz - xyz.mean(axis=0)
-            h = stem_height(xyz)
-            p, g = voxel_wood_probability(xyz, model, float(xyz[h.inliers, 2].min()), h.top_z)
-            known = ~g & (labels < 2)
-            thresholds[source].append(float(np.quantile(p[known], np.mean(labels[known] == 1))))
+    for (f, _, c, _), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probability on the non-ground
+        known = lab < 2
+        if (lab == 1).any() and (lab == 0).any():
+            p = smooth(cascade_probability(stages, f, c), c, smooth_k, smooth_rounds)[inverse]
+            thresholds[source].append(float(np.quantile(p[known], np.mean(lab[known] == 1))))
+    model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
     model.threshold = float(np.mean([np.median(t) for t in thresholds.values()]))  # sources weigh alike
     per_source = ", ".join(f"{k} {np.min(t):.3f}-{np.max(t):.3f} (median {np.median(t):.3f})"
                            for k, t in thresholds.items())
-    tag = ", ".join(FIT_SAPLINGS)
+    tag = f"generated {n_saplings} saplings (FIT_SEED {fit_seed})"
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
-              f"# {tag} (truth as sampled / noised 3 mm / 35 % + 5 mm; TLS columns); {n_stages}-stage MLP {hidden};\n"
-              f"# a TLS column weighs as much as a truth cloud's copies; threshold: mean over the 2 sources of the\n"
-              f"# median over their clouds of the P(wood) that gives each cloud its true LWR.\n")
+              f"# {tag}: benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m, summer + late\n"
+              f"# summer truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every other one;\n"
+              f"# {n_stages}-stage MLP {tuple(hidden)}, {steps} Adam steps; TLS weighs 1/3; threshold: mean over\n"
+              f"# the 2 sources of the median over their clouds of the P(wood) that gives each cloud its true LWR.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
            "threshold": model.threshold,
            "smooth_k": smooth_k,
@@ -377,6 +447,7 @@ def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off:
     from sapling_jax.traits.leafwood import segment_voxel_features, voxel_model_from_config, voxel_wood_probability
 
     model = voxel_model_from_config(OmegaConf.to_container(OmegaConf.load(model_path)))
+    fit_set = set(model.fitted_on.split(", "))  # world saplings an older model was fitted on
     rows = []
     print(f"{'sapling':<9} {'season':<11} {'source':<5} {'set':<4} {'points':>7} {'ground':>6} | {'P':>5} {'R':>5} "
           f"{'F1':>5} | {'LWR':>6} {'truth':>6} {'err':>6} | {'seg s':>6} {'CPU s':>6} {'skel s':>6}  rule")
@@ -405,7 +476,7 @@ def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off:
         sc = wood_scores(leaf, labels, other_pred=other) if labels is not None else {}
         err = 100 * (lwr - t_lwr) / t_lwr if t_lwr else float("nan")
         row = {"sapling": c["sapling"], "season": c["season"], "source": c["source"],
-               "set": "fit" if c["sapling"] in FIT_SAPLINGS else "held", "n": len(xyz), "ground": int(other.sum()),
+               "set": "fit" if c["sapling"] in fit_set else "held", "n": len(xyz), "ground": int(other.sum()),
                **sc, "lwr": lwr, "truth_lwr": t_lwr, "lwr_err_pct": err, "seg_wall_s": wall, "seg_cpu_s": cpu,
                "skeleton_s": t_skel, "rule": rule}
         rows.append(row)
@@ -481,6 +552,8 @@ def main() -> None:
     ap.add_argument("--stages-n", type=int, default=2, help="fit: stages of the auto-context cascade")
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="fit: MLP hidden layer widths")
     ap.add_argument("--l2", type=float, default=1e-4, help="fit: MLP weight decay")
+    ap.add_argument("--n-saplings", type=int, default=FIT_N, help="fit: generated saplings")
+    ap.add_argument("--steps", type=int, default=6000, help="fit: Adam steps per stage")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -495,8 +568,8 @@ def main() -> None:
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
-        fit({w: WORLDS[w] for w in a.worlds}, a.out or "configs/traits/wood/mixed.yaml", a.levels,
-            n_stages=a.stages_n, hidden=a.hidden, l2=a.l2)
+        fit(a.out or "configs/traits/wood/mixed.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden, l2=a.l2,
+            n_saplings=a.n_saplings, steps=a.steps)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:
