@@ -158,8 +158,11 @@ def main() -> None:
         return not (r["season"] == "winter" and r["species"] == "broadleaf")
 
     print()
-    for name, pick in (("held-out leafy", lambda r: not r["fit"] and leafy(r)), ("fit leafy", lambda r: r["fit"]),
-                       ("all leafy", leafy), ("bare winter", lambda r: not leafy(r))):
+    groups = (("held-out leafy", lambda r: not r["fit"] and leafy(r)),
+              ("held-out bare", lambda r: not r["fit"] and not leafy(r)), ("fit", lambda r: r["fit"]),
+              ("conifer", lambda r: r["species"] == "conifer"), ("all leafy", leafy),
+              ("bare winter", lambda r: not leafy(r)), ("all", lambda r: True))
+    for name, pick in groups:
         sel = [r for r in rows if pick(r)]
         if not sel:
             continue

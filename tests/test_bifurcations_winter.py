@@ -2,8 +2,8 @@
 
 Three 0.6 m broadleaf saplings in their winter variant (no leaves) sampled at the synthetic plot's winter
 density (18 000 points/m² of bark: 540–650 points, as the plot's s01 winter). Bare twigs are thinner than
-the 8 mm voxel, so they are already their own skeleton; the leaf-off rule (``bare_share``) freezes every
-point with ``σ ≥ 0.7``. Measured: deg3 31/37 and Σ(deg − 2) 36/37 pooled (without the rule 9/37, 10/37).
+the 8 mm voxel, so they are already their own skeleton; a cloud without broad leaves (``max_sheets``) has
+every point with ``σ ≥ 0.7`` frozen. Measured: deg3 31/37 and Σ(deg − 2) 36/37 pooled (without the rule 9/37, 10/37).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def test_bare_winter_bifurcations_near_truth(winter):
 
 
 def test_without_the_leaf_off_rule_bare_twigs_are_contracted_away(winter):
-    c = counts(winter, {**ACCURATE, "bare_share": None})
+    c = counts(winter, {**ACCURATE, "max_sheets": None})
     assert c[:, 1].sum() < 0.5 * c[:, 3].sum(), c
 
 
@@ -77,10 +77,10 @@ def test_leaf_off_threshold_holds_only_where_curves_dominate():
     rng = np.random.default_rng(0)
     bare, is_twig = twig_and_leaf_points(rng, 0)
     strict = linear_points(bare, 10, 0.9)
-    frozen = linear_points(bare, 10, 0.9, bare_share=0.05, bare_tau=0.7)
+    frozen = linear_points(bare, 10, 0.9, max_sheets=0.225, bare_tau=0.7)
     assert np.array_equal(frozen, linearity(bare, 10) >= 0.7) and frozen.sum() > strict.sum()
     leafy, is_twig = twig_and_leaf_points(rng, 60)
     assert (linearity(leafy, 10)[~is_twig] >= 0.7).mean() > 0.1  # leaf edges are linear enough for τ = 0.7 ...
-    frozen = linear_points(leafy, 10, 0.9, bare_share=0.05, bare_tau=0.7)
+    frozen = linear_points(leafy, 10, 0.9, max_sheets=0.225, bare_tau=0.7)
     assert np.array_equal(frozen, linear_points(leafy, 10, 0.9))  # ... so with leaves present τ stays 0.9
     assert not frozen[~is_twig].any() and frozen[is_twig].mean() > 0.5

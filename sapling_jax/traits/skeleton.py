@@ -52,8 +52,8 @@ class LbcParams:
     max_points: int = 200_000  # the voxel is grown until at most this many points are contracted
     linear_freeze: float | None = None  # τ on σ = λ₁/Σλ: input points this linear stay put (None: none)
     linear_neighbors: int = 10
-    bare_share: float | None = None  # a cloud with this share of σ >= τ points is leaf-off: freeze at bare_freeze
-    bare_freeze: float = 0.7
+    max_sheets: float | None = None  # a cloud with fewer sheet points than this share has no broad leaves: ...
+    bare_freeze: float = 0.7  # ... there points with σ >= this are frozen
 
 
 @dataclass
@@ -105,27 +105,39 @@ def sample_for_contraction(xyz: np.ndarray, p: LbcParams) -> tuple[np.ndarray, f
     return pts, voxel
 
 
-def linearity(xyz: np.ndarray, k: int) -> np.ndarray:
-    """``σ = λ₁ / (λ₁ + λ₂ + λ₃)`` of each point's k-NN covariance (1: on a line, 1/3: isotropic)."""
+def _eigen(xyz: np.ndarray, k: int) -> np.ndarray:
+    """(N, 3) eigenvalues ``λ₁ ≥ λ₂ ≥ λ₃`` of each point's k-NN scatter matrix."""
     k = min(k, len(xyz))
     _, j = cKDTree(xyz).query(xyz, k=k)
     Q = xyz[j] - xyz[j].mean(axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", Q, Q))
-    return ev[:, 2] / np.maximum(ev.sum(axis=1), 1e-300)
+    return np.clip(np.linalg.eigvalsh(np.einsum("nki,nkj->nij", Q, Q)), 0.0, None)[:, ::-1]
 
 
-def linear_points(xyz: np.ndarray, k: int, tau: float, bare_share: float | None = None,
+def linearity(xyz: np.ndarray, k: int) -> np.ndarray:
+    """``σ = λ₁ / (λ₁ + λ₂ + λ₃)`` of each point's k-NN covariance (1: on a line, 1/3: isotropic)."""
+    ev = _eigen(xyz, k)
+    return ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)
+
+
+def sheet_share(ev: np.ndarray) -> float:
+    """Share of sheet points, planarity ``(√λ₂ − √λ₃) / √λ₁ > ½`` (Demantké et al. 2011): broad leaves."""
+    s = np.sqrt(ev)
+    return float(np.mean(s[:, 1] - s[:, 2] > 0.5 * s[:, 0]))
+
+
+def linear_points(xyz: np.ndarray, k: int, tau: float, max_sheets: float | None = None,
                   bare_tau: float = 0.7) -> np.ndarray:
-    """Points on a curve, ``σ ≥ τ``; in a leaf-off cloud (a share ``≥ bare_share`` of the points with ``σ ≥ τ``)
-    ``σ ≥ bare_tau``.
+    """Points on a curve: ``σ ≥ τ``, or ``σ ≥ bare_tau`` in a cloud without broad leaves (a share of sheet
+    points, :func:`sheet_share`, below ``max_sheets``).
 
-    A bare twig sampled near the voxel is not straight within k neighbours everywhere (bends, a sibling in the
+    A thin twig sampled near the voxel is not straight within k neighbours everywhere (bends, a sibling in the
     neighbourhood): ``σ`` dips below ``τ`` along it, and those stretches are contracted into their neighbours,
-    taking whole twigs with them. Leaves reach ``σ ≥ bare_tau`` too (narrow leaves, edges), so the lower
-    threshold only holds where the cloud has no leaves: there the share of ``σ ≥ τ`` points is 8x higher
-    (0.16–0.37 on the synthetic bare winter saplings, ≤ 0.02 on every leafy one)."""
-    sigma = linearity(xyz, k)
-    if bare_share is not None and np.mean(sigma >= tau) >= bare_share:
+    retracting whole twigs (bare winter twigs; the conifer's needled twigs). Broad leaves reach ``σ ≥ bare_tau``
+    too (narrow leaves, edges), so the lower threshold only holds where the cloud has none: sheets are 28–47 %
+    of the points of the synthetic leafy broadleaf saplings, 13–15 % of the conifer's, 11–21 % of the bare ones."""
+    ev = _eigen(xyz, k)
+    sigma = ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)
+    if max_sheets is not None and sheet_share(ev) < max_sheets:
         return sigma >= min(bare_tau, tau)
     return sigma >= tau
 
@@ -163,7 +175,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
 
     frozen = np.zeros(len(P), dtype=bool)
     if p.linear_freeze is not None:
-        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.bare_share, p.bare_freeze)
+        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze)
     free = ~frozen
     L, m = _laplacian(P, p.n_neighbors)
     m0 = m.copy()

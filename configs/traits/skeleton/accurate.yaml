@@ -14,10 +14,10 @@ normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal b
 max_points: 200000         # the voxel grows until at most this many points are contracted
 linear_freeze: 0.9         # input points with k-NN linearity l1/(l1+l2+l3) >= this are already skeleton: kept in place
 linear_neighbors: 10
-bare_share: 0.05           # a cloud with >= 5 % of its points at sigma >= 0.9 is leaf-off (bare winter 16-37 %, leafy <= 2 %):
-bare_freeze: 0.7           # there every point with sigma >= 0.7 is frozen (twig stretches bent or near a sibling)
-# bare_share and bare_freeze fitted on plotw winter s01, s03 (0.7 vs 0.8: 13/15 vs 8/15, 28/30 vs 23/30); the share
-# separates the 22 truth clouds of plotw and demo_run; reported on the other bare and every leafy cloud
+max_sheets: 0.225          # a cloud with < 22.5 % sheet points (planarity > 0.5) has no broad leaves (leafy broadleaf
+bare_freeze: 0.7           # 28-47 %, conifer 13-15 %, bare 11-21 %): there every point with sigma >= 0.7 is frozen
+# max_sheets: midway between the fit clouds' 0.17 (plotw s03 winter) and 0.28 (plotw s01 summer); bare_freeze 0.7
+# vs 0.8 on plotw winter s01, s03: 13/15 vs 8/15, 28/30 vs 23/30. Fit: plotw summer + winter s01, s03
 node_voxels: 1.5           # skeleton nodes: contracted points averaged on a grid of 1.5 x the voxel (12 mm)
 fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point samples, this share of the points)
 fps_min: 15
