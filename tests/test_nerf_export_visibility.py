@@ -14,11 +14,12 @@ from sapling_jax.nerf.visibility import box_exit_gap, see_through_fraction
 from tests.conftest import look_at
 from tests.test_nerf_export_fusion import CAM, R_SPHERE, sphere_depth
 
-BOX = np.array([[-0.8, -0.8, -0.8], [0.8, 0.8, 0.8]])
+BOX = np.array([[-0.8, -0.8, -3.0], [0.8, 0.8, 3.0]])  # tall: every ray of the ring leaves it through a side
 
 
 def box_exit(T: np.ndarray) -> np.ndarray:
-    """Ray distance from the camera to where each pixel's ray leaves ``BOX`` (slab method), (H, W)."""
+    """Ray distance from the camera to where each pixel's ray leaves ``BOX`` (slab method), (H, W): the views
+    look at the box's sides, so the background is painted on them."""
     d = pixel_directions(CAM).astype(np.float64) @ T[:3, :3].T
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     t_lo, t_hi = (BOX[0] - T[:3, 3]) / d, (BOX[1] - T[:3, 3]) / d
@@ -48,12 +49,17 @@ def on_sphere(xyz: np.ndarray) -> np.ndarray:
 
 
 def test_exit_gap_is_the_ray_length_left_in_the_box():
-    origins = np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, 0.5, -2.0]])
-    points = np.array([[0.0, 0.0, 0.0], [0.3, 0.4, 0.0], [0.5, 0.5, 0.7]])
+    origins = np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.6, 0.0, 0.0]])
+    points = np.array([[0.0, 0.0, 0.0], [0.3, 0.4, 0.0], [0.3, 0.0, 0.3], [0.6, 0.0, -0.6]])
     # along +x from x=-2: exit at x=0.8 → 0.8; from the centre along (0.6, 0.8, 0): leaves y=0.8 at t=1 → 1 − 0.5;
-    # along +z (parallel to x and y faces): exit at z=0.8 → 0.1
-    np.testing.assert_allclose(box_exit_gap(points, origins, BOX), [0.8, 0.5, 0.1], atol=1e-12)
-    assert box_exit_gap(np.array([[0.0, 0.0, 1.0]]), np.array([[0.0, 0.0, 0.0]]), BOX)[0] == pytest.approx(-0.2)
+    # along (1, 0, 1)/√2 it leaves at the side x=0.8: (0.8 − 0.3)·√2, also under a top at z = 0.4 (checked below);
+    # straight down it never reaches a side (the ground, not the background)
+    gap = box_exit_gap(points, origins, BOX)
+    np.testing.assert_allclose(gap[:3], [0.8, 0.5, 0.5 * np.sqrt(2)], atol=1e-12)
+    assert gap[3] == np.inf
+    low_top = np.array([[-0.8, -0.8, -0.8], [0.8, 0.8, 0.4]])
+    assert box_exit_gap(points[2:3], origins[2:3], low_top)[0] == pytest.approx(0.5 * np.sqrt(2))
+    assert box_exit_gap(np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0]]), BOX)[0] == pytest.approx(-0.2)
 
 
 def test_background_on_the_far_faces_is_removed_and_the_sphere_kept(views):
