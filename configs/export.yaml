@@ -19,15 +19,21 @@ multiview:                # depth: keep a point only where >= min_views other tr
   window: 1               # pixel neighbourhood half-size of the look-up (thin branches narrower than a pixel)
   max_see_through: 1.0    # keep a point only where at most this fraction of the views observing it look past it
                           #   (space carving; tol as above); 1 = off
-background_exit_gap: 0.0  # depth: drop pixels whose depth is within this ray length (m) of where the ray leaves the
-                          #   marching box (the background painted on its far faces); 0 = off
+background_exit_gap: 0.2  # depth: drop pixels whose depth is within this ray length (m) of where the ray leaves the
+                          #   marching box through a side face (the background painted on its far sides); 0 = off.
+                          #   Demo (COLMAP poses) s01-07/s01-08/s02-07/s02-08, with floaters_above_eps 0.05: F@2cm vs
+                          #   truth 0.37/0.67/0.43/0.21 -> 0.55/0.69/0.54/0.27, vs TLS 0.35/0.42/0.31/0.25 ->
+                          #   0.44/0.43/0.34/0.30; true poses (600 steps) s01/s02 vs truth 0.82/0.45 -> 0.86/0.55, heights
+                          #   unchanged, but vs TLS s01 0.61 -> 0.56: the ground ring at a tight box's sides goes too
 outliers:
   k: 20
   std_ratio: 1.0          # <= 0 disables statistical outlier removal (demo s01: F@2cm 0.32 vs 0.27 at 2.0/A>0.5)
 ground: null              # a LiDAR map in the run's frame (the merged map in M1): drop points under its ground
 ground_tol: 0.05          # … by more than this (m)
 ground_cell_m: 0.25       # ground grid cell (2nd-percentile height, then a 3x3 minimum)
-floaters_above_eps: 0.03  # drop eps-graph components wholly above the largest one (a sheet on the box top); 0 = off
+floaters_above_eps: 0.05  # drop eps-graph components wholly above the largest one (a sheet on the box top); 0 = off.
+                          #   0.05 (was 0.03): with the background gone the demo s02-08 crown is pieces 3-5 cm apart
+                          #   (F@2cm vs truth 0.14 at 0.03, 0.27 at 0.05)
 floaters_gap: 0.0         # ... starting more than this (m) above its top (the leader's tip is often a piece of its own)
 floaters_box_top: false   # ... and every other component that reaches the box's top face (the background's fog)
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)

@@ -52,13 +52,16 @@ def test_exit_gap_is_the_ray_length_left_in_the_box():
     origins = np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.6, 0.0, 0.0]])
     points = np.array([[0.0, 0.0, 0.0], [0.3, 0.4, 0.0], [0.3, 0.0, 0.3], [0.6, 0.0, -0.6]])
     # along +x from x=-2: exit at x=0.8 → 0.8; from the centre along (0.6, 0.8, 0): leaves y=0.8 at t=1 → 1 − 0.5;
-    # along (1, 0, 1)/√2 it leaves at the side x=0.8: (0.8 − 0.3)·√2, also under a top at z = 0.4 (checked below);
-    # straight down it never reaches a side (the ground, not the background)
+    # along (1, 0, 1)/√2 it leaves at the side x=0.8: (0.8 − 0.3)·√2, but through a top at z = 0.4 it is no
+    # background (checked below); straight down it ends in the ground
     gap = box_exit_gap(points, origins, BOX)
     np.testing.assert_allclose(gap[:3], [0.8, 0.5, 0.5 * np.sqrt(2)], atol=1e-12)
     assert gap[3] == np.inf
     low_top = np.array([[-0.8, -0.8, -0.8], [0.8, 0.8, 0.4]])
-    assert box_exit_gap(points[2:3], origins[2:3], low_top)[0] == pytest.approx(0.5 * np.sqrt(2))
+    assert box_exit_gap(points[2:3], origins[2:3], low_top)[0] == np.inf
+    p, o = np.array([[0.0, 0.1, -0.2]]), np.zeros((1, 3))  # along (0, 1, −2)/√5
+    assert box_exit_gap(p, o, BOX)[0] == pytest.approx(0.7 * np.sqrt(5))  # the side y = 0.8 at z = −1.6
+    assert box_exit_gap(p, o, low_top)[0] == np.inf  # the bottom z = −0.8 first (at y = 0.4): the ground
     assert box_exit_gap(np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0]]), BOX)[0] == pytest.approx(-0.2)
 
 

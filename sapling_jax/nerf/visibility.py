@@ -2,14 +2,15 @@
 
 **Box exit.** A training ray ``o + t·d`` is marched only inside the marching box ``B``; with the background at
 infinity (direction only) the field cannot give the trees behind the sapling their parallax, so it paints them
-as density near where the rays leave ``B`` through its sides. A point ``p = o + D·d`` of view ``j`` lies a ray
-length
+as density near where the rays leave ``B`` through its sides. A point ``p = o + D·d`` of view ``j`` whose ray
+leaves ``B`` through a side face lies a ray length
 
-    g(p) = t_side − D,        t_side = max{t : o + t·d inside B's x and y slabs}
+    g(p) = t_exit − D,        t_exit = max{t : o + t·d ∈ B}
 
-before that exit; ``g(p) < g_min`` marks the background squeezed onto the box's far side faces. The bottom and
-top faces do not count: the ground lies just above the bottom (it is opaque; nothing is painted behind it), and a
-crown tip may come close to the top, where rays looking up leave the box soon after it.
+before that exit; ``g(p) < g_min`` marks the background squeezed onto the box's far side faces. A ray leaving
+through the bottom ends in the ground, which lies just above the bottom face (opaque: nothing is painted behind
+it), and one leaving through the top looks up past a crown tip that may come close to the top face: for both
+``g = ∞``.
 
 **Free space (space carving).** A view ``k`` *sees through* ``p`` when its rendered median depth lies beyond it at
 every pixel ``q`` of the ``(2w+1)²`` neighbourhood of ``π_k(p)``, ``D_k(q) > d_k(p) + τ_k`` with
@@ -29,9 +30,9 @@ from .consistency import DepthMap, project
 
 
 def box_exit_gap(points: np.ndarray, origins: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """``g(p) = t_side − ‖p − o‖`` for ``points (N, 3)`` seen from ``origins (N, 3)`` through the box
-    ``box (2, 3)``: the ray length beyond each point before its ray leaves the box's x/y extent (negative when
-    ``p`` is outside it; ``inf`` for a vertical ray)."""
+    """``g(p) = t_exit − ‖p − o‖`` for ``points (N, 3)`` seen from ``origins (N, 3)`` through the box
+    ``box (2, 3)``: the ray length left inside the box beyond each point where the ray leaves through a side face
+    (negative when ``p`` is beyond it), ``inf`` where it leaves through the bottom or the top."""
     d = np.asarray(points, np.float64) - origins
     t = np.linalg.norm(d, axis=1)
     d = d / np.maximum(t, 1e-12)[:, None]
@@ -39,8 +40,9 @@ def box_exit_gap(points: np.ndarray, origins: np.ndarray, box: np.ndarray) -> np
     with np.errstate(divide="ignore", invalid="ignore"):
         t_lo, t_hi = (lo - origins) / d, (hi - origins) / d
     # an axis the ray is parallel to bounds nothing (nan from 0/0 → +inf)
-    exit_t = np.min(np.where(np.isnan(t_lo), np.inf, np.maximum(t_lo, t_hi))[:, :2], axis=1)
-    return exit_t - t
+    t_out = np.where(np.isnan(t_lo), np.inf, np.maximum(t_lo, t_hi))
+    side = np.argmin(t_out, axis=1) < 2  # the exit face is an x or y face
+    return np.where(side, t_out.min(axis=1) - t, np.inf)
 
 
 def see_through_fraction(points: np.ndarray, views: list[DepthMap], tol: float, window: int = 1
