@@ -1,6 +1,7 @@
 """Source-invariant leaf/wood rule (``traits.leafwood``): voxels, ground plane, metric-ball features and the MLP
-against analytic answers; the fitted model (``configs/traits/wood/mixed.yaml``) against the truth labels of an
-unseen synthetic sapling sampled at two densities and standing on a ground plane."""
+against analytic answers; the fitted model (``configs/traits/wood/mixed.yaml``) against the truth labels of
+synthetic saplings outside its fit set: sampled at two densities, standing on a ground plane, taller, a conifer,
+leaf-off in winter."""
 
 from __future__ import annotations
 
@@ -81,11 +82,18 @@ def test_mlp_recovers_a_circular_boundary_and_round_trips():
         stage_from_config(bad)
 
 
+def unseen_mesh(seed: int, height_m: float = 0.8, species: str = "broadleaf", season: str = "summer"):
+    """A sapling grown from ``default_rng(seed)``: the model's fit saplings grow from
+    ``stream(2026, "fit-sapling", i)`` (``benchmarks/traits.py generated_clouds``), so none of them."""
+    spec = SaplingSpec(height_m=height_m, species=species)
+    s = season_variant(grow_sapling("s", spec, np.zeros(3), np.random.default_rng(seed)), season)
+    return sapling_mesh(s, 1, np.random.default_rng(seed + 1))
+
+
 @pytest.fixture(scope="module")
 def sapling():
-    """An unseen 0.8 m broadleaf (seed 7; the model was fitted on the demo and plot worlds' saplings)."""
-    s = season_variant(grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(7)), "summer")
-    return sapling_mesh(s, 1, np.random.default_rng(8))
+    """An unseen 0.8 m broadleaf (seed 7)."""
+    return unseen_mesh(7)
 
 
 def segment(xyz: np.ndarray):
@@ -95,8 +103,9 @@ def segment(xyz: np.ndarray):
 
 
 def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
-    """Measured: wood F1 0.62 / 0.66, LWR −7 % / −22 % of truth at 2e4 / 9e4 points per m² (truth mesh
-    samples ~3 mm and ~1.6 mm apart); floors sit below."""
+    """Measured (48-sapling model): wood F1 0.69 / 0.74, LWR +3 % / −13 % of truth at 2e4 / 9e4 points per m²
+    (truth mesh samples ~3 mm and ~1.6 mm apart; the 4-sapling model: 0.62 / 0.66, −7 % / −22 %); floors
+    sit below."""
     lwr = []
     for density in (20_000.0, 90_000.0):
         xyz, _, face = sample_surface(sapling, density, np.random.default_rng(9))
@@ -104,9 +113,27 @@ def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
         leaf, _ = segment(xyz)
         truth = (labels == 1).sum() / (labels == 0).sum()
         lwr.append(leaf.sum() / (~leaf).sum())
-        assert wood_scores(leaf, labels)["wood_f1"] > 0.55
+        assert wood_scores(leaf, labels)["wood_f1"] > 0.63
         assert abs(lwr[-1] - truth) < 0.3 * truth
     assert abs(lwr[0] - lwr[1]) < 0.3 * min(lwr)  # 4.5x the density moves the LWR by under 30 %
+
+
+@pytest.mark.parametrize("seed, height_m, species, f1_floor, lwr_tol", [
+    (21, 1.6, "broadleaf", 0.74, 0.3),
+    (5, 1.0, "conifer", 0.76, None),  # needles read as wood: LWR well under truth (see mixed.yaml)
+])
+def test_mixed_model_on_unseen_saplings_of_other_heights_and_species(seed, height_m, species, f1_floor, lwr_tol):
+    """Wood F1 (and LWR for the broadleaf) against the truth labels of saplings outside the fit set at the
+    worlds' 2e4 samples per m². Measured: 1.6 m broadleaf F1 0.79, LWR −17 %; 1.0 m conifer F1 0.81 (LWR
+    −56 %: its needles, 2 cm x 2 mm, look like twigs at 5 mm voxels)."""
+    mesh = unseen_mesh(seed, height_m, species)
+    xyz, _, face = sample_surface(mesh, 20_000.0, np.random.default_rng(9))
+    labels = mesh.labels[face]
+    leaf, _ = segment(xyz)
+    assert wood_scores(leaf, labels)["wood_f1"] > f1_floor
+    if lwr_tol is not None:
+        truth = (labels == 1).sum() / (labels == 0).sum()
+        assert abs(leaf.sum() / (~leaf).sum() - truth) < lwr_tol * truth
 
 
 def test_mixed_model_sets_the_ground_aside(sapling):

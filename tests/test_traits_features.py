@@ -11,7 +11,14 @@ import pytest
 
 from sapling_jax.io import read_cloud
 from sapling_jax.traits.classifier import fit_wood_model, model_from_config, smooth, wood_probability
-from sapling_jax.traits.features import feature_names, point_features
+from sapling_jax.traits.features import (
+    axis_consistency,
+    ball_moments,
+    extent_features,
+    feature_names,
+    neighbours,
+    point_features,
+)
 from sapling_jax.traits.measure import measure_traits
 from sapling_jax.traits.segmentation import wood_scores
 
@@ -108,3 +115,36 @@ def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
             assert abs(t.leaf_wood.lwr - truth["lwr"]) / truth["lwr"] < 0.75
             assert 0.0 < np.mean(t.leaf_wood.score[cloud.labels == 1]) < np.mean(t.leaf_wood.score[cloud.labels == 0])
     assert {"summer", "winter"} <= seen
+
+
+def test_extent_features_of_a_grid_line_a_grid_plane_and_a_bent_line():
+    """Voxel-like grids (spacing s = 5 mm) in a 2 cm ball: a line holds 2r/s + 1 points spread
+    uniformly along e1 (var = s² Σk²/(2K+1)), a plane ~π r²/s²; the principal axis of a straight line is
+    the same at 2 and 4 cm, that of a right-angled corner is not."""
+    s, r = 0.005, 0.02
+    k = np.arange(-40, 41)
+    line = np.column_stack([k * s, np.zeros_like(k), np.zeros_like(k)]).astype(np.float64)
+    i, j = np.meshgrid(k, k)
+    plane = np.column_stack([i.ravel() * s, j.ravel() * s, np.zeros(i.size)])
+    for xyz, centre in ((line, 40), (plane, len(plane) // 2)):
+        d, nbr = neighbours(xyz, 120)
+        n, ev, _, _ = ball_moments(xyz, d, nbr, r + 1e-9)
+        f = extent_features(n, ev, r, s)[centre]
+        if xyz is line:
+            kk = np.arange(-4, 5)
+            assert n[centre] == 9
+            assert f[0] == pytest.approx(np.log(9 / 4))
+            assert f[1] == pytest.approx(np.sqrt(s * s * np.mean(kk**2)) / r)
+            assert f[2] < 1e-6
+        else:
+            assert n[centre] == np.sum(i**2 + j**2 <= 16)  # 49 grid points in the disc of radius 4 s
+            assert f[0] == pytest.approx(np.log(49 / 4))
+            assert f[2] < 1e-6  # flat: λ3 = 0
+    straight = neighbours(line, 120)
+    e = [ball_moments(line, *straight, rad)[2][:, :, 2] for rad in (0.02, 0.04)]
+    assert np.allclose(axis_consistency(*e)[30:50], 1.0)
+    corner = np.vstack([line[line[:, 0] <= 0], line[line[:, 0] > 0][:, [1, 0, 2]]])  # x-arm then y-arm
+    near = neighbours(corner, 120)
+    e = [ball_moments(corner, *near, rad)[2][:, :, 2] for rad in (0.01, 0.06)]
+    at = np.flatnonzero(np.abs(corner[:, 0] + 0.01) < 1e-9)  # 1 cm along the x-arm from the corner
+    assert axis_consistency(*e)[at][0] < 0.9  # 1 cm ball: along x; 6 cm ball: the L's diagonal

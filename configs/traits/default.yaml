@@ -1,7 +1,7 @@
 # Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
 # (sapling_jax.traits.leafwood: ground plane set aside, P(wood) from geometric features in metric balls on a 5-40 mm
 # voxel pyramid, so that truth, TLS and NeRF clouds look alike; a 2-stage MLP fitted once by
-# `python benchmarks/traits.py fit` on 4 synthetic saplings' truth clouds and TLS columns, configs/traits/wood/mixed.yaml);
+# `python benchmarks/traits.py fit` on 48 generated saplings' truth clouds and TLS scans, configs/traits/wood/mixed.yaml);
 # the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
 # terminal subtrees: traits=subtree.
 defaults:

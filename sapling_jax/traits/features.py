@@ -74,11 +74,11 @@ def ball_feature_names(radii_m) -> list[str]:
     return [f"{name}@{100 * r:g}cm" for r in radii_m for name in per]
 
 
-def ball_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float) -> np.ndarray:
-    """(N, 7) covariance features of the neighbours within the metric ``radius`` of each point (of its
-    ``nbr`` (N, k) nearest, distances ``d``): linearity, planarity, sphericity, ``|e1·z|``, ``|e3·z|``, the
-    centroid's offset over ``radius`` and the local dimension ``D = log2(n(r) / n(r/2))`` (1 on a line, 2 on a
-    surface). Unlike a ``k``-neighbourhood the ball spans the same surface at any sampling density."""
+def ball_moments(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray,
+                 radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Count ``n``, covariance eigenvalues (ascending ``λ3 ≤ λ2 ≤ λ1``), eigenvectors (columns) and the
+    centroid offset of the neighbours within the metric ``radius`` of each point (of its ``nbr`` (N, k)
+    nearest, distances ``d``)."""
     w = (d <= radius).astype(np.float32)
     n = w.sum(axis=1)
     q = (xyz[nbr] - xyz[:, None]).astype(np.float32)  # local offsets keep float32 exact enough
@@ -86,7 +86,37 @@ def ball_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float
     dq = (q - centre[:, None]) * np.sqrt(w)[:, :, None]
     cov = np.matmul(dq.transpose(0, 2, 1), dq) / n[:, None, None]
     ev, v = np.linalg.eigh(cov.astype(np.float64))
-    l3, l2, l1 = (np.maximum(ev[:, i], 1e-18) for i in range(3))
+    return n, np.maximum(ev, 1e-18), v, centre
+
+
+def ball_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float,
+                  moments: tuple | None = None) -> np.ndarray:
+    """(N, 7) covariance features of the neighbours within the metric ``radius`` of each point (of its
+    ``nbr`` (N, k) nearest, distances ``d``): linearity, planarity, sphericity, ``|e1·z|``, ``|e3·z|``, the
+    centroid's offset over ``radius`` and the local dimension ``D = log2(n(r) / n(r/2))`` (1 on a line, 2 on a
+    surface). Unlike a ``k``-neighbourhood the ball spans the same surface at any sampling density.
+    ``moments``: :func:`ball_moments` of the same ball (computed when None)."""
+    n, ev, v, centre = ball_moments(xyz, d, nbr, radius) if moments is None else moments
+    l3, l2, l1 = ev[:, 0], ev[:, 1], ev[:, 2]
     half = np.maximum((d <= radius / 2).sum(axis=1), 1)
     return np.stack([(l1 - l2) / l1, (l2 - l3) / l1, l3 / l1, np.abs(v[:, 2, 2]), np.abs(v[:, 2, 0]),
                      np.linalg.norm(centre, axis=1) / radius, np.log2(n / half)], axis=1)
+
+
+def extent_feature_names(radii_m) -> list[str]:
+    per = ("log_count", "spread1", "spread3")
+    return [f"{name}@{100 * r:g}cm" for r in radii_m for name in per] + [
+        f"axis_consistency@{100 * a:g}-{100 * b:g}cm" for a, b in zip(radii_m[:-1], radii_m[1:])]
+
+
+def extent_features(n: np.ndarray, ev: np.ndarray, radius: float, spacing: float) -> np.ndarray:
+    """(N, 3) absolute size of a ball's content on a grid of ``spacing`` ``s``: ``log(n / (r/s))`` (``log 2``
+    for a line through the ball, ``log(π r / s)`` for a surface: a twig's voxels vs a leaf's or a clump's),
+    and ``√λ1 / r``, ``√λ3 / r`` (a stem's thickness shows in λ3, not in the eigenvalue ratios)."""
+    return np.stack([np.log(n / (radius / spacing)), np.sqrt(ev[:, 2]) / radius, np.sqrt(ev[:, 0]) / radius], axis=1)
+
+
+def axis_consistency(e1_a: np.ndarray, e1_b: np.ndarray) -> np.ndarray:
+    """(N,) ``|e1(r_a) · e1(r_b)|``: a branch keeps its principal axis from one ball to the next, a leaf
+    cluster does not."""
+    return np.abs(np.einsum("ni,ni->n", e1_a, e1_b))
