@@ -74,7 +74,7 @@ def _config(name: str) -> dict:
 
 
 def _stage(args) -> dict:
-    stage, n = args
+    stage, n, wood_model = args
     _, _, xyz, _, _ = sapling_cloud(n)
     t0, c0 = time.perf_counter(), time.process_time()
     if stage == "accurate":
@@ -110,7 +110,7 @@ def _stage(args) -> dict:
         sk = skeletonize(xyz, _config("traits/skeleton/subtree.yaml"))
         height = stem_height(xyz)
         t0, c0 = time.perf_counter(), time.process_time()
-        model = voxel_model_from_config(_config("traits/wood/mixed.yaml"))
+        model = voxel_model_from_config(_config(f"traits/wood/{wood_model}.yaml"))
         segment_voxel_features(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z, sk.tree,
                                (sk.contraction.points, sk.contraction.contracted))
         contracted = 0
@@ -125,14 +125,14 @@ def _stage(args) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def speed(sizes: list[int], stages: list[str]) -> None:
+def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed") -> None:
     print(f"{'stage':<18} {'points':>8} {'contracted':>10} {'wall s':>8} {'cpu s':>8} {'ms/pt in':>9} "
           f"{'ms/pt contr':>11} {'peak MB':>8}   peer / limit")
     ctx = mp.get_context("spawn")
     for n in sizes:
         for stage in stages:
             pool = ctx.Pool(1)
-            r = pool.map(_stage, [(stage, n)])[0]
+            r = pool.map(_stage, [(stage, n, wood_model)])[0]
             pool.close()
             pool.join()
             per_in = 1e3 * r["cpu_s"] / r["n"]
@@ -543,10 +543,13 @@ def plot_leafwood(rows: list[dict], path) -> None:
 
 
 def main() -> None:
+    from pathlib import Path
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["speed", "truth", "clouds", "fit", "leafwood"])
     ap.add_argument("--out", default=None, help="fit: the model config to write; leafwood: folder of its JSON/PNG")
-    ap.add_argument("--model", default="configs/traits/wood/mixed.yaml", help="leafwood: the voxel wood model")
+    ap.add_argument("--model", default="configs/traits/wood/mixed.yaml",
+                    help="leafwood: the voxel wood model; speed: its configs/traits/wood name")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
     ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
@@ -566,7 +569,7 @@ def main() -> None:
     ap.add_argument("--fast", action="store_true", help="coarse over-skeleton (leaf/wood figures not valid)")
     a = ap.parse_args()
     if a.what == "speed":
-        speed(a.sizes, a.stages)
+        speed(a.sizes, a.stages, Path(a.model).stem)
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":

@@ -15,7 +15,13 @@ from sapling_jax.synth.mesh import sample_surface
 from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, season_variant
 from sapling_jax.traits.classifier import fit_mlp, mlp_probability, stage_from_config
 from sapling_jax.traits.features import ball_feature_names, ball_features, neighbours
-from sapling_jax.traits.leafwood import ground_mask, voxel_centroids, voxel_model_from_config, voxel_wood_probability
+from sapling_jax.traits.leafwood import (
+    feature_names,
+    ground_mask,
+    voxel_centroids,
+    voxel_model_from_config,
+    voxel_wood_probability,
+)
 from sapling_jax.traits.segmentation import wood_scores
 
 MODEL = Path(__file__).resolve().parents[1] / "configs" / "traits" / "wood" / "mixed.yaml"
@@ -134,6 +140,20 @@ def test_mixed_model_on_unseen_saplings_of_other_heights_and_species(seed, heigh
     if lwr_tol is not None:
         truth = (labels == 1).sum() / (labels == 0).sum()
         assert abs(leaf.sum() / (~leaf).sum() - truth) < lwr_tol * truth
+
+
+def test_extent_model_on_an_unseen_sapling(sapling):
+    """The opt-in ``mixed_extent.yaml`` (extent and axis-consistency features): measured wood F1 0.72, LWR
+    +13 % at 2e4 samples per m²; its features line up with its names."""
+    model = voxel_model_from_config(yaml.safe_load((MODEL.parent / "mixed_extent.yaml").read_text()))
+    assert model.extent and len(model.stages[0].names) == len(feature_names(model.levels_m, extent=True))
+    xyz, _, face = sample_surface(sapling, 20_000.0, np.random.default_rng(9))
+    labels = sapling.labels[face]
+    p, ground = voxel_wood_probability(xyz, model, 0.0, float(xyz[:, 2].max()))
+    leaf = (p <= model.threshold) & ~ground
+    truth = (labels == 1).sum() / (labels == 0).sum()
+    assert wood_scores(leaf, labels)["wood_f1"] > 0.66
+    assert abs(leaf.sum() / (~leaf).sum() - truth) < 0.25 * truth
 
 
 def test_mixed_model_sets_the_ground_aside(sapling):

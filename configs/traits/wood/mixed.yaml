@@ -10,6 +10,7 @@
 # The model it replaced (fitted on demo s01/s02, plot s01/s04 of the older worlds) on the 8 truth clouds neither
 # model saw (plot s02/s03/s05/s06 x summer/late summer): F1 0.62-0.75 (mean 0.69, 0/8 >= 0.8) -> 0.69-0.84
 # (mean 0.77, 4/8), LWR within 25 % 7/8 -> 8/8; their 4 TLS columns F1 mean 0.56 -> 0.63 (LWR 4/4 both).
+# mixed_extent.yaml (opt-in, extra features) scores higher on these clouds but is less density-invariant.
 fitted_on: generated 48 saplings (FIT_SEED 2026)
 voxel_m: 0.005
 levels_m: [0.005, 0.01, 0.02, 0.04]
