@@ -80,8 +80,9 @@ def held_out_psnr(res, frames, imgs) -> float:
     return float(np.mean(vals))
 
 
-def compile_chain(paths: list[str], config: str, steps: int) -> None:
-    """Train + eval of each sapling in turn in this process; compile seconds per stage and function."""
+def compile_chain(paths: list[str], config: str, steps: int, cache: str | None = None) -> None:
+    """Train + eval of each sapling in turn in this process; compile seconds per stage and function. ``cache``: a
+    persistent compilation cache folder kept between runs (another process's compiles), else a fresh one."""
     import jax.experimental.compilation_cache.compilation_cache as cc
 
     from experiments.eval import _app as eval_app
@@ -98,7 +99,7 @@ def compile_chain(paths: list[str], config: str, steps: int) -> None:
                 tcfg = compose("train", overrides=[f"nerf={config}", f"data.path={path}", f"out={run}",
                                                    f"train.max_steps={steps}", "train.val_every=0",
                                                    "train.checkpoint_every=500", "train.progress=false",
-                                                   f"train.compile_cache={tmp}/xla"])
+                                                   f"train.compile_cache={cache or tmp + '/xla'}"])
                 ecfg = compose("eval", overrides=[f"run={run}", f"out={run}/eval", "orbit_frames=12"])
                 for stage, fn, cfg, out in (("train", train_fn, tcfg, run), ("eval", eval_fn, ecfg, run / "eval")):
                     t0, c0 = time.perf_counter(), time.process_time()
@@ -124,6 +125,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--compile", nargs="+", default=None, metavar="TRANSFORMS",
                     help="compile seconds of train+eval, sapling after sapling (the demo's chain)")
+    ap.add_argument("--cache", default=None, help="--compile: persistent cache folder to keep (default: a fresh one)")
     ap.add_argument("--config", default="cpu")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--psnr", type=float, default=25.0)
@@ -132,7 +134,7 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="a transforms.json to train on instead of the sphere")
     a = ap.parse_args()
     if a.compile:
-        return compile_chain(a.compile, a.config, a.steps)
+        return compile_chain(a.compile, a.config, a.steps, a.cache)
     print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind} x{jax.device_count()}), "
           f"config nerf={a.config}, repo {REPO}")
     frames, imgs, test, test_imgs = scene() if a.data is None else demo_scene(a.data)

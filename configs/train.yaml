@@ -18,6 +18,7 @@ train:
   seed: 0
   fused_step: false       # one jitted grad+Adam step (slower on XLA:CPU)
   compile_cache: ~/.cache/sapling_jax/xla  # JAX persistent compilation cache (null = off)
+  compile_cache_min_seconds: 0.0  # cache every compile (jax's default 1 s skips the occupancy update's ~0.5 s)
   log_every: 50
   checkpoint_every: 1000
   val_every: 2000

@@ -46,15 +46,21 @@ def split_frames(frames: Frames, holdout_every: int) -> tuple[Frames, Frames]:
     return frames.subset(train_idx), frames.subset(test_idx)
 
 
-def enable_compile_cache(path: str | None) -> None:
-    """JAX's persistent compilation cache in ``path`` (``~`` expanded; None = off): the train step compiles
-    once per shape, not once per sapling or per rerun."""
+def enable_compile_cache(path: str | None, min_seconds: float = 0.0) -> None:
+    """JAX's persistent compilation cache in ``path`` (``~`` expanded; None = off) for every compile that took at
+    least ``min_seconds``. The train step, occupancy update and render programs are the same for every sapling
+    of a preset (traced boxes, padded shapes, see :mod:`sapling_jax.nerf.train`), so they compile once per
+    preset and bucket: for the next sapling, stage or process they are read back instead."""
     if not path:
         return
     import jax
+    from jax.experimental.compilation_cache import compilation_cache as cc
 
-    jax.config.update("jax_compilation_cache_dir", str(Path(path).expanduser()))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    path = str(Path(path).expanduser())
+    if jax.config.jax_compilation_cache_dir not in (None, path):
+        cc.reset_cache()  # the cache binds its folder once: re-bind it to this one
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_seconds))
 
 
 def load_coupling(cfg: DictConfig, frames: Frames):
@@ -104,7 +110,7 @@ def _app():
 
     @stage_app("train")
     def run(cfg: DictConfig, out: Path) -> None:
-        enable_compile_cache(cfg.train.get("compile_cache"))
+        enable_compile_cache(cfg.train.get("compile_cache"), float(cfg.train.get("compile_cache_min_seconds", 0.0)))
         frames = load_frames(cfg.data.path)
         if frames.aabb is None and cfg.data.aabb is None:  # one box for the train and the test views
             frames.aabb = scene_box(frames, float(cfg.data.box_scale))

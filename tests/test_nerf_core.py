@@ -79,6 +79,70 @@ def test_hashed_level_uses_instant_ngp_hash():
         np.testing.assert_allclose(g, want, atol=2e-5)
 
 
+def _reference_encoding(t: np.ndarray, n: int, dense: bool, x: np.ndarray) -> np.ndarray:
+    """One level by the instant-ngp definition on Python integers: trilinear blend of the 8 corner entries."""
+    T = t.shape[0]
+    out = np.zeros((len(x), t.shape[1]))
+    for r, p in enumerate(x.astype(np.float64)):
+        q = p * n
+        b = np.minimum(np.floor(q).astype(int), n - 1)
+        f = q - b
+        for c in np.ndindex(2, 2, 2):
+            i, j, k = (int(b[a] + c[a]) for a in range(3))
+            hashed = ((i ^ (j * 2654435761) ^ (k * 805459861)) % 2**32) % T
+            idx = i + j * (n + 1) + k * (n + 1) ** 2 if dense else hashed
+            out[r] += np.prod([f[a] if c[a] else 1 - f[a] for a in range(3)]) * t[idx]
+    return out
+
+
+def test_traced_levels_encode_any_n_max_with_one_compile():
+    """With ``N_l`` traced (``levels``), one compiled encoder serves grids of different N_max with the same dense
+    levels (N_max 32 and 40: N_l 4, 8, 16, 32 and 4, 8, 18, 40) and matches the definition level by level; a grid
+    with other dense levels (N_max 12: all four) is a second program."""
+    from sapling_jax.nerf.compile_log import CompileLog
+
+    tables = init_tables(jax.random.PRNGKey(4), SPEC, scale=1.0)
+    x = np.concatenate([_points(60, seed=5), [[0, 0, 0], [1, 1, 1], [1, 0, 0.5]]]).astype(np.float32)
+    fn = jax.jit(lambda tab, x, levels, spec: encode(tab, x, spec, levels=levels), static_argnums=3)
+    counts = []
+    for n_max in (32, 40, 12):
+        spec = HashGridSpec(4, 2, 12, 4, n_max)
+        with CompileLog() as log:
+            got = np.asarray(fn(tables, x, spec.levels(), spec.shared()))
+        counts.append(log.count("compile", "jit(<lambda>)"))
+        for level, (n, dense) in enumerate(zip(spec.resolutions, spec.dense_levels, strict=True)):
+            want = _reference_encoding(np.asarray(tables[level]), n, dense, x)
+            np.testing.assert_allclose(got[:, 2 * level:2 * level + 2], want, atol=2e-5)
+    assert [HashGridSpec(4, 2, 12, 4, m).dense_levels for m in (32, 40, 12)] == [(True, True, False, False)] * 2 + [
+        (True,) * 4]
+    assert HashGridSpec(4, 2, 12, 4, 32).resolutions != HashGridSpec(4, 2, 12, 4, 40).resolutions
+    assert counts == [1, 0, 1]
+    with pytest.raises(ValueError, match="no N_max"):
+        _ = SPEC.shared().resolutions
+
+
+def test_render_spec_boxes_are_traced_leaves():
+    """A RenderSpec is a pytree whose boxes and step are leaves: specs of other boxes run one compiled program,
+    and the step is the float64 ``diag(aabb) / n_steps``; the static fields are the tree's structure."""
+    from sapling_jax.nerf.compile_log import CompileLog
+    from sapling_jax.nerf.renderer import RenderSpec
+
+    a = RenderSpec(((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5)), ((-0.5,) * 3, (0.5,) * 3), 64, 4096)
+    b = RenderSpec(((-0.6, -0.4, -0.7), (0.5, 0.6, 0.3)), ((-0.7,) * 3, (0.6,) * 3), 64, 4096)
+    assert a.step == pytest.approx(np.sqrt(3) / 64) and b.step == pytest.approx(np.sqrt(1.1**2 + 1 + 1) / 64)
+    fn = jax.jit(lambda s: (s.step * 1.0, jnp.asarray(s.aabb)[1] - jnp.asarray(s.aabb)[0], s.n_steps))
+    with CompileLog() as log:
+        for s in (a, b):
+            step, size, n = fn(s)
+            np.testing.assert_allclose(step, s.step, rtol=1e-6)
+            np.testing.assert_allclose(size, np.subtract(*s.aabb[::-1]), rtol=1e-6)
+            assert n == 64
+    assert log.count("compile", "jit(<lambda>)") == 1
+    c = RenderSpec(a.aabb, a.grid_box, 32, 4096)
+    assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b) != jax.tree_util.tree_structure(c)
+    assert jax.tree_util.tree_map(lambda v: v, b) == b and hash(a) != hash(b)
+
+
 def test_encoding_gradients_match_finite_differences():
     with jax.enable_x64(True):
         tables = init_tables(jax.random.PRNGKey(0), SPEC, scale=1.0).astype(jnp.float64)

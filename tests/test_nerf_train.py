@@ -304,7 +304,7 @@ def two_saplings(tmp_path_factory):
 
 def test_second_sapling_compiles_nothing_new(two_saplings):
     """B differs from A in image count, box, hash N_max and pixels, but pads to the same shapes: every program it
-    needs (train step, Adam update, occupancy update, render chunk) comes from the cache A filled."""
+    needs (train step, Adam update, occupancy update, render chunk) is A's, from memory or the persistent cache."""
     runs, _ = two_saplings
     ra, rb = runs["a"][2], runs["b"][2]
     assert ra.scene.field.grid.max_resolution != rb.scene.field.grid.max_resolution  # 50 vs 58
@@ -314,8 +314,9 @@ def test_second_sapling_compiles_nothing_new(two_saplings):
         assert log_a.count("compile", f"jit({name})") >= 1, (name, log_a.seconds())  # A compiled it
         assert log_b.count("compile", f"jit({name})") <= 1, (name, log_b.seconds())  # B read it back (or had it)
     assert log_a.cache["hits"] < log_a.cache["requests"]  # A missed
-    assert log_b.cache["requests"] > 0, log_b.events["compile"]
-    assert log_b.cache["hits"] == log_b.cache["requests"], log_b.events["compile"]  # ... and B never missed
+    # every XLA compile B triggered was a persistent-cache read; the train step itself came from memory
+    assert log_b.count("compile") == log_b.cache["hits"] == log_b.cache["requests"], log_b.events["compile"]
+    assert log_b.count("trace", "loss_fn") == 0
 
 
 def test_padding_never_changes_the_math(two_saplings, tmp_path):

@@ -7,7 +7,7 @@ box intersection), ``occupancy`` (grid + bitfield), ``sampling`` (static-shape m
 (``render_rays``, whole cameras), ``losses``,
 ``optim``, ``poses`` (pose plug-in protocol, fixed poses), ``data`` (Frames → rays, LiDAR depth maps),
 ``scene`` (specs from the config), ``parallel`` (the ray batch split over devices), ``train``,
-``checkpoint``, ``trained`` (loading a run),
+``checkpoint``, ``trained`` (loading a run), ``compile_log`` (JIT seconds per function),
 ``pose_refine`` (test-view poses with the field frozen), ``consistency`` (multi-view depth check of
 back-projected points), ``export`` (metric point clouds).
 
@@ -36,6 +36,13 @@ API other stages use:
   ``depth_spread`` (``t_¾ − t_¼``), ``normalised=True`` ``depth_median_normalised`` (where ``A/2`` is reached;
   ``depth_cloud(normalised=True)`` back-projects it for any ``acc_threshold``: twigs thinner than a pixel).
 - ``trained.load_trained`` builds no field and no optimiser (abstract templates; restored shapes are checked).
+- Compile reuse: ``RenderSpec`` is a pytree (boxes and ``delta`` traced, ``n_steps``/``budget``/``background``
+  static; still hashable); ``field.shared_field(model) -> (model', {"scene": ...})`` moves the hash ``N_l``
+  and ``n_images`` into variables (``model'.apply({**params, **scene}, ...)``), so a jitted function
+  taking ``model'`` static and the spec/variables as arguments compiles once per preset (``render_camera_rays``
+  does this). ``nerf.model.image_bucket`` pads the appearance/exposure tables (``FieldSpec.n_rows``; a
+  checkpoint's ``appearance`` has ``rows ≥ n_images``, the extra rows zero); ``compile_log.CompileLog`` counts
+  trace/lower/XLA-compile seconds per jitted function and persistent-cache hits.
 - ``nerf.model.background_radius/background_levels``: the learned background on a sphere about the box (parallax)
   with a small hash grid over it (``RenderSpec.background_radius``; ``renderer.background_point``).
 """

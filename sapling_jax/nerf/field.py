@@ -10,7 +10,7 @@ may hold ``n_rows ≥ n_images`` rows (padding, never indexed, zero exposure) so
 image counts share one shape; the mean embedding is over the first ``n_images``.
 
 Scene-dependent constants can travel as the ``scene`` variable collection instead of the static spec
-(:func:`shared_field`): the hash levels ``N_l`` and dense flags, and ``n_images``. The field's compiled
+(:func:`shared_field`): the hash levels ``N_l`` and ``n_images`` (the dense levels stay static). The field's compiled
 programs are then the same for every sapling of a preset.
 
 The learned background (the forest behind the sapling) is ``c_bg = sigmoid(MLP([SH(u), enc_bg(u)]))`` of the
@@ -149,10 +149,9 @@ class RadianceField(nn.Module):
         return sigma, rgb
 
     def _mean_appearance(self) -> jax.Array:
-        """Mean embedding of the real images (the first ``n_images`` rows)."""
+        """Mean embedding of the real images (the first ``n_images`` rows; one masked form for every ``n_images``,
+        so no op's shape depends on it)."""
         n = self.variables["scene"]["n_images"] if self.has_variable("scene", "n_images") else self.spec.n_images
-        if isinstance(n, int) and n == self.spec.rows:
-            return jnp.mean(self.appearance, axis=0)
         real = jnp.arange(self.spec.rows)[:, None] < n
         return jnp.sum(jnp.where(real, self.appearance, 0.0), axis=0) / n
 

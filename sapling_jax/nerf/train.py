@@ -7,7 +7,12 @@ sample budget → field → compositing → loss. The gradient and the Adam upda
 (on XLA:CPU a fused grad+Adam step over a large hash table is much slower; ``train.fused_step=true``
 fuses them); the update donates the state. The occupancy grid is refreshed by its own jitted function
 on instant-ngp's schedule. ``R`` is adapted between steps so that the budget is just filled; it is a
-traced argument over fixed ``max_rays``-sized ray arrays, so the step compiles once. Stops at
+traced argument over fixed ``max_rays``-sized ray arrays, so the step compiles once. The step is also the
+same program for every sapling of a preset: what differs between saplings travels as traced data
+(:func:`device_data`: boxes and step, the hash levels ``N_l``, the number of pixels, fixed poses) and the shapes
+are bucketed (pixels padded to a power of two, ``sampler.pad_rays``; per-image tables to a multiple of
+``model.image_bucket``; padded rows are never drawn), so with the persistent compilation cache
+(``train.compile_cache``) the next sapling reads the compiled step back instead of compiling it. Stops at
 ``train.max_steps`` or ``train.max_seconds``, whichever comes first; the seconds count from the end of
 the run's first step, whose JIT compile takes from seconds to a minute depending on the machine's load.
 
@@ -202,6 +207,53 @@ def _occupancy_due(step: int, occ_cfg) -> bool:
     return step < int(occ_cfg.warmup_steps) or step % int(occ_cfg.update_every) == 0
 
 
+#: the jitted functions of the last fixed-pose preset: the next sapling reuses them without tracing them again
+_PROGRAMS: dict[tuple, tuple] = {}
+
+
+def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh) -> tuple:
+    """Everything :func:`_programs` compiles in (with fixed poses, whose data is traced)."""
+    parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy")}
+    return (shared_field(model)[0], scene.render.static(), repr(parts), max_steps, max_rays,
+            None if mesh is None else tuple(d.id for d in mesh.devices.flat))
+
+
+def _programs(model, scene, coupling, ncfg, n_pixels, max_rays, mesh, tx, pose_tx, ema_decay) -> tuple:
+    """The jitted ``(grad_fn, update_fn, fused_fn, occ_fn)`` of a training run."""
+    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, n_pixels, max_rays, mesh)
+    grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True))
+
+    def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
+        upd, opt_state = tx.update(grads, opt_state, params)
+        params = optax.apply_updates(params, upd)
+        pupd, pose_opt_state = pose_tx.update(pose_grads, pose_opt_state, pose_params)
+        pose_params = optax.apply_updates(pose_params, pupd)
+        if ema_decay > 0:
+            ema = ema_update(ema, params, ema_decay)
+        return params, opt_state, pose_params, pose_opt_state, ema
+
+    update_fn = jax.jit(apply_update, donate_argnums=(0, 1, 2, 3, 4))
+
+    @partial(jax.jit, donate_argnums=(0, 1, 2, 3, 4))
+    def fused_fn(params, opt_state, pose_params, pose_opt_state, ema, grid, rays, key, step, n_rays):
+        (_, aux), (g, pg) = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)(
+            params, pose_params, grid, rays, key, step, n_rays)
+        return (*apply_update(params, opt_state, pose_params, pose_opt_state, ema, g, pg), aux)
+
+    occ_cfg = ncfg.occupancy
+    n_cells = min(int(occ_cfg.n_cells), int(occ_cfg.resolution) ** 3)
+
+    shared = shared_field(model)[0]
+
+    @jax.jit
+    def occ_fn(params, grid, key, data):
+        dens = partial(shared.apply, {**params, **data["field"]}, method=RadianceField.density)
+        return update_grid(grid, dens, key, n_cells, data["spec"].step, float(occ_cfg.decay),
+                           float(occ_cfg.threshold), all_cells=n_cells >= int(occ_cfg.resolution) ** 3)
+
+    return grad_fn, update_fn, fused_fn, occ_fn
+
+
 def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin | None = None,
           frames_val: Frames | None = None, images: list[np.ndarray] | None = None,
           depths: list[np.ndarray] | None = None) -> TrainResult:
@@ -256,37 +308,15 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     rays_dev = replicate(device_data(rays, scene, model, size, T_rows if fixed else None), mesh)
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
-    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, len(rays.rgb), max_rays, mesh)
-    grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True))
-
-    def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
-        upd, opt_state = tx.update(grads, opt_state, params)
-        params = optax.apply_updates(params, upd)
-        pupd, pose_opt_state = pose_tx.update(pose_grads, pose_opt_state, pose_params)
-        pose_params = optax.apply_updates(pose_params, pupd)
-        if ema_decay > 0:
-            ema = ema_update(ema, params, ema_decay)
-        return params, opt_state, pose_params, pose_opt_state, ema
-
-    update_fn = jax.jit(apply_update, donate_argnums=(0, 1, 2, 3, 4))
-
-    @partial(jax.jit, donate_argnums=(0, 1, 2, 3, 4))
-    def fused_fn(params, opt_state, pose_params, pose_opt_state, ema, grid, rays, key, step, n_rays):
-        (_, aux), (g, pg) = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)(
-            params, pose_params, grid, rays, key, step, n_rays)
-        return (*apply_update(params, opt_state, pose_params, pose_opt_state, ema, g, pg), aux)
-
+    prog_key = _program_key(model, scene, ncfg, max_steps, max_rays, mesh) if fixed else None
+    programs = _PROGRAMS.get(prog_key) if prog_key is not None else None
+    if programs is None:
+        programs = _programs(model, scene, coupling, ncfg, len(rays.rgb), max_rays, mesh, tx, pose_tx, ema_decay)
+        if prog_key is not None:
+            _PROGRAMS.clear()  # the last preset's programs only
+            _PROGRAMS[prog_key] = programs
+    grad_fn, update_fn, fused_fn, occ_fn = programs
     occ_cfg = ncfg.occupancy
-    n_cells = min(int(occ_cfg.n_cells), int(occ_cfg.resolution) ** 3)
-
-    shared = shared_field(model)[0]
-
-    @jax.jit
-    def occ_fn(params, grid, key, data):
-        dens = partial(shared.apply, {**params, **data["field"]}, method=RadianceField.density)
-        return update_grid(grid, dens, key, n_cells, data["spec"].step, float(occ_cfg.decay),
-                           float(occ_cfg.threshold), all_cells=n_cells >= int(occ_cfg.resolution) ** 3)
-
     occ_data = {k: rays_dev[k] for k in ("spec", "field")}
 
     writer = _tb_writer(out_dir / "tb") if bool(tcfg.tensorboard) else None
