@@ -142,17 +142,16 @@ def main() -> None:
         SPHERE.clear()  # the config's own background and appearance embedding
     with tempfile.TemporaryDirectory() as tmp:
         for fused in (False,) if a.quick else (False, True):
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0 = time.perf_counter()
             warm = train(frames, cfg_for(a.config, tmp, "train.max_steps=2", f"train.fused_step={fused}",
                                          "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
-            compile_s, compile_cpu = time.perf_counter() - t0, time.process_time() - c0
-            c0 = time.process_time()
+            compile_s = time.perf_counter() - t0
             res = train(frames, cfg_for(a.config, tmp, f"train.max_steps={a.steps}", f"train.fused_step={fused}",
                                         "nerf.sampler.adapt_rays=false"), tmp, images=imgs)
-            cpu_step = (time.process_time() - c0 - compile_cpu) / (res.steps - 2)  # both runs compile once
             steady = [h for h in res.history if h["step"] > 10]
             n = max(steady[-1]["step"] - steady[0]["step"], 1)
             dt = (steady[-1]["seconds"] - steady[0]["seconds"]) / n
+            cpu_step = (steady[-1]["cpu_seconds"] - steady[0]["cpu_seconds"]) / n  # steady steps only
             spr = np.mean([h["samples_per_ray"] for h in steady])
             samples = min(spr * res.history[-1]["n_rays"], res.scene.render.budget)
             cpu = f", CPU {cpu_step * 1e3:.0f} ms/step = {samples / cpu_step / 1e6:.3f} M samples/CPU-s"
