@@ -61,7 +61,8 @@ def measure(cloud_path: Path, sap: dict, cfg: dict) -> dict:
     cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
     return {"n_points": len(xyz), "height_m": h.height_m, "deg3": sk.bifurcations.deg3, "sum": sk.bifurcations.sum,
             "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
-            "n_contracted": len(sk.contraction.points), "cpu_s": cpu, "wall_s": wall}
+            "n_contracted": len(sk.contraction.points), "iterations": sk.contraction.iterations, "cpu_s": cpu,
+            "wall_s": wall}
 
 
 def change(worlds: list[Path], overrides: list[str]) -> None:

@@ -13,10 +13,11 @@ from test_traits import TREE, TREE_BIFURCATIONS, TREE_TOP, analytic_tree
 
 from sapling_jax.traits.bifurcations import Bifurcations, count_bifurcations
 from sapling_jax.traits.measure import skeletonize
-from sapling_jax.traits.skeleton import linearity
+from sapling_jax.traits.skeleton import LbcParams, linearity, stalled
 from sapling_jax.traits.topology import TreeGraph
 
 ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
+STALL = 0.02  # a stall-rule operating point measured in configs/traits/skeleton/accurate.yaml (off there)
 
 
 def test_auto_pruning_is_voxels_times_the_voxel_used_and_counts_the_true_bifurcations():
@@ -84,3 +85,35 @@ def test_junctions_closer_than_the_join_length_are_one_branch_point():
     assert count_bifurcations(tree) == Bifurcations(2, 2, 3)
     assert count_bifurcations(tree, join_m=0.005) == Bifurcations(2, 2, 3)
     assert count_bifurcations(tree, join_m=0.016) == Bifurcations(1, 2, 3)  # Σ(deg − 2) is unchanged
+
+
+def test_stall_rule_matches_stalled_ratio_sequences():
+    p = LbcParams(stall_ratio=0.05, stall_window=3)
+    assert not stalled([1.0, 0.5, 0.45], p)  # fewer iterations than the window
+    assert not stalled([1.0, 0.5, 0.3, 0.2, 0.15], p)  # 0.15 < 0.95 x 0.5: still contracting
+    assert stalled([1.0, 0.2, 0.199, 0.198, 0.197], p)  # 0.197 > 0.95 x 0.2
+    assert not stalled([1.0, 0.2, 0.199, 0.198, 0.197], LbcParams())  # off by default (PC-Skeletor)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_stall_rule_stops_a_bare_sapling_early_with_the_exact_rule_bifurcations(seed):
+    """Synthetic 0.6 m winter sapling: the mass ratio levels off far above the termination ratio (most points
+    frozen), so the exact rule runs all ``max_iterations``; the stall rule stops after fewer and still counts
+    the truth's bifurcations within the exact rule's tolerance (test_bifurcations_winter: Σ ±25 %)."""
+    from test_bifurcations_winter import bare_sapling
+
+    xyz, truth = bare_sapling(seed)
+    xyz = xyz - xyz.mean(axis=0)
+    exact = skeletonize(xyz, {**ACCURATE, "stall_ratio": None}, height_m=truth["height_m"])
+    fast = skeletonize(xyz, {**ACCURATE, "stall_ratio": STALL}, height_m=truth["height_m"])
+    assert exact.contraction.iterations == ACCURATE["max_iterations"]
+    assert fast.contraction.iterations < exact.contraction.iterations
+    for sk in (exact, fast):
+        assert abs(sk.bifurcations.sum - truth["bifurcations_sum"]) <= 0.25 * truth["bifurcations_sum"]
+        assert abs(sk.bifurcations.deg3 - truth["bifurcations_deg3"]) <= 0.25 * truth["bifurcations_deg3"]
+
+
+def test_stall_rule_keeps_the_analytic_tube_tree_bifurcations():
+    cloud = analytic_tree(spacing=0.005)
+    sk = skeletonize(cloud.xyz, {**ACCURATE, "stall_ratio": STALL}, height_m=TREE_TOP)
+    assert sk.bifurcations.deg3 == TREE_BIFURCATIONS and sk.bifurcations.sum == TREE_BIFURCATIONS

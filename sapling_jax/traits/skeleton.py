@@ -18,6 +18,12 @@ winter clouds of the synthetic plot the plain contraction kept 23–31 % of the 
 Unlike PC-Skeletor the cloud is re-centred and scaled to a fixed bounding-box diagonal (1.6, as the
 original MATLAB code) before contracting, so the weights mean the same thing for a 0.5 m sapling and a
 13 m tree, and far-from-origin (UTM) coordinates lose no precision.
+
+Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-threaded; ~85 % of the time on a
+leafy 14k-point cloud) sets the ≈ 0.43 ms CPU per contracted point. The robust mass of the collapsing cloud
+is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t`` over-contracts,
+cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``). ``stall_ratio`` stops
+the clouds whose ratio levels off (bare twigs) early.
 """
 
 from __future__ import annotations
@@ -54,6 +60,8 @@ class LbcParams:
     linear_neighbors: int = 10
     max_sheets: float | None = None  # a cloud with fewer sheet points than this share has no broad leaves: ...
     bare_freeze: float = 0.7  # ... there points with σ >= this are frozen
+    stall_ratio: float | None = None  # stop once the mass ratio fell by less than this share (None: off) ...
+    stall_window: int = 3  # ... over this many iterations
 
 
 @dataclass
@@ -160,6 +168,14 @@ def _solve(L: sp.csr_matrix, w_l: float | np.ndarray, w_h: np.ndarray, P: np.nda
     return lu.solve((w_h * w_h)[:, None] * P)
 
 
+def stalled(ratios: list[float], p: LbcParams) -> bool:
+    """The mass ratio fell by less than ``stall_ratio`` over the last ``stall_window`` iterations: the free
+    points only slide along the curves they already lie on (bare twigs, where most points are frozen and the
+    ratio levels off far above the termination ratio)."""
+    w = p.stall_window
+    return p.stall_ratio is not None and len(ratios) > w and ratios[-1] > (1.0 - p.stall_ratio) * ratios[-1 - w]
+
+
 def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False) -> Contraction:
     """Contract the (down-sampled) cloud ``xyz`` (N, 3) onto its curve skeleton."""
     pts, voxel = sample_for_contraction(np.asarray(xyz, dtype=np.float64), p)
@@ -181,9 +197,9 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     m0 = m.copy()
     w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
     w_h = np.full(len(P), p.init_attraction)
-    ratio, it = 1.0, 0
+    ratio, it, ratios = 1.0, 0, [1.0]
     bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
-    while it < p.max_iterations and ratio > p.termination_ratio and free.any():
+    while it < p.max_iterations and ratio > p.termination_ratio and free.any() and not stalled(ratios, p):
         P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
                        np.where(frozen, p.max_attraction, w_h), P)
         if not np.all(np.isfinite(P_new)):
@@ -195,6 +211,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
         except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
             break
         ratio = float(m[free].mean() / m0[free].mean())
+        ratios.append(ratio)
         w_l = float(np.clip(w_l * amp, 0.1, p.max_contraction))
         safe = np.maximum(m, 1e-12 * m0.mean())
         w_h = np.clip(p.init_attraction * np.sqrt(m0 / safe), 0.1, p.max_attraction)

@@ -18,6 +18,13 @@ max_sheets: 0.225          # a cloud with < 22.5 % sheet points (planarity > 0.5
 bare_freeze: 0.7           # 28-47 %, conifer 13-15 %, bare 11-21 %): there every point with sigma >= 0.7 is frozen
 # max_sheets: midway between the fit clouds' 0.17 (plotw s03 winter) and 0.28 (plotw s01 summer); bare_freeze 0.7
 # vs 0.8 on plotw winter s01, s03: 13/15 vs 8/15, 28/30 vs 23/30. Fit: plotw summer + winter s01, s03
+stall_ratio: null          # speed option, off: stop once the mass ratio fell < this share over stall_window steps
+stall_window: 3
+# Only bare/conifer clouds stall (ratio levels off at 0.1-0.3 with most points frozen; leafy clouds reach 0.003 in
+# 9-11 steps, unchanged). 22 truth clouds: deg3 13/22 within 10 % at every setting, mean |err| 11.3 % (off) ->
+# 11.5 % (0.01) / 11.6 % (0.02) / 13.5 % (0.05); the 8 bare/conifer clouds 7.85 -> 5.97 s CPU (0.01) but plotw s06
+# winter deg3 84 -> 80 of 95; median ms per contracted point unchanged (leafy). Reusing L^t, M^t for 2 steps:
+# s05 summer deg3 52 -> 35 of 53; L on cell means (merged points) never reaches the termination ratio.
 node_voxels: 1.5           # skeleton nodes: contracted points averaged on a grid of 1.5 x the voxel (12 mm)
 fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point samples, this share of the points)
 fps_min: 15
