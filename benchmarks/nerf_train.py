@@ -16,6 +16,14 @@ step; instant-ngp ≈ 35 M samples/s on an RTX 3090-class GPU.
 per jitted function and stage, first vs second sapling, and each stage's wall and CPU seconds.
 
     python benchmarks/nerf_train.py --compile A/transforms.json B/transforms.json [--steps 30]
+
+Measured 2026-12-13 on the shared 2-core machine (load average 12-16: wall seconds inflated 3-8x, CPU seconds
+are the figures to compare), demo saplings s01 (41 training images, N_max 381) then s02 (48, N_max 458), 30
+steps, fresh cache. Before (29dbd59): second sapling train 31.8 CPU s with 60.5 s of trace+lower+compile, eval
+30.3 CPU s with 22.9 s; after: train 5.8 CPU s with nothing traced or compiled, eval 16.5 CPU s with 1.4 s
+(one LPIPS read back from the cache); the whole chain 119.0 -> 91.5 CPU s; held-out PSNR 17.32 / 16.93 dB
+before and after. In a second process (``--cache`` shared), another sapling's train read all 138 programs
+back from the persistent cache: 4.0 s instead of 54.1 s of XLA compile, 9.9 instead of 30.1 CPU s.
 """
 
 from __future__ import annotations
