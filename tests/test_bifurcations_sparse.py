@@ -1,9 +1,14 @@
-"""Bifurcations of the accurate skeleton on bare winter saplings against the synthetic truth graphs.
+"""Bifurcations of the accurate skeleton on clouds without broad leaves, against the synthetic truth graphs.
 
-Three 0.6 m broadleaf saplings in their winter variant (no leaves) sampled at the synthetic plot's winter
+Bare winter: three 0.6 m broadleaf saplings in their winter variant sampled at the synthetic plot's winter
 density (18 000 points/m² of bark: 540–650 points, as the plot's s01 winter). Bare twigs are thinner than
 the 8 mm voxel, so they are already their own skeleton; a cloud without broad leaves (``max_sheets``) has
 every point with ``σ ≥ 0.7`` frozen. Measured: deg3 31/37 and Σ(deg − 2) 36/37 pooled (without the rule 9/37, 10/37).
+
+Conifer: three 0.8 m needled conifers (summer) at ≈ 20 000 points/m² (as the plot's conifer s04). Needles
+are no sheets, so the same rule applies. Measured: Σ(deg − 2) 102/90 pooled (without the rule 28/90: the
+contraction retracts the needled twigs). deg3 81/54: a whorl (one truth node of degree 5–7) is met by its
+branches at stem nodes 1–3 cm apart, more than the 16 mm junction join.
 """
 
 from __future__ import annotations
@@ -17,28 +22,33 @@ import yaml
 from sapling_jax.synth.mesh import sample_surface
 from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, sapling_traits, season_variant
 from sapling_jax.traits.measure import skeletonize
-from sapling_jax.traits.skeleton import linear_points, linearity
+from sapling_jax.traits.skeleton import LbcParams, _eigen, linear_points, linearity, sample_for_contraction, sheet_share
 
 ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
 
 
-def bare_sapling(seed: int, density: float = 18_000.0) -> tuple[np.ndarray, dict]:
-    s = season_variant(grow_sapling("s", SaplingSpec(height_m=0.6), np.zeros(3), np.random.default_rng(seed)),
-                       "winter")
+def truth_cloud(spec: SaplingSpec, season: str, seed: int, density: float) -> tuple[np.ndarray, dict]:
+    """Surface samples of a generated sapling (centred) and its truth traits."""
+    s = season_variant(grow_sapling("s", spec, np.zeros(3), np.random.default_rng(seed)), season)
     mesh = sapling_mesh(s, 1, np.random.default_rng(seed + 1))
     xyz, _, face = sample_surface(mesh, density, np.random.default_rng(seed + 2))
-    return xyz, sapling_traits(s, mesh, mesh.labels[face])
+    return xyz - xyz.mean(axis=0), sapling_traits(s, mesh, mesh.labels[face])
 
 
 @pytest.fixture(scope="module")
 def winter():
-    return [bare_sapling(seed) for seed in range(3)]
+    return [truth_cloud(SaplingSpec(height_m=0.6), "winter", seed, 18_000.0) for seed in range(3)]
+
+
+@pytest.fixture(scope="module")
+def conifers():
+    return [truth_cloud(SaplingSpec(height_m=0.8, species="conifer"), "summer", seed, 20_000.0) for seed in range(3)]
 
 
 def counts(clouds, cfg) -> np.ndarray:
     out = []
     for xyz, t in clouds:
-        b = skeletonize(xyz - xyz.mean(axis=0), cfg, height_m=t["height_m"]).bifurcations
+        b = skeletonize(xyz, cfg, height_m=t["height_m"]).bifurcations
         out.append((b.deg3, b.sum, t["bifurcations_deg3"], t["bifurcations_sum"]))
     return np.array(out)
 
@@ -84,3 +94,19 @@ def test_leaf_off_threshold_holds_only_where_curves_dominate():
     frozen = linear_points(leafy, 10, 0.9, max_sheets=0.225, bare_tau=0.7)
     assert np.array_equal(frozen, linear_points(leafy, 10, 0.9))  # ... so with leaves present τ stays 0.9
     assert not frozen[~is_twig].any() and frozen[is_twig].mean() > 0.5
+
+
+def test_needles_are_not_sheets(conifers):
+    for xyz, t in conifers:
+        assert t["n_leaves"] > 0
+        pts, _ = sample_for_contraction(xyz, LbcParams(down_sample=ACCURATE["down_sample"]))
+        assert sheet_share(_eigen(pts, ACCURATE["linear_neighbors"])) < ACCURATE["max_sheets"]
+
+
+def test_conifer_twigs_are_all_found(conifers):
+    c = counts(conifers, ACCURATE)
+    deg3, total, t3, tsum = c.sum(axis=0)
+    assert abs(total - tsum) <= 0.2 * tsum, c
+    assert deg3 >= t3, c  # whorls are split, never merged away
+    old = counts(conifers, {**ACCURATE, "max_sheets": None})
+    assert old[:, 1].sum() < 0.5 * tsum, old
