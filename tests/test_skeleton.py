@@ -99,11 +99,10 @@ def test_stall_rule_matches_stalled_ratio_sequences():
 def test_stall_rule_stops_a_bare_sapling_early_with_the_exact_rule_bifurcations(seed):
     """Synthetic 0.6 m winter sapling: the mass ratio levels off far above the termination ratio (most points
     frozen), so the exact rule runs all ``max_iterations``; the stall rule stops after fewer and still counts
-    the truth's bifurcations within the exact rule's tolerance (test_bifurcations_winter: Σ ±25 %)."""
-    from test_bifurcations_winter import bare_sapling
+    the truth's bifurcations within the exact rule's tolerance (test_bifurcations_sparse: Σ ±25 %)."""
+    from test_bifurcations_sparse import SaplingSpec, truth_cloud
 
-    xyz, truth = bare_sapling(seed)
-    xyz = xyz - xyz.mean(axis=0)
+    xyz, truth = truth_cloud(SaplingSpec(height_m=0.6), "winter", seed, 18_000.0)
     exact = skeletonize(xyz, {**ACCURATE, "stall_ratio": None}, height_m=truth["height_m"])
     fast = skeletonize(xyz, {**ACCURATE, "stall_ratio": STALL}, height_m=truth["height_m"])
     assert exact.contraction.iterations == ACCURATE["max_iterations"]
