@@ -24,7 +24,7 @@ walk:
   # close for that is widened (synth/walk.py: dome_pitch, fit_radius)
   dome_view_half_deg: 36.87    # cam0's vertical half-FOV: atan(height / 2 / fx), fx from hfov_deg
   dome_aim_margin_deg: 4.0     # hand shake (≤ 1.8°), walking bob, view smoothing
-  dome_top_margin: 0.05        # fraction of the sapling's height framed above its top
+  dome_top_margin: 0.05         # fraction of the sapling's height framed above its top
   dome_crown_radius: 0.2       # crown half-width near the top, fraction of height (lean and top laterals)
   dome_camera_ahead_m: 0.12    # cam0's centre ahead of the device base (synth/camera.py make_rig) ...
   dome_camera_up_m: 0.06       # ... and above it
