@@ -64,13 +64,13 @@ def test_old_single_target_aim_lost_the_top_of_the_tall_sapling():
     old_pitch = np.arctan2(0.45 * h - z_cam, d)
     _, eps_top = sapling_elevations(d, z_cam, h, 0.2 * h)
     assert eps_top - old_pitch > half
-    aim = _Aim(1.1 * h, 0.25 * h, half - np.deg2rad(4.0), 0.12, 0.06)
+    aim = _Aim(1.1 * h, 0.25 * h, half - np.deg2rad(4.0), 0.12)
     r = fit_radius(1.0 * 1.4**0.5, z_cam, aim)
     assert eps_top - dome_pitch(r - 0.12, z_cam, aim) < half
 
 
 def test_pitch_centres_the_extent_or_keeps_the_top():
-    aim = _Aim(top=1.5, crown=0.3, half=np.deg2rad(30.0), ahead=0.0, up=0.0)
+    aim = _Aim(top=1.5, crown=0.3, half=np.deg2rad(30.0), ahead=0.0)
     # fits: base and top equally far from the view axis
     d, z = 3.0, 0.8
     eps_b, eps_t = np.arctan2(-0.8, 3.0), np.arctan2(0.7, 2.7)
@@ -87,7 +87,7 @@ def test_pitch_centres_the_extent_or_keeps_the_top():
 
 
 def test_fit_radius_is_the_nearest_ring_that_fits():
-    aim = _Aim(top=2.86, crown=0.65, half=np.deg2rad(32.87), ahead=0.12, up=0.0)
+    aim = _Aim(top=2.86, crown=0.65, half=np.deg2rad(32.87), ahead=0.12)
     assert fit_radius(5.0, 1.0, aim) == 5.0  # far enough already
     r = fit_radius(1.6, 1.0, aim)
     assert r > 1.6

@@ -47,7 +47,6 @@ class _Aim:
     crown: float  # horizontal half-width ρ of the crown near its top
     half: float  # α: half the vertical angle the sapling must fit in, radians
     ahead: float  # the front camera's centre ahead of the device base
-    up: float  # ... and above it
 
 
 def sapling_elevations(d, z_cam, z_top, crown) -> tuple[np.ndarray, np.ndarray]:
@@ -66,14 +65,13 @@ def dome_pitch(d, z_cam, aim: _Aim) -> np.ndarray:
     return np.where(eps_t - eps_b <= 2 * aim.half, 0.5 * (eps_b + eps_t), eps_t - aim.half)
 
 
-def fit_radius(r: float, z_cam, aim: _Aim) -> float:
-    """The smallest ring radius ``≥ r`` from which the sapling's extent ``ε_t − ε_b`` fits ``2α`` at every camera
-    height ``z_cam`` of the ring (the operator steps back until the plant is in frame); the extent shrinks with
-    distance, so bisect."""
+def fit_radius(r: float, z_cam: float, aim: _Aim) -> float:
+    """The smallest ring radius ``≥ r`` from which the sapling's extent ``ε_t − ε_b`` fits ``2α`` (the operator
+    steps back until the plant is in frame); the extent shrinks with distance, so bisect."""
 
     def fits(radius: float) -> bool:
         eps_b, eps_t = sapling_elevations(radius - aim.ahead, z_cam, aim.top, aim.crown)
-        return bool(np.all(eps_t - eps_b <= 2 * aim.half))
+        return bool(eps_t - eps_b <= 2 * aim.half)
 
     if fits(r):
         return float(r)
@@ -98,12 +96,6 @@ def _dome_legs(
     z_base = float(ground_z(plot.terrain, c))
     walk_pitch = -np.deg2rad(cfg["walk_pitch_deg"])
     theta0 = np.arctan2(entry[1] - c[1], entry[0] - c[0])
-    around = theta0 + np.linspace(0, 2 * np.pi, 90)
-    circle = np.stack([np.cos(around), np.sin(around)], 1)
-    # each ring widened until the sapling fits from all around it (the terrain moves the camera up and down)
-    radii = [
-        fit_radius(r, z + ground_z(plot.terrain, c + r * circle) - z_base + aim.up, aim) for r, z in zip(radii, heights)
-    ]
     xy, h = [], []
     for j, (r, z) in enumerate(zip(radii, heights)):
         n = max(16, int(2 * np.pi * r / 0.02))
@@ -115,7 +107,7 @@ def _dome_legs(
         h.append(z + ramp * (z_next - z))
     xy, h = np.concatenate(xy), np.concatenate(h)
     # the camera's height above the stem base follows the terrain under the operator
-    z_cam = h + ground_z(plot.terrain, xy) - z_base + aim.up
+    z_cam = h + ground_z(plot.terrain, xy) - z_base
     pitch = dome_pitch(np.linalg.norm(xy - c, axis=1) - aim.ahead, z_cam, aim)
     # stepping in and out the operator faces the stem and tilts the view between the walking pitch and the
     # ring's, no faster than pitch_rate_deg_s: a short step (a widened ring) is walked slower
@@ -138,8 +130,8 @@ def plan_walk(
     above the ground, never under ``dome_min_height_m``: a handheld camera is not swept along the ground), aimed to
     frame the stem base and the crown top ``(1 + dome_top_margin)·H`` (crown half-width ``dome_crown_radius·H``)
     within ``dome_view_half_deg − dome_aim_margin_deg`` of the view axis, from the front camera
-    ``dome_camera_ahead_m`` ahead of and ``dome_camera_up_m`` above the base; a ring too close for that is
-    widened. Stepping into and out of a dome the view tilts at most ``pitch_rate_deg_s``. Rows span
+    ``dome_camera_ahead_m`` ahead of the base; a ring too close for that is widened. Stepping into and out of a
+    dome the view tilts at most ``pitch_rate_deg_s``. Rows span
     ``|x| ≤ plot.row_half_length``.
 
     ``variant`` (the session index) alternates the row order, so revisits start elsewhere; each session
@@ -178,10 +170,9 @@ def plan_walk(
                 float(cfg["dome_crown_radius"]) * hk,
                 np.deg2rad(float(cfg["dome_view_half_deg"]) - float(cfg["dome_aim_margin_deg"])),
                 float(cfg["dome_camera_ahead_m"]),
-                float(cfg["dome_camera_up_m"]),
             )
             heights = [max(h + 0.5 * hk, float(cfg["dome_min_height_m"])) for h in cfg["dome_heights_m"]]
-            radii = [r * max(1.0, hk) ** 0.5 for r in cfg["dome_radii_m"]]
+            radii = [fit_radius(r * max(1.0, hk) ** 0.5, z, aim) for r, z in zip(cfg["dome_radii_m"], heights)]
             legs += _dome_legs(plot, k, entry, radii, heights, aim, cfg, hold)
             cur = entry
         seg = _line(cur, np.array([x_b, y]), 0.02)
