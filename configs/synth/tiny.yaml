@@ -19,15 +19,6 @@ walk:
   dome_heights_m: [-0.2, 0.35]
   dome_min_height_m: 0.3   # lowest camera height in a dome, above the ground
   walk_pitch_deg: 12.0
-  # dome aim: every ring frames the stem base and the crown top (1 + dome_top_margin)·H, crown half-width
-  # dome_crown_radius·H, within ±(dome_view_half_deg − dome_aim_margin_deg) of the view axis; a ring too
-  # close for that is widened (synth/walk.py: dome_pitch, fit_radius)
-  dome_view_half_deg: 36.87    # cam0's vertical half-FOV: atan(height / 2 / fx), fx from hfov_deg
-  dome_aim_margin_deg: 4.0     # hand shake (≤ 1.8°), view smoothing, cam0 6 cm above the base
-  dome_top_margin: 0.1         # fraction of the sapling's height framed above its top
-  dome_crown_radius: 0.25      # crown half-width near the top, fraction of height (lean and top laterals)
-  dome_camera_ahead_m: 0.12    # cam0's centre ahead of the device base (synth/camera.py make_rig)
-  pitch_rate_deg_s: 20.0       # fastest view tilt stepping into / out of a dome (a short step is walked slower)
 camera: {width: 64, height: 48, hfov_deg: 90.0, walk_hz: 0.25, dome_hz: 1.0, noise_sigma: 0.01, exposure_sigma: 0.08,
          exposure: 1.0, blur_samples: 1, exposure_time_s: 0.008, gt_renders: dome}
 slam: {rate_hz: 2.0, cloud_every: 4, scale_error: 0.006, yaw_bias_deg_per_m: 0.015, tilt_bias_deg_per_m: 0.002,
