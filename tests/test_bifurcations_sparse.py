@@ -110,3 +110,19 @@ def test_conifer_twigs_are_all_found(conifers):
     assert deg3 >= t3, c  # whorls are split, never merged away
     old = counts(conifers, {**ACCURATE, "max_sheets": None})
     assert old[:, 1].sum() < 0.5 * tsum, old
+
+
+def test_a_noisy_cloud_without_sheets_or_curves_keeps_the_strict_threshold():
+    """A NeRF-like export: the same twigs and leaves blurred by 1 cm noise have neither sheets nor curves, so the
+    low threshold must not hold (it multiplied the demo NeRF clouds' bifurcations by 5–8)."""
+    rng = np.random.default_rng(1)
+    xyz, _ = twig_and_leaf_points(rng, 60)
+    noisy = xyz + rng.normal(0.0, 0.01, xyz.shape)
+    ev = _eigen(noisy, 10)
+    sigma = ev[:, 0] / ev.sum(axis=1)
+    assert sheet_share(ev) < ACCURATE["max_sheets"] and np.mean(sigma >= ACCURATE["bare_freeze"]) < 0.2
+    gated = linear_points(noisy, 10, 0.9, ACCURATE["max_sheets"], ACCURATE["bare_freeze"], ACCURATE["min_curves"])
+    assert np.array_equal(gated, linear_points(noisy, 10, 0.9))
+    bare, _ = twig_and_leaf_points(rng, 0)
+    gated = linear_points(bare, 10, 0.9, ACCURATE["max_sheets"], ACCURATE["bare_freeze"], ACCURATE["min_curves"])
+    assert np.array_equal(gated, linearity(bare, 10) >= ACCURATE["bare_freeze"])

@@ -59,7 +59,8 @@ class LbcParams:
     linear_freeze: float | None = None  # τ on σ = λ₁/Σλ: input points this linear stay put (None: none)
     linear_neighbors: int = 10
     max_sheets: float | None = None  # a cloud with fewer sheet points than this share has no broad leaves: ...
-    bare_freeze: float = 0.7  # ... there points with σ >= this are frozen
+    bare_freeze: float = 0.7  # ... there points with σ >= this are frozen ...
+    min_curves: float = 0.0  # ... if at least this share of the points reach it (a cloud of curves, not of blobs)
     stall_ratio: float | None = None  # stop once the mass ratio fell by less than this share (None: off) ...
     stall_window: int = 3  # ... over this many iterations
 
@@ -134,18 +135,22 @@ def sheet_share(ev: np.ndarray) -> float:
 
 
 def linear_points(xyz: np.ndarray, k: int, tau: float, max_sheets: float | None = None,
-                  bare_tau: float = 0.7) -> np.ndarray:
+                  bare_tau: float = 0.7, min_curves: float = 0.0) -> np.ndarray:
     """Points on a curve: ``σ ≥ τ``, or ``σ ≥ bare_tau`` in a cloud without broad leaves (a share of sheet
-    points, :func:`sheet_share`, below ``max_sheets``).
+    points, :func:`sheet_share`, below ``max_sheets``) that is made of curves (at least ``min_curves`` of its
+    points reach ``σ ≥ bare_tau``).
 
     A thin twig sampled near the voxel is not straight within k neighbours everywhere (bends, a sibling in the
     neighbourhood): ``σ`` dips below ``τ`` along it, and those stretches are contracted into their neighbours,
     retracting whole twigs (bare winter twigs; the conifer's needled twigs). Broad leaves reach ``σ ≥ bare_tau``
     too (narrow leaves, edges), so the lower threshold only holds where the cloud has none: sheets are 28–47 %
-    of the points of the synthetic leafy broadleaf saplings, 13–15 % of the conifer's, 11–21 % of the bare ones."""
+    of the points of the synthetic leafy broadleaf saplings, 13–15 % of the conifer's, 11–21 % of the bare ones.
+    A NeRF export has no sheets either (3–6 %), but it is noisy surface, not curves: 3–11 % of its points reach
+    ``σ ≥ 0.7`` against 29–32 % on the conifer and 48–63 % on bare saplings; freezing them there multiplied the
+    demo NeRF clouds' bifurcations by 5–8 (314 and 341 against truth 30 and 45)."""
     ev = _eigen(xyz, k)
     sigma = ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)
-    if max_sheets is not None and sheet_share(ev) < max_sheets:
+    if max_sheets is not None and sheet_share(ev) < max_sheets and np.mean(sigma >= bare_tau) >= min_curves:
         return sigma >= min(bare_tau, tau)
     return sigma >= tau
 
@@ -191,7 +196,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
 
     frozen = np.zeros(len(P), dtype=bool)
     if p.linear_freeze is not None:
-        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze)
+        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
     L, m = _laplacian(P, p.n_neighbors)
     m0 = m.copy()

@@ -18,6 +18,9 @@ max_sheets: 0.225          # a cloud with < 22.5 % sheet points (planarity > 0.5
 bare_freeze: 0.7           # 28-47 %, conifer 13-15 %, bare 11-21 %): there every point with sigma >= 0.7 is frozen
 # max_sheets: midway between the fit clouds' 0.17 (plotw s03 winter) and 0.28 (plotw s01 summer); bare_freeze 0.7
 # vs 0.8 on plotw winter s01, s03: 13/15 vs 8/15, 28/30 vs 23/30. Fit: plotw summer + winter s01, s03
+min_curves: 0.2            # ... and only if >= 20 % of its points reach sigma >= 0.7: a NeRF export has no sheets either
+# (3-6 %) but only 3-11 % such points (the demo's 4 exports at fresh-clone 7af5eb4), conifer 29-32 %, bare 48-63 %;
+# without this gate the demo NeRF clouds' deg3 went 62 -> 314 (s01-07, truth 30) and 43 -> 341 (s02-08, truth 45)
 stall_ratio: null          # speed option, off: stop once the mass ratio fell < this share over stall_window steps
 stall_window: 3
 # Only bare/conifer clouds stall (ratio levels off at 0.1-0.3 with most points frozen; leafy clouds reach 0.003 in
