@@ -65,6 +65,16 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
                                box_top)
 
 
+def check_settings(cfg: DictConfig) -> None:
+    """Refuse settings that would silently switch a filter off or keep nothing, before any work."""
+    for key in ("background_exit_gap", "floaters_above_eps", "floaters_gap", "ground_tol"):
+        if float(cfg.get(key) or 0.0) < 0.0:
+            raise InputError(None, f"export: {key} must be >= 0 (0 = off), got {cfg.get(key)}")
+    see = float(cfg.get("multiview", {}).get("max_see_through", 1.0))
+    if not 0.0 < see <= 1.0:
+        raise InputError(None, f"export: multiview.max_see_through must be in (0, 1] (1 = off), got {see}")
+
+
 def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> GroundGrid:
     """The ground grid under the sapling box (grown by 1 m) from the map cloud at ``path``, in local coordinates."""
     xyz = read_cloud(path).xyz - offset
@@ -81,6 +91,7 @@ def _app():
 
     @stage_app("export")
     def run(cfg: DictConfig, out: Path) -> None:
+        check_settings(cfg)
         tf = load_trained(cfg.run)
         enable_compile_cache(tf.cfg.train.get("compile_cache"))  # the run's cache: its render shapes
         s = tf.summary

@@ -4,6 +4,8 @@ Ground truth is analytic (ray–sphere and ray–box intersections)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -89,3 +91,17 @@ def test_a_floater_most_views_look_past_is_removed(views):
     fused = fuse_depth_maps(maps, colours(maps), BOX, 0.5, march_box=BOX, min_exit_gap=0.05, max_see_through=0.5)
     assert on_sphere(fused.xyz).all()
     assert len(fused) == on_sphere(gap_only.xyz).sum()
+
+
+@pytest.mark.parametrize("override", [{"background_exit_gap": -1.0}, {"floaters_above_eps": -0.05},
+                                      {"multiview": {"max_see_through": 0.0}}, {"multiview": {"max_see_through": 1.5}}])
+def test_bad_filter_settings_are_refused_before_any_work(override):
+    from omegaconf import OmegaConf
+
+    from experiments.export import check_settings
+    from sapling_jax.io import InputError
+
+    base = OmegaConf.load(Path(__file__).resolve().parents[1] / "configs/export.yaml")
+    check_settings(base)  # the shipped defaults pass
+    with pytest.raises(InputError, match=next(iter(override)).split(".")[0]):
+        check_settings(OmegaConf.merge(base, override))
