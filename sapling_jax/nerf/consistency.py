@@ -47,16 +47,24 @@ def project(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) ->
     return np.stack([camera.fx * xd + camera.cx, camera.fy * yd + camera.cy], axis=1), z
 
 
+def depth_pixels(points: np.ndarray, view: DepthMap, tol: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where ``points (N, 3)`` fall in ``view``'s depth map: pixel indices ``iu, iv`` (N,) of the map (every
+    ``stride``-th pixel; may lie outside it), whether each is in front of the camera, its ray distance
+    ``d_j(p)`` and the tolerance ``τ + d_j(p)·s/f``."""
+    uv, z = project(points, view.camera, view.T_local_cam)
+    finite = np.isfinite(uv).all(axis=1)
+    iu = np.floor(np.where(finite, uv[:, 0], -1.0) / view.stride).astype(np.int64)
+    iv = np.floor(np.where(finite, uv[:, 1], -1.0) / view.stride).astype(np.int64)
+    d = np.linalg.norm(points - view.T_local_cam[:3, 3], axis=1)
+    return iu, iv, z > 1e-6, d, tol + d * view.stride / view.camera.fx
+
+
 def confirmations(points: np.ndarray, view: DepthMap, tol: float, window: int = 1) -> np.ndarray:
     """Whether ``view`` confirms each of ``points (N, 3)`` (see the module docstring), (N,) bool."""
-    uv, z = project(points, view.camera, view.T_local_cam)
+    iu, iv, front, d, bound = depth_pixels(points, view, tol)
     h, w = view.depth.shape
-    d = np.linalg.norm(points - view.T_local_cam[:3, 3], axis=1)
     ok = np.zeros(len(points), bool)
-    iu = np.floor(uv[:, 0] / view.stride).astype(np.int64)
-    iv = np.floor(uv[:, 1] / view.stride).astype(np.int64)
-    bound = tol + d * view.stride / view.camera.fx
-    front = z > 1e-6
     for dv in range(-window, window + 1):
         for du in range(-window, window + 1):
             u, v = iu + du, iv + dv

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .consistency import DepthMap, project
+from .consistency import DepthMap, depth_pixels
 
 
 def box_exit_gap(points: np.ndarray, origins: np.ndarray, box: np.ndarray) -> np.ndarray:
@@ -51,14 +51,9 @@ def see_through_fraction(points: np.ndarray, views: list[DepthMap], tol: float, 
     through = np.zeros(len(points), np.int64)
     observing = np.zeros(len(points), np.int64)
     for view in views:
-        uv, z = project(points, view.camera, view.T_local_cam)
+        iu, iv, front, d, bound = depth_pixels(points, view, tol)
         h, w = view.depth.shape
-        finite = np.isfinite(uv).all(axis=1)
-        iu = np.floor(np.where(finite, uv[:, 0], -1.0) / view.stride).astype(np.int64)
-        iv = np.floor(np.where(finite, uv[:, 1], -1.0) / view.stride).astype(np.int64)
-        centre_in = (z > 1e-6) & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
-        d = np.linalg.norm(points - view.T_local_cam[:3, 3], axis=1)
-        bound = tol + d * view.stride / view.camera.fx
+        centre_in = front & (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
         near, far = np.full(len(points), np.inf), np.full(len(points), -np.inf)  # min / max D over the window
         for dv in range(-window, window + 1):
             for du in range(-window, window + 1):
