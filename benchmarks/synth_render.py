@@ -87,4 +87,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from sapling_jax.io import run_main
+
+    run_main(main, "benchmarks/synth_render.py")

@@ -21,7 +21,7 @@ from .cameras import CameraModel, RigCalibration
 from .cloud import Cloud
 from .cloud_files import read_cloud, write_cloud
 from .colmap import read_colmap_cameras_bin, read_colmap_model, read_colmap_points3D_bin
-from .errors import InputError
+from .errors import InputError, run_main
 from .frames import Frames
 from .g2o import read_pose_graph, write_pose_graph
 from .gnss import GnssFixes, read_gnss_csv, write_gnss_csv
@@ -52,7 +52,7 @@ __all__ = [
     "opengl_to_opencv", "read_calibration", "read_cloud", "read_colmap_cameras_bin", "read_colmap_model",
     "read_colmap_points3D_bin", "read_gnss", "read_gnss_csv", "read_image", "read_image_array", "read_kitti",
     "read_llff", "read_nmea", "read_pose_graph", "read_session", "read_stamps", "read_trajectory",
-    "read_transforms_json", "read_tum", "read_vilens_csv", "scan_file_name", "scan_name_to_ns",
+    "read_transforms_json", "read_tum", "read_vilens_csv", "run_main", "scan_file_name", "scan_name_to_ns",
     "seconds_text_to_ns", "session_pose_id", "split_pose_id", "to_json", "write_bytes", "write_calibration",
     "write_cloud", "write_figure", "write_gnss_csv", "write_image", "write_json", "write_pose_graph", "write_text",
     "write_trajectory", "write_transforms_json",

@@ -6,6 +6,8 @@ command-line entry points turn it into one line on stderr and a non-zero exit.
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -20,3 +22,13 @@ class InputError(ValueError):
         if line is not None:
             where = f"{where}:{line}"
         super().__init__(f"{where}: {problem}")
+
+
+def run_main(main: Callable[[], None], name: str) -> None:
+    """Run a script's ``main`` turning bad input (an :class:`InputError`, a missing file or folder) into one line
+    on stderr and exit status 2, as the ``sapling-jax`` stages do."""
+    try:
+        main()
+    except (InputError, FileNotFoundError, NotADirectoryError) as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        sys.exit(2)

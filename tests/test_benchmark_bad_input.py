@@ -1,0 +1,22 @@
+"""The benchmark scripts turn a missing world or data file into one line on stderr and exit 2, as the stages do."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("args", [["benchmarks/skeleton.py", "{missing}"],
+                                  ["benchmarks/sfm.py", "synth", "--world", "{missing}", "--merge", "{missing}"]])
+def test_missing_world_is_one_line_and_exit_2(tmp_path, args):
+    missing = str(tmp_path / "no_world")
+    proc = subprocess.run([sys.executable, *[a.format(missing=missing) for a in args]], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"{args[0]}: error:") and "no_world" in lines[0], proc.stderr
