@@ -134,8 +134,9 @@ def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], ba
             dj = neighbours(pts, j.shape[1])
         m = ball_moments(pts, *dj, radius_factor * v)
         cols.append(ball_features(pts, *dj, radius_factor * v, moments=m)[inverse])
-        extra.append(extent_features(m[0], m[1], radius_factor * v, v)[inverse])
-        axes.append(m[2][inverse, :, 2])
+        if extent:
+            extra.append(extent_features(m[0], m[1], radius_factor * v, v)[inverse])
+            axes.append(m[2][inverse, :, 2])
     cols.append(line_support(centroids, j[:, :16], levels_m[0] / 2)[:, None])
     cols.append(((centroids[:, 2] - base_z) / max(top_z - base_z, 1e-9))[:, None])
     if extent:
