@@ -124,7 +124,10 @@ def _eigen(xyz: np.ndarray, k: int) -> np.ndarray:
 
 def linearity(xyz: np.ndarray, k: int) -> np.ndarray:
     """``σ = λ₁ / (λ₁ + λ₂ + λ₃)`` of each point's k-NN covariance (1: on a line, 1/3: isotropic)."""
-    ev = _eigen(xyz, k)
+    return _sigma(_eigen(xyz, k))
+
+
+def _sigma(ev: np.ndarray) -> np.ndarray:
     return ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)
 
 
@@ -149,7 +152,7 @@ def linear_points(xyz: np.ndarray, k: int, tau: float, max_sheets: float | None 
     ``σ ≥ 0.7`` against 29–32 % on the conifer and 48–63 % on bare saplings; freezing them there multiplied the
     demo NeRF clouds' bifurcations by 5–8 (314 and 341 against truth 30 and 45)."""
     ev = _eigen(xyz, k)
-    sigma = ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)
+    sigma = _sigma(ev)
     if max_sheets is not None and sheet_share(ev) < max_sheets and np.mean(sigma >= bare_tau) >= min_curves:
         return sigma >= min(bare_tau, tau)
     return sigma >= tau
