@@ -225,8 +225,15 @@ def test_georef_cli_bad_input_one_line_exit_2_nothing_written(tmp_path):
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "gnss.csv" in lines[0] and "do not overlap" in lines[0], p.stderr
+    assert not out.exists()  # a folder made for this run is removed with Hydra's log and config in it
+
+    out.mkdir()  # a folder the user already keeps things in stays, with what it held
+    (out / "notes.txt").write_text("mine")
+    p = subprocess.run([sys.executable, "-m", "sapling_jax.cli", "georef", f"session={sess}", f"out={out}"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and (out / "notes.txt").read_text() == "mine"
     products = [f for f in out.rglob("*") if f.is_file() and ".hydra" not in f.parts and f.suffix != ".log"]
-    assert not products  # only Hydra's own job log and .hydra/ config may exist
+    assert products == [out / "notes.txt"]  # besides Hydra's own job log and .hydra/ config
 
 
 def test_tiny_world_session_georeferenced_against_truth(tiny_world):

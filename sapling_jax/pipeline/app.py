@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import shutil
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -34,6 +35,11 @@ def output_dir(cfg: DictConfig) -> Path:
         return Path(cfg.out)
 
 
+def only_hydra_files(out: Path) -> bool:
+    """``out`` holds nothing but what Hydra writes before the stage runs (``.hydra/``, ``<job>.log``)."""
+    return all(p.name == ".hydra" or (p.suffix == ".log" and p.is_file()) for p in out.iterdir())
+
+
 def stage_app(config_name: str, stage: str | None = None
               ) -> Callable[[Callable[[DictConfig, Path], Any]], Callable[[], None]]:
     """Decorate ``fn(cfg, out_dir)`` into a Hydra ``main()`` with the stage contract.
@@ -48,10 +54,13 @@ def stage_app(config_name: str, stage: str | None = None
         def task(cfg: DictConfig) -> Any:
             out = output_dir(cfg)
             out.mkdir(parents=True, exist_ok=True)
+            made_for_this_run = only_hydra_files(out)
             try:
                 return fn(cfg, out)
             except InputError as err:
                 print(f"sapling-jax {stage or config_name}: error: {err}", file=sys.stderr)
+                if made_for_this_run:  # nothing but Hydra's own log and config: leave no folder behind
+                    shutil.rmtree(out, ignore_errors=True)
                 sys.exit(2)
 
         task.run = fn  # the undecorated stage, for orchestration: run(cfg, out_dir) -> summary
