@@ -300,7 +300,7 @@ def generated_spec(i: int, seed: int = FIT_SEED):
 
 
 def generated_clouds(n: int = FIT_N, seed: int = FIT_SEED, seasons=("summer", "late_summer"),
-                     tls_every: int = 2) -> list[dict]:
+                     tls_every: int = 2, first: int = 0) -> list[dict]:
     """Labelled clouds of ``n`` generated saplings standing on the plane ``z = 0`` (:func:`generated_spec`):
     truth mesh samples per season at ``GEN_DENSITY`` (the buried base cut), and for every ``tls_every``-th
     sapling a TLS scan of its summer state (``GEN_TLS`` stations around it, a 6 m ground square in the scene;
@@ -313,7 +313,7 @@ def generated_clouds(n: int = FIT_N, seed: int = FIT_SEED, seasons=("summer", "l
     from sapling_jax.traits.compare import crop
 
     out = []
-    for i in range(n):
+    for i in range(first, n):
         spec, rng = generated_spec(i, seed)
         s0 = grow_sapling(f"g{i:02d}", spec, np.zeros(3), rng)
         for season in seasons:
@@ -348,7 +348,8 @@ def lwr_of(labels: np.ndarray) -> float:
     return float((labels == 1).sum() / max((labels == 0).sum(), 1))
 
 
-def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: dict, extent: bool = False):
+def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: dict, extent: bool = False,
+                       flow: bool = False):
     """(features, is_wood, centroids, weight) of one cloud's voxels, the labels of its non-ground points and
     their voxel index: a voxel's label is the majority of its wood/leaf points; voxels with none (ground,
     unlabelled) weigh 0; each cloud's labelled voxels weigh 1 in all."""
@@ -366,13 +367,13 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
     h = stem_height(xyz)
     base = float(xyz[h.inliers, 2].min())
     weight = (wood + leaf > 0).astype(np.float64)
-    f = voxel_features(c, neighbours(c, max(CONTEXT_K)), base, h.top_z, levels_m, extent=extent)
+    f = voxel_features(c, neighbours(c, max(CONTEXT_K)), base, h.top_z, levels_m, extent=extent, flow=flow)
     return f, wood > leaf, c, weight / max(weight.sum(), 1.0), lab, inverse
 
 
 def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages: int = 2, seed: int = 0,
         hidden=(64, 64), l2: float = 1e-4, n_saplings: int = FIT_N, fit_seed: int = FIT_SEED,
-        steps: int = 6000, extent: bool = False) -> None:
+        steps: int = 6000, extent: bool = False, flow: bool = False) -> None:
     """Fit the voxel wood model on ``n_saplings`` generated saplings (:func:`generated_clouds`: summer and late
     summer truth, each cloud with one of ``AUGMENT`` in turn; TLS scans of every other one) and write its
     config; every world sapling stays held out. Threshold: the median over the fit clouds with leaves of the
@@ -394,10 +395,10 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
     data, points = [], []
     tls_weight = 2.0  # 2 truth clouds per sapling, a TLS scan every other one: TLS is 1/3 of the weight
     for xyz, labels, source in tqdm(clouds, desc="voxel features", unit="cloud"):
-        f, y, c, w, lab, inverse = voxel_training_set(xyz, labels, levels_m, ground, extent)
+        f, y, c, w, lab, inverse = voxel_training_set(xyz, labels, levels_m, ground, extent, flow)
         data.append((f, y, c, w * (tls_weight if source == "tls" else 1.0)))
         points.append((lab, inverse, source))
-    stages = fit_mlp_cascade(data, feature_names(levels_m, extent=extent), n_stages, seed=seed,
+    stages = fit_mlp_cascade(data, feature_names(levels_m, extent=extent, flow=flow), n_stages, seed=seed,
                              hidden=tuple(hidden), l2=l2, steps=steps)
     thresholds = {"truth": [], "tls": []}
     for (f, _, c, _), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probability on the non-ground
@@ -405,7 +406,8 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
         if (lab == 1).any() and (lab == 0).any():
             p = smooth(cascade_probability(stages, f, c), c, smooth_k, smooth_rounds)[inverse]
             thresholds[source].append(float(np.quantile(p[known], np.mean(lab[known] == 1))))
-    model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m))
+    model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m),
+                           extent=extent, flow=flow)
     model.threshold = float(np.mean([np.median(t) for t in thresholds.values()]))  # sources weigh alike
     per_source = ", ".join(f"{k} {np.min(t):.3f}-{np.max(t):.3f} (median {np.median(t):.3f})"
                            for k, t in thresholds.items())
@@ -413,11 +415,12 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
               f"# {tag}: benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m, summer + late\n"
               f"# summer truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every other one;\n"
-              f"# {n_stages}-stage MLP {tuple(hidden)}, {steps} Adam steps{', extent features' if extent else ''};\n"
+              f"# {n_stages}-stage MLP {tuple(hidden)}, {steps} Adam steps{', extent features' if extent else ''}"
+              f"{', flow features' if flow else ''};\n"
               f"# TLS weighs 1/3; threshold: mean over the 2 sources of the median over their clouds of the\n"
               f"# P(wood) that gives each cloud its true LWR.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
-           "extent_features": extent, "threshold": model.threshold,
+           "extent_features": extent, "flow_features": flow, "threshold": model.threshold,
            "smooth_k": smooth_k,
            "smooth_rounds": smooth_rounds, "ground": ground, "stages": [rounded(m.as_dict()) for m in stages]}
     write_text(out, header + yaml.safe_dump(cfg, default_flow_style=None, sort_keys=False, width=100_000))
@@ -559,6 +562,7 @@ def main() -> None:
     ap.add_argument("--n-saplings", type=int, default=FIT_N, help="fit: generated saplings")
     ap.add_argument("--steps", type=int, default=6000, help="fit: Adam steps per stage")
     ap.add_argument("--extent", action="store_true", help="fit: add the extent and axis-consistency features")
+    ap.add_argument("--flow", action="store_true", help="fit: add the path-frequency and geodesic features")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -574,7 +578,7 @@ def main() -> None:
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
         fit(a.out or "configs/traits/wood/mixed.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden, l2=a.l2,
-            n_saplings=a.n_saplings, steps=a.steps, extent=a.extent)
+            n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:

@@ -16,8 +16,11 @@ from sapling_jax.traits.features import (
     ball_moments,
     extent_features,
     feature_names,
+    flow_feature_names,
+    flow_features,
     neighbours,
     point_features,
+    subtree_sizes,
 )
 from sapling_jax.traits.measure import measure_traits
 from sapling_jax.traits.segmentation import wood_scores
@@ -148,3 +151,51 @@ def test_extent_features_of_a_grid_line_a_grid_plane_and_a_bent_line():
     e = [ball_moments(corner, *near, rad)[2][:, :, 2] for rad in (0.01, 0.06)]
     at = np.flatnonzero(np.abs(corner[:, 0] + 0.01) < 1e-9)  # 1 cm along the x-arm from the corner
     assert axis_consistency(*e)[at][0] < 0.9  # 1 cm ball: along x; 6 cm ball: the L's diagonal
+
+
+def test_subtree_sizes_of_a_known_forest():
+    #        0           6
+    #      1   2         7
+    #    3   4
+    #    5
+    pred = np.array([-1, 0, 0, 1, 1, 3, -1, 6])
+    assert subtree_sizes(pred).tolist() == [6, 4, 1, 2, 1, 1, 2, 1]
+    chain = np.arange(-1, 999)  # a 1000-node path: node i carries the 1000 − i nodes from it to the end
+    assert np.array_equal(subtree_sizes(chain), 1000 - np.arange(1000))
+
+
+def test_flow_features_of_a_stem_with_leaves_and_a_u_bend():
+    """A 5 mm grid stem of n points: point i carries the n − i points above it (and the leaves above), so
+    ``max log2 S`` over its 8 nearest (i − 4 … i + 4) lies in [log2(n − i), log2(n − i + 4 + leaves)]; a
+    leaf patch hanging off it carries only itself. An arch (up h, across L, down to ``low``) has at its far
+    end the path ratio (2 h + L − low) / √(L² + low²); a straight stem 1."""
+    s, n = 0.005, 200
+    stem = np.column_stack([np.zeros(n), np.zeros(n), s * np.arange(n)])
+    i, j = np.meshgrid(np.arange(1, 7), np.arange(-3, 4))
+    leaves = [np.column_stack([s * i.ravel() + 0.004, s * j.ravel(), np.full(i.size, z)]) for z in (0.2, 0.5, 0.8)]
+    xyz = np.vstack([stem, *leaves])
+    d, nbr = neighbours(xyz, 64)
+    f = flow_features(xyz, d, nbr, 4 * s)
+    col = {name: k for k, name in enumerate(flow_feature_names())}
+    inner = np.arange(10, 150)
+    fm = f[inner, col["flow_max@8"]]
+    assert np.all(fm >= np.log2(n - inner) - 1e-9)
+    assert np.all(fm <= np.log2(n - inner + 4 + 3 * i.size) + 1e-9)  # + the leaves above it
+    assert np.allclose(f[10:n, col["geodesic_ratio"]], 1.0, atol=1e-6)
+    far = np.concatenate([np.flatnonzero((xyz[:, 0] > 0.025) & (np.abs(xyz[:, 2] - z) < 1e-9)) for z in (0.2, 0.5)])
+    assert np.all(f[far, col["flow_max@8"]] <= np.log2(i.size)) and np.all(f[10:150, col["flow_max@8"]] > 5)
+    h, gap, low = 0.3, 0.1, 0.05  # an arch: up the first arm, across, down the second to ``low``
+    up = s * np.arange(int(h / s) + 1)
+    across = s * np.arange(1, int(gap / s))
+    down = up[up >= low]
+    u = np.vstack([np.column_stack([np.zeros_like(up), np.zeros_like(up), up]),
+                   np.column_stack([across, np.zeros_like(across), np.full_like(across, up[-1])]),
+                   np.column_stack([np.full_like(down, gap), np.zeros_like(down), down])])
+    fu = flow_features(u, *neighbours(u, 32), 4 * s)
+    end = len(u) - len(down)  # the second arm's lowest point
+    path = up[-1] + gap + (up[-1] - low)
+    assert fu[end, col["geodesic_ratio"]] == pytest.approx(path / np.hypot(gap, low), rel=0.01)
+    apart = np.vstack([stem, stem + [0.5, 0.0, 0.1]])  # two components: each grows from its own lowest point
+    fa = flow_features(apart, *neighbours(apart, 16), 4 * s)
+    for part in (fa[:n], fa[n:]):
+        assert np.all((part[inner, 0] >= np.log2(n - inner) - 1e-9) & (part[inner, 0] <= np.log2(n - inner + 4) + 1e-9))

@@ -120,3 +120,61 @@ def axis_consistency(e1_a: np.ndarray, e1_b: np.ndarray) -> np.ndarray:
     """(N,) ``|e1(r_a) · e1(r_b)|``: a branch keeps its principal axis from one ball to the next, a leaf
     cluster does not."""
     return np.abs(np.einsum("ni,ni->n", e1_a, e1_b))
+
+
+def forest_depths(pred: np.ndarray) -> np.ndarray:
+    """(V,) hops from each node of the forest ``pred`` (parent index, < 0 at a root) to its root, by pointer
+    doubling (``log2`` of the deepest path numpy passes)."""
+    n = len(pred)
+    depth, anc = (pred >= 0).astype(np.int64), np.where(pred < 0, np.arange(n), pred)
+    while np.any(anc[anc] != anc):
+        depth, anc = depth + depth[anc], anc[anc]
+    return depth
+
+
+def depth_levels(depth: np.ndarray) -> list[np.ndarray]:
+    """Node indices grouped by depth, shallowest first."""
+    order = np.argsort(depth, kind="stable")
+    return np.split(order, np.flatnonzero(np.diff(depth[order])) + 1)
+
+
+def subtree_sizes(pred: np.ndarray) -> np.ndarray:
+    """(V,) number of nodes in each node's subtree of the forest ``pred``: each depth level adds its counts
+    to its parents, deepest first."""
+    count = np.ones(len(pred))
+    for level in depth_levels(forest_depths(pred))[:0:-1]:
+        np.add.at(count, pred[level], count[level])
+    return count
+
+
+def flow_feature_names() -> list[str]:
+    return ["flow_max@8", "flow_max@32", "flow_mean@16", "geodesic_ratio"]
+
+
+def flow_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float) -> np.ndarray:
+    """(N, 4) connectivity of ``xyz`` (its ``nbr`` nearest, distances ``d``) along the graph of neighbours
+    within ``radius``: in the shortest-path forest from the lowest point of every connected component (edge
+    cost ``d²``, so a path steps from neighbour to neighbour along a tube rather than jumping), the subtree
+    size ``S_v`` counts the points whose path to the base runs through ``v`` (wood carries every leaf beyond
+    it, a leaf only its own blade: the path-frequency cue of Vicari et al. 2019). Features: ``max log2 S``
+    over the 8 and 32 nearest, ``mean log2 S`` over 16 (a path is one point wide, its neighbours read it)
+    and the path length over the Euclidean distance to the component's root (a branch is a straight path,
+    a leaf hangs off one; 1 within ``radius`` of the root)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    n, k = nbr.shape
+    ok = (d[:, 1:] <= radius).ravel()
+    rows, cols = np.repeat(np.arange(n), k - 1)[ok], nbr[:, 1:].ravel()[ok]
+    graph = csr_matrix((d[:, 1:].ravel()[ok] ** 2 + 1e-18, (rows, cols)), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    order = np.lexsort((xyz[:, 2], comp))
+    roots = order[np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]]
+    _, pred, _ = dijkstra(graph, directed=False, indices=roots, min_only=True, return_predecessors=True)
+    length = np.zeros(n)
+    for level in depth_levels(forest_depths(pred))[1:]:
+        length[level] = length[pred[level]] + np.linalg.norm(xyz[level] - xyz[pred[level]], axis=1)
+    s = np.log2(subtree_sizes(pred))
+    euclid = np.linalg.norm(xyz - xyz[roots][comp], axis=1)
+    return np.stack([s[nbr[:, :8]].max(axis=1), s[nbr[:, :32]].max(axis=1), s[nbr[:, :16]].mean(axis=1),
+                     np.where(euclid > radius, length / np.maximum(euclid, 1e-12), 1.0)], axis=1)

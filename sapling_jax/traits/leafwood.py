@@ -33,6 +33,8 @@ from sapling_jax.traits.features import (
     ball_moments,
     extent_feature_names,
     extent_features,
+    flow_feature_names,
+    flow_features,
     line_support,
     neighbours,
 )
@@ -52,6 +54,7 @@ class VoxelWoodModel:
     levels_m: tuple[float, ...] = (0.005, 0.01, 0.02)  # voxel edge of each feature level (the first is v)
     radius_factor: float = 4.0  # ball radius of a level = factor x its voxel edge
     extent: bool = False  # features.extent_features and axis_consistency after the base features
+    flow: bool = False  # features.flow_features (path frequency, geodesic ratio) last
 
 
 def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
@@ -62,7 +65,8 @@ def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
                           float(cfg["threshold"]), int(cfg.get("smooth_k", 8)), int(cfg.get("smooth_rounds", 2)),
                           dict(cfg.get("ground") or {}), str(cfg.get("fitted_on", "")),
                           tuple(float(v) for v in cfg.get("levels_m", (cfg["voxel_m"],))),
-                          float(cfg.get("radius_factor", 4.0)), bool(cfg.get("extent_features", False)))
+                          float(cfg.get("radius_factor", 4.0)), bool(cfg.get("extent_features", False)),
+                          bool(cfg.get("flow_features", False)))
 
 
 def voxel_centroids(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,19 +115,22 @@ def ground_mask(xyz: np.ndarray, cell_m: float = 0.1, band_m: float = 0.02, min_
     return xyz[:, 2] - (xyz[:, :2] @ w[:2] + w[2]) <= band_m
 
 
-def feature_names(levels_m, radius_factor: float = 4.0, extent: bool = False) -> list[str]:
+def feature_names(levels_m, radius_factor: float = 4.0, extent: bool = False, flow: bool = False) -> list[str]:
     radii = [radius_factor * v for v in levels_m]
-    return ball_feature_names(radii) + ["line_support", "height"] + (extent_feature_names(radii) if extent else [])
+    return (ball_feature_names(radii) + ["line_support", "height"] + (extent_feature_names(radii) if extent else [])
+            + (flow_feature_names() if flow else []))
 
 
 def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], base_z: float, top_z: float,
-                   levels_m=(0.005, 0.01, 0.02), radius_factor: float = 4.0, extent: bool = False) -> np.ndarray:
+                   levels_m=(0.005, 0.01, 0.02), radius_factor: float = 4.0, extent: bool = False,
+                   flow: bool = False) -> np.ndarray:
     """(V, F) features (:func:`feature_names`) of the finest voxel centroids ``c_v`` (``knn`` their
     neighbours): :func:`features.ball_features` in a ball of ``radius_factor × v_l`` on the centroids of
     each coarser level ``v_l`` (taken by the fine centroid's coarse voxel), the line support of ``c_v`` within
     ``v/2`` and the relative height ``(z − base_z) / (top_z − base_z)``; with ``extent`` then
     :func:`features.extent_features` of every level and the :func:`features.axis_consistency` of each
-    level with the next."""
+    level with the next; with ``flow`` last :func:`features.flow_features` on the ``c_v`` graph of edges up to
+    ``radius_factor × v``."""
     d, j = knn
     cols, extra, axes = [], [], []
     for level, v in enumerate(levels_m):
@@ -141,6 +148,8 @@ def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], ba
     cols.append(((centroids[:, 2] - base_z) / max(top_z - base_z, 1e-9))[:, None])
     if extent:
         cols += extra + [axis_consistency(a, b)[:, None] for a, b in zip(axes[:-1], axes[1:])]
+    if flow:
+        cols.append(flow_features(centroids, d, j, radius_factor * levels_m[0]))
     return np.concatenate(cols, axis=1)
 
 
@@ -155,7 +164,7 @@ def voxel_wood_probability(xyz: np.ndarray, model: VoxelWoodModel, base_z: float
         return p, ground
     c, inverse = voxel_centroids(xyz[keep], model.voxel_m)
     knn = neighbours(c, max(CONTEXT_K))
-    f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor, model.extent)
+    f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor, model.extent, model.flow)
     pv = cascade_probability(model.stages, f, c, knn[1])
     p[keep] = smooth(pv, c, model.smooth_k, model.smooth_rounds, knn[1])[inverse]
     return p, ground
