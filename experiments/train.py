@@ -11,20 +11,35 @@ data, as ``sapling-jax sfm`` writes it). Such a run also writes ``transforms.jso
 coupled pose; the run's ``config.yaml`` names it as ``data.path``, so eval and export use those poses,
 the input is kept as ``data.input_path``) and ``coupling.json`` (learned Sim(3) correction, camera changes,
 residuals to SLAM). ``coupling=loose`` (the default) trains on the data's poses as they are.
+
+``nerf.lidar.session=DIR`` adds LiDAR line-of-sight supervision (:mod:`sapling_jax.nerf.lidar`): the session's
+scans stamped in the transforms' ``[t_start_ns, t_end_ns]`` (``± nerf.lidar.margin_s``) are put into the
+transforms' frame by ``nerf.lidar.trajectory`` (the merged trajectory ``T_M1_base``; default the session's own
+``slam_poses.csv``) and kept as beams; ``nerf.loss.lidar_free/lidar_termination`` weight the losses and
+``nerf.loss.depth`` a per-pixel depth loss on the same returns projected into the views. A missing folder or
+trajectory, or no scan in the window, is an :class:`InputError`; scans with no beam through the box are logged and
+the field is trained without them. ``nerf.loss.depth > 0`` without a LiDAR session is refused (it would do nothing).
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from sapling_jax.geometry.interpolate import interpolate_poses
 from sapling_jax.io import InputError, read_llff, read_transforms_json, write_json, write_transforms_json
 from sapling_jax.io.frames import Frames
-from sapling_jax.nerf.data import check_frames, holdout_split, scene_box
+from sapling_jax.io.scans import read_scans
+from sapling_jax.io.trajectory import read_trajectory
+from sapling_jax.nerf.data import check_frames, holdout_split, scaled_frames, scene_box
+from sapling_jax.nerf.lidar import LidarRays, lidar_depth_maps, scan_rays
 from sapling_jax.nerf.train import TrainingDiverged, train
+
+log = logging.getLogger("sapling_jax.train")
 
 
 def load_frames(path: str | Path) -> Frames:
@@ -100,6 +115,53 @@ def write_coupling(out: Path, coupling, pose_params, frames: Frames, frames_trai
                                        "config": coupling.cfg.as_dict()})
 
 
+def capture_window(frames: Frames, source) -> tuple[int, int]:
+    """``[t_start_ns, t_end_ns]`` of the capture: the transforms' dome window, else its frames' stamps."""
+    if frames.meta.get("t_start_ns") is not None and frames.meta.get("t_end_ns") is not None:
+        return int(frames.meta["t_start_ns"]), int(frames.meta["t_end_ns"])
+    t = frames.t_ns[frames.t_ns > 0]
+    if len(t) == 0:
+        raise InputError(source, "nerf.lidar.session needs the capture's time: no t_start_ns/t_end_ns and no frame "
+                                 "time_ns")
+    return int(t.min()), int(t.max())
+
+
+def load_lidar(cfg: DictConfig, frames: Frames) -> LidarRays | None:
+    """The beams of ``nerf.lidar.session`` in the capture's window, in the frames' local frame (None when unset)."""
+    lcfg = cfg.nerf.get("lidar")
+    if lcfg is None or not lcfg.get("session"):
+        if float(cfg.nerf.loss.get("depth", 0.0)) > 0:
+            raise InputError(None, "nerf.loss.depth > 0 needs LiDAR returns: set nerf.lidar.session=DIR")
+        return None
+    weights = [float(cfg.nerf.loss.get(k, 0.0)) for k in ("lidar_free", "lidar_termination", "depth")]
+    if not any(w > 0 for w in weights):
+        log.info("nerf.lidar.session is set but every LiDAR loss weight is 0: not read")
+        return None
+    session = Path(lcfg.session)
+    if not session.is_dir():
+        raise InputError(session, "nerf.lidar.session: session folder not found")
+    traj_path = Path(lcfg.trajectory) if lcfg.get("trajectory") else session / "slam_poses.csv"
+    if not traj_path.is_file():
+        raise InputError(traj_path, "nerf.lidar.trajectory: trajectory of the LiDAR session not found")
+    t0, t1 = capture_window(frames, cfg.data.path)
+    margin = int(round(float(lcfg.margin_s) * 1e9))
+    scans = read_scans(session, t0 - margin, t1 + margin)
+    if len(scans.t_ns) == 0:
+        raise InputError(session / "individual_clouds", f"no LiDAR scan stamped in the capture's window "
+                                                          f"[{t0 - margin}, {t1 + margin}] ns")
+    traj = read_trajectory(traj_path)
+    T, valid = interpolate_poses(traj.t_ns, traj.T, scans.t_ns)
+    if not valid.any():
+        raise InputError(traj_path, f"no pose for any of the {len(scans.t_ns)} scans in the window (trajectory "
+                                    f"[{traj.t_ns[0]}, {traj.t_ns[-1]}] ns)")
+    if not valid.all():
+        log.warning("%d of %d scans lie outside %s and are skipped", int((~valid).sum()), len(valid), traj_path)
+    points = [p for p, ok in zip(scans.points_base, valid, strict=True) if ok]
+    rays = scan_rays(points, T[valid], scans.T_base_lidar, frames.offset)
+    log.info("LiDAR: %d scans, %d beams from %s", len(points), len(rays), session)
+    return rays
+
+
 def rewrite_data_override(argv: list[str]) -> list[str]:
     """``data=PATH`` → ``data.path=PATH`` (``data`` is also the node of ``data.downscale`` etc.)."""
     return [f"data.path={a[len('data='):]}" if a.startswith("data=") else a for a in argv]
@@ -116,12 +178,18 @@ def _app():
             frames.aabb = scene_box(frames, float(cfg.data.box_scale))
         frames_train, frames_test = split_frames(frames, int(cfg.data.holdout_every))
         coupling = load_coupling(cfg, frames)
+        lidar = load_lidar(cfg, frames)
+        depths = None
+        if lidar is not None and float(cfg.nerf.loss.depth) > 0:
+            box = frames.aabb if cfg.data.aabb is None else np.asarray(cfg.data.aabb, np.float64)
+            depths = lidar_depth_maps(lidar, scaled_frames(frames_train, int(cfg.data.downscale)), box)
         if coupling is not None:  # the run's config.yaml points eval/export at the coupled poses
             cfg = cfg.copy()
             OmegaConf.set_struct(cfg, False)
             cfg.data.input_path, cfg.data.path = str(cfg.data.path), str(out / "transforms.json")
         try:
-            res = train(frames_train, cfg, out, coupling=coupling, frames_val=frames_test if len(frames_test) else None)
+            res = train(frames_train, cfg, out, coupling=coupling, frames_val=frames_test if len(frames_test) else None,
+                        depths=depths, lidar=lidar)
         except TrainingDiverged as err:
             print(f"sapling-jax train: error: {err}", file=sys.stderr)
             sys.exit(3)

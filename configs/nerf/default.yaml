@@ -63,4 +63,17 @@ loss:
   huber_delta: 0.1
   distortion: 0.0
   opacity: 0.0
-  depth: 0.0              # LiDAR depth supervision weight (when depth maps are given)
+  depth: 0.0              # per-pixel LiDAR depth |D - D_lidar| weight: the train stage projects the in-box returns of
+                          # nerf.lidar.session into every training view (z-buffer); needs nerf.lidar.session
+  lidar_free: 0.0         # LiDAR line-of-sight free space: weight before t_hit - eps -> 0 (nerf/lidar.py)
+  lidar_termination: 0.0  # LiDAR termination: weight within +-eps of a return inside the box -> 1
+lidar:                    # LiDAR beams of the dome's session (train stage; none when session is null: LLFF, real sets)
+  session: null           # session folder: individual_clouds/cloud_<sec>_<nsec>.pcd (base frame), calibration.yaml
+                          # meta.T_base_lidar (sensor mounting; identity when absent)
+  trajectory: null        # T_frame_base of that session in the transforms' frame (the merged trajectory in M1);
+                          # null = <session>/slam_poses.csv (right for a single session, whose map frame it is)
+  margin_s: 2.0           # scans stamped in the transforms' [t_start_ns, t_end_ns] +- this margin
+  batch: 1024             # beams drawn per step (static shape)
+  budget: 32768           # samples for the batch's beams per step (density only; beams that overflow are masked)
+  range_sigma: 0.01       # metres, the LiDAR's range noise (synth lidar.range_sigma_m)
+  n_sigma: 3.0            # eps = sqrt((n_sigma range_sigma)^2 + occupancy cell^2)

@@ -19,6 +19,10 @@ the run's first step, whose JIT compile takes from seconds to a minute depending
 The run directory gets ``config.yaml``, ``checkpoints/`` (atomic, every ``train.checkpoint_every``),
 ``tb/`` (TensorBoard: losses, PSNR, lr, occupancy fraction, samples/ray, validation renders) and
 ``train.json``. A non-finite loss stops training with :class:`TrainingDiverged` naming step and cause.
+
+LiDAR beams (``lidar``, :mod:`.lidar`) add the line-of-sight losses ``nerf.loss.lidar_free`` and
+``nerf.loss.lidar_termination`` on ``nerf.lidar.batch`` beams per step, marched through the same occupancy grid
+(density only, ``nerf.lidar.budget`` samples); only beams that cross the marching box are kept.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from sapling_jax.io.frames import Frames
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
 from .data import RayData, build_rays, check_frames, load_images, scaled_frames, scene_box
 from .field import RadianceField, init_field, shared_field
+from .lidar import LidarRays, epsilon, lidar_device_data, lidar_losses, rays_in_box
 from .losses import depth_l1, masked_mean, opacity_entropy, packed_distortion, photometric
 from .occupancy import OccupancyGrid, init_grid, update_grid
 from .optim import ema_update, make_optimizer
@@ -143,7 +148,7 @@ def diagnose(step: int, params, grads, aux: dict) -> TrainingDiverged:
 
 
 def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, loss_cfg, n_pixels: int,
-                 max_rays: int, mesh=None):
+                 max_rays: int, mesh=None, lidar_cfg=None):
     """``loss_fn(params, pose_params, grid, rays, key, step, n_rays)``: ``n_rays ≤ max_rays`` is traced
     (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles.
 
@@ -152,12 +157,18 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
     compiled step serves every scene of a preset with the same padded shapes.
 
     With a device ``mesh`` (:mod:`.parallel`) the rays are rendered ``max_rays/n`` per device; the active
-    rays are the first ``n_rays/n`` of every device's share, so each device gets the same load."""
+    rays are the first ``n_rays/n`` of every device's share, so each device gets the same load.
+
+    When ``rays`` carries LiDAR beams (:func:`~.lidar.lidar_device_data`) and a ``nerf.loss.lidar_*`` weight is
+    positive, ``lidar_cfg.batch`` of them are drawn per step (key ``fold_in(key, 1)``: the camera rays' draws are
+    those of a run without LiDAR) and their line-of-sight losses added; they run on one device."""
     n_dev = 1 if mesh is None else mesh.size
     check_divisible(max_rays, scene.render.budget, mesh)
     share = jnp.arange(max_rays) % (max_rays // n_dev)  # position of each ray in its device's share
     shared, own_scene = shared_field(model)
     n_levels = scene.field.grid.n_levels
+    w_free, w_term = float(loss_cfg.get("lidar_free", 0.0)), float(loss_cfg.get("lidar_termination", 0.0))
+    use_lidar = lidar_cfg is not None and (w_free > 0 or w_term > 0)
 
     def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
         spec = rays.get("spec", scene.render)
@@ -187,6 +198,11 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         if float(loss_cfg.opacity) > 0:
             aux["loss_opacity"] = opacity_entropy(out["acc"], mask)
             loss = loss + float(loss_cfg.opacity) * aux["loss_opacity"]
+        if use_lidar and "lidar_o" in rays:
+            dens = partial(shared.apply, fvars, method=RadianceField.density)
+            aux.update(lidar_losses(dens, rays, grid, spec, int(lidar_cfg.batch), int(lidar_cfg.budget),
+                                    jax.random.fold_in(key, 1)))
+            loss = loss + w_free * aux["loss_lidar_free"] + w_term * aux["loss_lidar_termination"]
         aux.update(loss=loss, mse=masked_mean((out["rgb"] - target) ** 2, mask),
                    n_valid=out["n_valid"], n_complete=jnp.sum(mask))
         return loss, aux
@@ -213,14 +229,15 @@ _PROGRAMS: dict[tuple, tuple] = {}
 
 def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh) -> tuple:
     """Everything :func:`_programs` compiles in (with fixed poses, whose data is traced)."""
-    parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy")}
+    parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy", "lidar")
+             if k in ncfg}
     return (shared_field(model)[0], scene.render.static(), repr(parts), max_steps, max_rays,
             None if mesh is None else tuple(d.id for d in mesh.devices.flat))
 
 
 def _programs(model, scene, coupling, ncfg, n_pixels, max_rays, mesh, tx, pose_tx, ema_decay) -> tuple:
     """The jitted ``(grad_fn, update_fn, fused_fn, occ_fn)`` of a training run."""
-    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, n_pixels, max_rays, mesh)
+    loss_fn = make_loss_fn(model, scene, coupling, ncfg.loss, n_pixels, max_rays, mesh, ncfg.get("lidar"))
     grad_fn = jax.jit(jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True))
 
     def apply_update(params, opt_state, pose_params, pose_opt_state, ema, grads, pose_grads):
@@ -256,12 +273,14 @@ def _programs(model, scene, coupling, ncfg, n_pixels, max_rays, mesh, tx, pose_t
 
 def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin | None = None,
           frames_val: Frames | None = None, images: list[np.ndarray] | None = None,
-          depths: list[np.ndarray] | None = None) -> TrainResult:
+          depths: list[np.ndarray] | None = None, lidar: LidarRays | None = None) -> TrainResult:
     """Train on ``frames_train`` (images read at ``1/data.downscale`` unless ``images`` are given at the
     frames' camera size) with the full app config ``cfg`` (``nerf.*``, ``data.*``, ``train.*``).
 
     ``depths`` (one ``(H, W)`` map per frame at the training resolution, see ``data.lidar_depth_map``)
-    adds LiDAR depth supervision weighted by ``nerf.loss.depth``; ``coupling`` is the pose plug-in."""
+    adds LiDAR depth supervision weighted by ``nerf.loss.depth``; ``lidar`` (beams in the frames' local
+    frame) the line-of-sight losses (see the module docstring; no beam through the box: logged, trained
+    without); ``coupling`` is the pose plug-in."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     check_frames(frames_train)
@@ -305,7 +324,11 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     if fixed:  # the same poses FixedPoses.init stored, padded to the table rows
         T_rows = np.concatenate([coupling.T, np.repeat(np.eye(4)[None], scene.field.rows - len(frames), 0)])
     size = padded_size(len(rays.rgb), bool(ncfg.sampler.get("pad_rays", False)))
-    rays_dev = replicate(device_data(rays, scene, model, size, T_rows if fixed else None), mesh)
+    data = device_data(rays, scene, model, size, T_rows if fixed else None)
+    lidar_info = {}
+    if lidar is not None and ncfg.get("lidar") is not None:
+        lidar_info = lidar_data(lidar, scene, ncfg, data)
+    rays_dev = replicate(data, mesh)
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
     prog_key = _program_key(model, scene, ncfg, max_steps, max_rays, mesh) if fixed else None
@@ -366,8 +389,8 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
             history.append(dict(last))
             bar.set_postfix(loss=f"{last['loss']:.4f}", psnr=f"{last['psnr']:.2f}", rays=n_rays)
             if writer is not None:
-                for k in ("loss", "loss_rgb", "loss_distortion", "loss_opacity", "loss_depth", "psnr", "lr",
-                          "occupancy_fraction", "samples_per_ray", "n_rays"):
+                for k in ("loss", "loss_rgb", "loss_distortion", "loss_opacity", "loss_depth", "loss_lidar_free",
+                          "loss_lidar_termination", "psnr", "lr", "occupancy_fraction", "samples_per_ray", "n_rays"):
                     if k in last:
                         writer.add_scalar(f"train/{k}", last[k], step)
         if writer is not None and int(tcfg.val_every) > 0 and step % int(tcfg.val_every) == 0:
@@ -389,11 +412,27 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
                "aabb": scene.aabb, "grid_box": scene.grid_box, "offset": frames_train.offset,
                "frame": frames_train.frame, "epsg": frames_train.epsg, "T_E_frame": frames_train.T_E_frame,
                "hash_max_resolution": scene.field.grid.max_resolution, "devices": 1 if mesh is None else mesh.size,
-               "history": history}
+               **lidar_info, "history": history}
     write_json(out_dir / "train.json", summary)
     return TrainResult(model, _inference_params(p, ema, ema_decay), grid, scene, pp, coupling, step, seconds, sps,
                        float(last.get("loss", float("nan"))), float(last.get("psnr", float("nan"))), out_dir,
                        history)
+
+
+def lidar_data(lidar: LidarRays, scene: SceneSetup, ncfg, data: dict) -> dict:
+    """Adds the beams that cross the marching box to the step's device ``data`` (padded to a power of two) with
+    ``ε`` from ``nerf.lidar.range_sigma/n_sigma`` and the occupancy cell; returns the figures for ``train.json``."""
+    lcfg, spec = ncfg.lidar, scene.render
+    kept = rays_in_box(lidar, np.asarray(spec.aabb), float(spec.near_min))
+    cell = float(scene.grid_box[1, 0] - scene.grid_box[0, 0]) / int(ncfg.occupancy.resolution)
+    eps = epsilon(float(lcfg.range_sigma), float(lcfg.n_sigma), cell)
+    info = {"lidar_rays": len(lidar), "lidar_rays_in_box": len(kept), "lidar_eps": eps}
+    if len(kept) == 0:
+        log.warning("no LiDAR rays in the box (%d beams given): training without LiDAR", len(lidar))
+        return info
+    data.update(lidar_device_data(kept, eps, padded_size(len(kept), True)))
+    log.info("LiDAR: %d of %d beams cross the box, eps %.3f m", len(kept), len(lidar), eps)
+    return info
 
 
 def _inference_params(params, ema, ema_decay: float):

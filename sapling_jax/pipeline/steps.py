@@ -137,8 +137,11 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
             sfm_args.append(f"georef_json={merged['georef_json']}")
         sfm = run.stage("sfm", root / "sfm", sfm_args, upstream=[merged["key"]])
         result["sfm"] = read_json(root / "sfm" / "sfm.json")
-        nerf = run.stage("train", root / "nerf", [f"data.path={root / 'sfm' / 'transforms.json'}"],
-                         upstream=[sfm.key])
+        train_args = [f"data.path={root / 'sfm' / 'transforms.json'}"]
+        if merged.get("trajectories", {}).get(session):  # the session's LiDAR beams, in M1 (nerf.lidar.*)
+            train_args += [f"nerf.lidar.session={plot / 'sessions' / session}",
+                           f"nerf.lidar.trajectory={merged['trajectories'][session]}"]
+        nerf = run.stage("train", root / "nerf", train_args, upstream=[sfm.key])
         ev = run.stage("eval", root / "eval", [f"run={root / 'nerf'}"], upstream=[nerf.key])
         result["metrics"] = read_json(root / "eval" / "metrics.json")
         ex_args = [f"run={root / 'nerf'}", f"earth={bool(merged.get('georef_json'))}"]
