@@ -28,7 +28,10 @@ the clouds whose ratio levels off (bare twigs) early.
 
 from __future__ import annotations
 
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
+from multiprocessing import get_all_start_methods, get_context
 
 import numpy as np
 import open3d as o3d
@@ -63,6 +66,8 @@ class LbcParams:
     min_curves: float = 0.0  # ... if at least this share of the points reach it (a cloud of curves, not of blobs)
     stall_ratio: float | None = None  # stop once the mass ratio fell by less than this share (None: off) ...
     stall_window: int = 3  # ... over this many iterations
+    tiles: int = 1  # build L on this many slabs, all but one in worker processes (1: one piece, in-process)
+    tile_rings: int = 3  # slab margin: steps of the k-NN graph
 
 
 @dataclass
@@ -158,9 +163,62 @@ def linear_points(xyz: np.ndarray, k: int, tau: float, max_sheets: float | None 
     return sigma >= tau
 
 
-def _laplacian(P: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
-    L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5, n_neighbors=min(k, len(P) - 1))
+def _laplacian(P: np.ndarray, k: int, tiles: int = 1, pool: Executor | None = None,
+               rings: int = 3) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Robust Laplacian ``L`` and lumped mass ``M`` of ``P``, in one piece or on ``tiles`` slabs (see
+    :func:`tile_sets`): each slab's interior rows come from a build on the slab plus its margin, slabs other
+    than the first on ``pool``; off-diagonals are symmetrised and ``L_ii = −Σ_j L_ij`` keeps the row sums 0."""
+    if tiles <= 1 or len(P) < 4 * tiles * (k + 1):
+        return _tile_laplacian(P, k)
+    sets = tile_sets(P, tiles, k, rings)
+    jobs = [pool.submit(_tile_laplacian, P[e], k, f) if pool is not None else None for e, _, f in sets[1:]]
+    parts = [_tile_laplacian(P[sets[0][0]], k, sets[0][2])] + [
+        j.result() if j is not None else _tile_laplacian(P[e], k, f) for j, (e, _, f) in zip(jobs, sets[1:])]
+    rows, cols, vals, m = [], [], [], np.empty(len(P))
+    for (ext, inner, _), (Lt, mt) in zip(sets, parts):
+        Lt = Lt.tocoo()
+        keep = inner[Lt.row] & (Lt.row != Lt.col)
+        rows.append(ext[Lt.row[keep]])
+        cols.append(ext[Lt.col[keep]])
+        vals.append(Lt.data[keep])
+        m[ext[inner]] = mt[inner]
+    off = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(P),) * 2)
+    off = (off + off.T) * 0.5
+    return (off - sp.diags(np.asarray(off.sum(axis=1)).ravel())).tocsr(), m
+
+
+def _tile_laplacian(P: np.ndarray, k: int, mollify: float = 1.0) -> tuple[sp.csr_matrix, np.ndarray]:
+    L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5 * mollify, n_neighbors=min(k, len(P) - 1))
     return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
+
+
+def tile_sets(P: np.ndarray, tiles: int, k: int, rings: int = 3) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Slabs of equal point count along the longest axis of ``P``: per slab the indices ``ext`` of its points
+    plus a margin, the mask ``inner`` (over ``ext``) of its own points, and the factor ``ℓ̄ / ℓ̄_t`` of the mean
+    one-ring edge length (estimated by the mean 6-NN distance) of the whole cloud over the slab's.
+
+    A row of ``L`` depends on the point's k-NN, on the points that have it among their k-NN (the local Delaunay
+    triangles of both make its one-ring) and on the intrinsic flips of that ring, so the margin is ``rings``
+    steps of the symmetrised k-NN graph (the same ``k`` as the build) out of the slab. The build mollifies by
+    ``δ = 10⁻⁵ ℓ̄``, the mean edge length of the mesh it is given: on a collapsing cloud (degenerate triangles)
+    a slab's own ``ℓ̄_t`` changed rows and masses everywhere, so each slab's factor is rescaled to the cloud's."""
+    axis = int(np.argmax(np.ptp(P, axis=0)))
+    slab = np.empty(len(P), dtype=np.int64)
+    slab[np.argsort(P[:, axis], kind="stable")] = np.repeat(np.arange(tiles), [len(c) for c in
+                                                                                np.array_split(P[:, 0], tiles)])
+    d, nn = cKDTree(P).query(P, k=min(k + 1, len(P)), workers=-1)
+    spacing = d[:, 1:min(7, d.shape[1])].mean(axis=1)  # ~ the one-ring edge length
+    out = []
+    for t in range(tiles):
+        inner = slab == t
+        ext = inner.copy()
+        for _ in range(rings):
+            reached = ext[nn].any(axis=1)  # has a point of ext among its k-NN
+            reached[nn[ext].ravel()] = True  # is among the k-NN of a point of ext
+            ext |= reached
+        idx = np.flatnonzero(ext)
+        out.append((idx, inner[idx], float(spacing[idx].mean())))
+    return [(idx, inner, float(spacing.mean()) / s) for idx, inner, s in out]
 
 
 def _solve(L: sp.csr_matrix, w_l: float | np.ndarray, w_h: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -184,6 +242,15 @@ def stalled(ratios: list[float], p: LbcParams) -> bool:
     return p.stall_ratio is not None and len(ratios) > w and ratios[-1] > (1.0 - p.stall_ratio) * ratios[-1 - w]
 
 
+def _pool(tiles: int) -> Executor | None:
+    """Worker processes for all slabs but the first (forked: the workers need only numpy and robust_laplacian,
+    whose build holds the GIL, so threads would run one at a time)."""
+    if tiles <= 1:
+        return None
+    method = "fork" if "fork" in get_all_start_methods() else None
+    return ProcessPoolExecutor(max_workers=tiles - 1, mp_context=get_context(method))
+
+
 def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False) -> Contraction:
     """Contract the (down-sampled) cloud ``xyz`` (N, 3) onto its curve skeleton."""
     pts, voxel = sample_for_contraction(np.asarray(xyz, dtype=np.float64), p)
@@ -201,27 +268,33 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
-    L, m = _laplacian(P, p.n_neighbors)
-    m0 = m.copy()
-    w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
-    w_h = np.full(len(P), p.init_attraction)
-    ratio, it, ratios = 1.0, 0, [1.0]
-    bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
-    while it < p.max_iterations and ratio > p.termination_ratio and free.any() and not stalled(ratios, p):
-        P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
-                       np.where(frozen, p.max_attraction, w_h), P)
-        if not np.all(np.isfinite(P_new)):
-            break  # singular system: keep the last good positions (as PC-Skeletor)
-        P, it = P_new, it + 1
-        bar.update(1)
-        try:
-            L, m = _laplacian(P, p.n_neighbors)
-        except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
-            break
-        ratio = float(m[free].mean() / m0[free].mean())
-        ratios.append(ratio)
-        w_l = float(np.clip(w_l * amp, 0.1, p.max_contraction))
-        safe = np.maximum(m, 1e-12 * m0.mean())
-        w_h = np.clip(p.init_attraction * np.sqrt(m0 / safe), 0.1, p.max_attraction)
-    bar.close()
+    pool = _pool(p.tiles)
+    try:
+        lap = partial(_laplacian, k=p.n_neighbors, tiles=p.tiles, pool=pool, rings=p.tile_rings)
+        L, m = lap(P)
+        m0 = m.copy()
+        w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
+        w_h = np.full(len(P), p.init_attraction)
+        ratio, it, ratios = 1.0, 0, [1.0]
+        bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
+        while it < p.max_iterations and ratio > p.termination_ratio and free.any() and not stalled(ratios, p):
+            P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
+                           np.where(frozen, p.max_attraction, w_h), P)
+            if not np.all(np.isfinite(P_new)):
+                break  # singular system: keep the last good positions (as PC-Skeletor)
+            P, it = P_new, it + 1
+            bar.update(1)
+            try:
+                L, m = lap(P)
+            except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
+                break
+            ratio = float(m[free].mean() / m0[free].mean())
+            ratios.append(ratio)
+            w_l = float(np.clip(w_l * amp, 0.1, p.max_contraction))
+            safe = np.maximum(m, 1e-12 * m0.mean())
+            w_h = np.clip(p.init_attraction * np.sqrt(m0 / safe), 0.1, p.max_attraction)
+        bar.close()
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return Contraction(pts, P / scale + centre, it, ratio, voxel, int(frozen.sum()))
