@@ -53,6 +53,18 @@ def test_lost_branch_detected_and_located(sessions):
     assert 0.0 <= ch.kde_js <= 1.0
 
 
+def test_no_change_pair_reports_no_broken_branch(sessions):
+    """The same tree sampled twice (another noise seed, shifted): nothing lost, nothing new."""
+    before, _, _, _, tb, _ = sessions
+    again = with_ground(analytic_tree(spacing=0.006, seed=2), 2)
+    again = Cloud(again.xyz + np.array([-0.007, 0.01, 0.004]), labels=again.labels)
+    ta = measure_traits(again, CFG)
+    ch = detect_change(before.xyz, tb, again.xyz, ta, ChangeParams(), before.labels, again.labels)
+    assert ch.lost == [] and ch.new == []
+    back = detect_change(again.xyz, ta, before.xyz, tb, ChangeParams(), again.labels, before.labels)
+    assert back.lost == [] and back.new == []
+
+
 def test_precomputed_traits_read_back_give_the_same_change(sessions, tmp_path):
     """The traits stage's files (traits.json + skeleton with its parent field) stand in for re-measuring."""
     before, after, lost, _, tb, ta = sessions
