@@ -11,7 +11,13 @@ import yaml
 from scipy.spatial import cKDTree
 from test_traits import TREE, TREE_BIFURCATIONS, TREE_TOP, analytic_tree
 
-from sapling_jax.traits.bifurcations import Bifurcations, count_bifurcations
+from sapling_jax.traits.bifurcations import (
+    Bifurcations,
+    JunctionMatch,
+    bifurcation_points,
+    count_bifurcations,
+    match_junctions,
+)
 from sapling_jax.traits.measure import skeletonize
 from sapling_jax.traits.skeleton import LbcParams, linearity, stalled
 from sapling_jax.traits.topology import TreeGraph
@@ -41,6 +47,9 @@ def test_height_pruning_is_a_fraction_of_the_height_and_counts_the_true_bifurcat
     assert sk.prune_length_m == pytest.approx(ACCURATE["prune_height_fraction"] * height)
     assert sk.prune_length_method.startswith("height")
     assert sk.bifurcations.deg3 == TREE_BIFURCATIONS
+    forks = np.array([[0, 0, 0.3], [0, 0, 0.55], [0, 0, 0.9]])  # where TREE's branches leave (analytic)
+    # measured 2.7-3.4 cm up the stem: a branch's surface meets the 12 mm stem's above the axis point
+    assert match_junctions(bifurcation_points(sk.tree, sk.join_m), forks, 0.04) == JunctionMatch(0, 0, 0)
     with pytest.raises(ValueError, match="height"):
         skeletonize(cloud.xyz, ACCURATE)
 
@@ -85,6 +94,14 @@ def test_junctions_closer_than_the_join_length_are_one_branch_point():
     assert count_bifurcations(tree) == Bifurcations(2, 2, 3)
     assert count_bifurcations(tree, join_m=0.005) == Bifurcations(2, 2, 3)
     assert count_bifurcations(tree, join_m=0.016) == Bifurcations(1, 2, 3)  # Σ(deg − 2) is unchanged
+    np.testing.assert_allclose(bifurcation_points(tree, 0.016), [[0, 0, 0.105]])
+    np.testing.assert_allclose(bifurcation_points(tree), nodes[[1, 2]])
+    # unjoined, both junctions sit on the one true fork: one split; a far true node is missed, a far point false
+    assert match_junctions(bifurcation_points(tree), [[0, 0, 0.105]], 0.02) == JunctionMatch(1, 0, 0)
+    assert match_junctions(bifurcation_points(tree, 0.016), [[0, 0, 0.105], [0, 0, 0.25]], 0.02) == JunctionMatch(
+        0, 0, 1)
+    assert match_junctions([[0, 0, 0.105], [0.5, 0, 0]], [[0, 0, 0.1]], 0.02) == JunctionMatch(0, 1, 0)
+    assert match_junctions(np.zeros((0, 3)), [[0, 0, 0.1]], 0.02) == JunctionMatch(0, 0, 1)
 
 
 def test_stall_rule_matches_stalled_ratio_sequences():

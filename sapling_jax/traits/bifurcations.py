@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sapling_jax.traits.topology import TreeGraph, prune
 
@@ -50,6 +51,34 @@ def count_bifurcations(tree: TreeGraph, join_m: float = 0.0) -> Bifurcations:
     junction = deg >= 3
     n_points = len(np.unique(junction_groups(tree, join_m)[junction]))
     return Bifurcations(n_points, int((deg[junction] - 2).sum()), len(tree.tips()))
+
+
+def bifurcation_points(tree: TreeGraph, join_m: float = 0.0) -> np.ndarray:
+    """(B, 3) one point per counted bifurcation: the mean of its joined junction nodes (``deg3`` = B)."""
+    group = junction_groups(tree, join_m)
+    ids = np.unique(group[group >= 0])
+    return np.array([tree.nodes[group == g].mean(axis=0) for g in ids]).reshape(-1, 3)
+
+
+@dataclass
+class JunctionMatch:
+    """Bifurcation points against true branch nodes: where a count differs from the truth."""
+
+    split: int  # points beyond the first that share one true node (one branching event counted twice)
+    false: int  # points with no true node within the radius
+    missed: int  # true nodes with no point within the radius
+
+
+def match_junctions(points: np.ndarray, truth: np.ndarray, radius_m: float) -> JunctionMatch:
+    """Each point (B, 3) is assigned to its nearest true branch node (T, 3) when closer than ``radius_m``."""
+    points, truth = np.asarray(points, float).reshape(-1, 3), np.asarray(truth, float).reshape(-1, 3)
+    if len(points) == 0 or len(truth) == 0:
+        return JunctionMatch(0, len(points), len(truth))
+    d, j = cKDTree(truth).query(points)
+    hits = np.bincount(j[d < radius_m], minlength=len(truth))
+    d_truth, _ = cKDTree(points).query(truth)
+    return JunctionMatch(int(np.maximum(hits - 1, 0).sum()), int((d >= radius_m).sum()),
+                         int((d_truth >= radius_m).sum()))
 
 
 @dataclass
