@@ -43,6 +43,11 @@ API other stages use:
   does this). ``nerf.model.image_bucket`` pads the appearance/exposure tables (``FieldSpec.n_rows``; a
   checkpoint's ``appearance`` has ``rows ≥ n_images``, the extra rows zero); ``compile_log.CompileLog`` counts
   trace/lower/XLA-compile seconds per jitted function and persistent-cache hits.
+- ``lidar``: ``scan_rays(points_base, T_frame_base, T_base_lidar, offset) -> LidarRays`` (beams ``o, d, t_hit`` in
+  the local frame), ``rays_in_box``, ``line_of_sight`` / ``lidar_losses`` (free space before ``t_hit − ε``,
+  termination within ``±ε``); ``train(..., lidar=LidarRays)`` adds them (``nerf.loss.lidar_free/lidar_termination``,
+  ``nerf.lidar.*``); the train stage reads ``nerf.lidar.session`` (scans, ``io.scans.read_scans``) placed by
+  ``nerf.lidar.trajectory`` (the merged ``T_M1_base``).
 - ``nerf.model.background_radius/background_levels``: the learned background on a sphere about the box (parallax)
   with a small hash grid over it (``RenderSpec.background_radius``; ``renderer.background_point``).
 """

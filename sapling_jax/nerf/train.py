@@ -229,8 +229,9 @@ _PROGRAMS: dict[tuple, tuple] = {}
 
 def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh) -> tuple:
     """Everything :func:`_programs` compiles in (with fixed poses, whose data is traced)."""
-    parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy", "lidar")
-             if k in ncfg}
+    parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy")}
+    if ncfg.get("lidar") is not None:  # the beam batch's shapes; the paths and eps are data
+        parts["lidar"] = (int(ncfg.lidar.batch), int(ncfg.lidar.budget))
     return (shared_field(model)[0], scene.render.static(), repr(parts), max_steps, max_rays,
             None if mesh is None else tuple(d.id for d in mesh.devices.flat))
 
