@@ -31,7 +31,7 @@ from __future__ import annotations
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import partial
-from multiprocessing import get_all_start_methods, get_context
+from multiprocessing import current_process, get_all_start_methods, get_context
 
 import numpy as np
 import open3d as o3d
@@ -244,8 +244,9 @@ def stalled(ratios: list[float], p: LbcParams) -> bool:
 
 def _pool(tiles: int) -> Executor | None:
     """Worker processes for all slabs but the first (forked: the workers need only numpy and robust_laplacian,
-    whose build holds the GIL, so threads would run one at a time)."""
-    if tiles <= 1:
+    whose build holds the GIL, so threads would run one at a time). None in a daemonic process (a
+    ``multiprocessing.Pool`` worker may not start processes): the contraction then builds in one piece."""
+    if tiles <= 1 or current_process().daemon:
         return None
     method = "fork" if "fork" in get_all_start_methods() else None
     return ProcessPoolExecutor(max_workers=tiles - 1, mp_context=get_context(method))
@@ -270,7 +271,8 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     free = ~frozen
     pool = _pool(p.tiles)
     try:
-        lap = partial(_laplacian, k=p.n_neighbors, tiles=p.tiles, pool=pool, rings=p.tile_rings)
+        lap = partial(_laplacian, k=p.n_neighbors, tiles=p.tiles if pool is not None else 1, pool=pool,
+                      rings=p.tile_rings)
         L, m = lap(P)
         m0 = m.copy()
         w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
