@@ -5,10 +5,12 @@ feature spans a different metric radius on each, so a model fitted on one source
 cloud is therefore reduced first to the centroids ``c_v`` of its occupied voxels of edge ``v`` (one point per
 ``v × v`` of surface whatever the source, as long as the source is at least that dense); the features
 (``features.point_features``), the two-stage ``P(wood)`` (``classifier.cascade_probability``) and its kNN
-smoothing are computed on the ``c_v``, and every point takes the ``P(wood)`` of its voxel. The ground of a TLS
-column or a NeRF export (a plane under the sapling) is neither leaf nor wood: ``ground_mask`` sets it aside
-before the voxels are built. The model (``configs/traits/wood/*.yaml`` with a ``voxel_m`` key) is fitted by
-``python benchmarks/traits.py fit`` on a mix of sources.
+smoothing are computed on the ``c_v``, and every point takes the ``P(wood)`` of its voxel. With ``flow`` the
+features include the connectivity of the ``c_v`` graph (``features.flow_features``: how many voxels' shortest
+paths to the stem base run next to ``c_v``), which tells a twig inside the crown from the leaves around it.
+The ground of a TLS column or a NeRF export (a plane under the sapling) is neither leaf nor wood:
+``ground_mask`` sets it aside before the voxels are built. The model (``configs/traits/wood/*.yaml`` with a
+``voxel_m`` key) is fitted by ``python benchmarks/traits.py fit`` on a mix of sources.
 """
 
 from __future__ import annotations
