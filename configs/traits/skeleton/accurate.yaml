@@ -28,6 +28,14 @@ stall_window: 3
 # 11.5 % (0.01) / 11.6 % (0.02) / 13.5 % (0.05); the 8 bare/conifer clouds 7.85 -> 5.97 s CPU (0.01) but plotw s06
 # winter deg3 84 -> 80 of 95; median ms per contracted point unchanged (leafy). Reusing L^t, M^t for 2 steps:
 # s05 summer deg3 52 -> 35 of 53; L on cell means (merged points) never reaches the termination ratio.
+tiles: 1                   # speed option, off: build L^t on this many slabs, all but one in forked processes
+tile_rings: 3              # slab margin: k-NN graph steps (2: rows at the cut off by up to 36 %; 3: < 1e-3)
+# 22 truth clouds, tiles 2 vs 1 (same code): deg3 13/22 within 10 % both, mean |err| 12.1 vs 11.3 % (per cloud
+# -4..+4, within the build's own noise: it is not invariant to the point order on a collapsing cloud). CPU incl.
+# the worker +5 % (>= 7k contracted points) to +100 % (346): the 31-NN query for the margins (~15 % of a build),
+# the margin (2-14 % of the points), process round trips. A gain needs an idle second core: on this shared
+# 2-core machine (load 13-20) the wall time rose too. Amplification 5 / 10 instead of auto (2 below 10k points):
+# 262 / - builds vs 273, deg3 8/22 (17.6 %) / 7/22 (19.8 %): rejected.
 node_voxels: 1.5           # skeleton nodes: contracted points averaged on a grid of 1.5 x the voxel (12 mm)
 fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point samples, this share of the points)
 fps_min: 15
