@@ -77,7 +77,7 @@ def test_tiled_contraction_keeps_the_one_piece_positions_and_the_analytic_bifurc
     the build itself is not order-invariant on a collapsing cloud, so a few points end elsewhere)."""
     xyz = analytic_tree(spacing=0.004 if leaves else 0.005, leaves=leaves).xyz
     exact = skeletonize(xyz, {**ACCURATE, "tiles": 1}, height_m=TREE_TOP)
-    fast = skeletonize(xyz, {**ACCURATE, "tiles": 2}, height_m=TREE_TOP)
+    fast = skeletonize(xyz, {**ACCURATE, "tiles": 2, "tile_min_points": 0}, height_m=TREE_TOP)
     for sk in (exact, fast):
         assert sk.bifurcations.deg3 == TREE_BIFURCATIONS and sk.bifurcations.sum == TREE_BIFURCATIONS
     assert np.array_equal(exact.contraction.points, fast.contraction.points)
@@ -94,6 +94,16 @@ def test_tiled_contraction_of_bare_winter_saplings_within_the_exact_tolerance():
     for seed in (0, 1):
         xyz, truth = truth_cloud(SaplingSpec(height_m=0.6), "winter", seed, 18_000.0)
         for tiles in (1, 2):
-            b = skeletonize(xyz, {**ACCURATE, "tiles": tiles}, height_m=truth["height_m"]).bifurcations
+            b = skeletonize(xyz, {**ACCURATE, "tiles": tiles, "tile_min_points": 0},
+                           height_m=truth["height_m"]).bifurcations
             assert abs(b.deg3 - truth["bifurcations_deg3"]) <= 0.25 * truth["bifurcations_deg3"]
             assert abs(b.sum - truth["bifurcations_sum"]) <= 0.25 * truth["bifurcations_sum"]
+
+
+def test_small_clouds_are_built_in_one_piece():
+    """Below ``tile_min_points`` per slab the process round trips cost more than the second core saves: the
+    tiled setting then runs the one-piece build, bit for bit."""
+    xyz = analytic_tree(spacing=0.005).xyz
+    one = skeletonize(xyz, {**ACCURATE, "tiles": 1}, height_m=TREE_TOP).contraction
+    small = skeletonize(xyz, {**ACCURATE, "tiles": 2, "tile_min_points": len(one.points)}, height_m=TREE_TOP)
+    assert np.array_equal(small.contraction.contracted, one.contracted)

@@ -23,7 +23,10 @@ Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-thr
 leafy 14k-point cloud) sets the ≈ 0.43 ms CPU per contracted point. The robust mass of the collapsing cloud
 is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t`` over-contracts,
 cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``). ``stall_ratio`` stops
-the clouds whose ratio levels off (bare twigs) early.
+the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in parallel processes
+(the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed cloud; on a
+collapsing one the build is not even invariant to the order of the points, and the slabs differ from it less
+than a permuted one-piece build does.
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ class LbcParams:
     stall_window: int = 3  # ... over this many iterations
     tiles: int = 1  # build L on this many slabs, all but one in worker processes (1: one piece, in-process)
     tile_rings: int = 3  # slab margin: steps of the k-NN graph
+    tile_min_points: int = 2500  # ... and only where every slab gets at least this many points
 
 
 @dataclass
@@ -269,7 +273,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
-    pool = _pool(p.tiles)
+    pool = _pool(p.tiles if len(P) >= p.tiles * p.tile_min_points else 1)
     try:
         lap = partial(_laplacian, k=p.n_neighbors, tiles=p.tiles if pool is not None else 1, pool=pool,
                       rings=p.tile_rings)
