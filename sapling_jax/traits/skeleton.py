@@ -31,6 +31,7 @@ than a permuted one-piece build does.
 
 from __future__ import annotations
 
+import sys
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import partial
@@ -249,8 +250,9 @@ def stalled(ratios: list[float], p: LbcParams) -> bool:
 def _pool(tiles: int) -> Executor | None:
     """Worker processes for all slabs but the first (forked: the workers need only numpy and robust_laplacian,
     whose build holds the GIL, so threads would run one at a time). None in a daemonic process (a
-    ``multiprocessing.Pool`` worker may not start processes): the contraction then builds in one piece."""
-    if tiles <= 1 or current_process().daemon:
+    ``multiprocessing.Pool`` worker may not start processes) and where JAX is loaded (its threads make a fork
+    unsafe): the slabs are then built one after another in this process, to the same numbers."""
+    if tiles <= 1 or current_process().daemon or "jax" in sys.modules:
         return None
     method = "fork" if "fork" in get_all_start_methods() else None
     return ProcessPoolExecutor(max_workers=tiles - 1, mp_context=get_context(method))
@@ -273,10 +275,10 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
-    pool = _pool(p.tiles if len(P) >= p.tiles * p.tile_min_points else 1)
+    tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points else 1
+    pool = _pool(tiles)
     try:
-        lap = partial(_laplacian, k=p.n_neighbors, tiles=p.tiles if pool is not None else 1, pool=pool,
-                      rings=p.tile_rings)
+        lap = partial(_laplacian, k=p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
         L, m = lap(P)
         m0 = m.copy()
         w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
