@@ -7,8 +7,9 @@ every point with ``σ ≥ 0.7`` frozen. Measured: deg3 31/37 and Σ(deg − 2) 3
 
 Conifer: three 0.8 m needled conifers (summer) at ≈ 20 000 points/m² (as the plot's conifer s04). Needles
 are no sheets, so the same rule applies. Measured: Σ(deg − 2) 102/90 pooled (without the rule 28/90: the
-contraction retracts the needled twigs). deg3 81/54: a whorl (one truth node of degree 5–7) is met by its
-branches at stem nodes 1–3 cm apart, more than the 16 mm junction join.
+contraction retracts the needled twigs). deg3 84/54 (``match_junctions`` at 4 cm against the truth graph):
+17 split (a whorl, one truth node of degree 5–7, met by its branches at nodes up to 7 cm apart), 23 false
+(needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed.
 """
 
 from __future__ import annotations
