@@ -209,8 +209,8 @@ def tile_sets(P: np.ndarray, tiles: int, k: int, rings: int = 3) -> list[tuple[n
     a slab's own ``ℓ̄_t`` changed rows and masses everywhere, so each slab's factor is rescaled to the cloud's."""
     axis = int(np.argmax(np.ptp(P, axis=0)))
     slab = np.empty(len(P), dtype=np.int64)
-    slab[np.argsort(P[:, axis], kind="stable")] = np.repeat(np.arange(tiles), [len(c) for c in
-                                                                                np.array_split(P[:, 0], tiles)])
+    for t, part in enumerate(np.array_split(np.argsort(P[:, axis], kind="stable"), tiles)):
+        slab[part] = t
     d, nn = cKDTree(P).query(P, k=min(k + 1, len(P)), workers=-1)
     spacing = d[:, 1:min(7, d.shape[1])].mean(axis=1)  # ~ the one-ring edge length
     out = []
