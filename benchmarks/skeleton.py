@@ -8,6 +8,14 @@
 between them) through the traits (``configs/traits.yaml``) and ``detect_change`` (``configs/change.yaml``);
 the truth break is the summer graph's nodes missing from the late-summer graph. A lost part counts as the
 broken branch when its centroid lies within 5 cm of those nodes; its base is compared with the break point.
+A missed break prints how close the late-summer cloud still comes to the lost truth nodes (a node is only
+missing when no point lies within ``match_tol_m``). No-change control: the summer cloud split into two random
+halves (independent samples of one surface), compared both ways, must report no lost part.
+
+Junctions: each skeleton bifurcation (a ``join_voxels`` group, at its mean position) is matched to the truth
+graph's degree ≥ 3 nodes within 4 cm: ``split`` counts groups beyond the first on one truth node, ``false``
+groups with no truth node near, ``missed`` truth nodes with no group near. ``--plots DIR``: per cloud a PNG of
+the skeleton, the truth graph and both sets of junctions.
 
 For every truth cloud ``WORLD/ground_truth/saplings/<id>/<season>/cloud.ply`` (default worlds: the demo's
 ``/tmp/demo_run/world`` and the plot's ``/tmp/plotw``) the height (above the world's ground under the sapling)
@@ -33,13 +41,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
 
 from sapling_jax.io import read_cloud, write_figure, write_json  # noqa: E402
+from sapling_jax.traits.bifurcations import bifurcation_points, match_junctions  # noqa: E402
 from sapling_jax.traits.height import stem_height  # noqa: E402
 from sapling_jax.traits.measure import skeletonize  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PC_SKELETOR_MS = (1.1, 1.7)
+MATCH_M = 0.04  # a skeleton junction this close to a truth branch node is that node
 
 
 def truth_clouds(worlds: list[Path]):
@@ -51,7 +62,33 @@ def truth_clouds(worlds: list[Path]):
             yield world, sid, season, cloud, json.loads((cloud.parent / "traits.json").read_text()), saplings[sid]
 
 
-def measure(cloud_path: Path, sap: dict, cfg: dict) -> dict:
+def truth_junctions(graph: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Truth graph nodes (N, 3), its (E, 2) edges and the indices of its degree ≥ 3 nodes."""
+    xyz, edges = np.asarray(graph["nodes_xyz"], float), np.asarray(graph["edges"], np.int64)
+    deg = np.bincount(edges.ravel(), minlength=len(xyz))
+    return xyz, edges, np.flatnonzero(deg >= 3)
+
+
+def plot_junctions(path: Path, title: str, sk, offset: np.ndarray, groups_xyz: np.ndarray, graph: dict) -> None:
+    """Side views (x–z, y–z) of the skeleton (black), the truth graph (green) and their junctions."""
+    xyz, edges, tj = truth_junctions(graph)
+    deg = np.bincount(edges.ravel(), minlength=len(xyz))
+    nodes = sk.tree.nodes + offset
+    fig, axes = plt.subplots(1, 2, figsize=(12, 8))
+    for ax, (a, b) in zip(axes, ((0, 2), (1, 2))):
+        for p, q in edges:
+            ax.plot(xyz[[p, q], a], xyz[[p, q], b], "-", c="tab:green", lw=0.6)
+        for p, q in sk.tree.edges:
+            ax.plot(nodes[[p, q], a], nodes[[p, q], b], "k-", lw=0.7)
+        ax.scatter(xyz[tj, a], xyz[tj, b], s=18 * (deg[tj] - 2), c="tab:green", label="truth deg >= 3 (size: deg - 2)")
+        ax.scatter(groups_xyz[:, a], groups_xyz[:, b], s=30, c="tab:red", marker="x", label="skeleton bifurcations")
+        ax.set(aspect="equal", xlabel="xy"[a] + " (m)", ylabel="z (m)")
+    axes[0].legend(loc="upper left", fontsize=8)
+    fig.suptitle(title)
+    write_figure(path, fig)
+
+
+def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None) -> dict:
     cloud = read_cloud(cloud_path)
     offset = cloud.xyz.mean(axis=0)
     xyz = cloud.xyz - offset
@@ -59,16 +96,21 @@ def measure(cloud_path: Path, sap: dict, cfg: dict) -> dict:
     t_cpu, t_wall = time.process_time(), time.perf_counter()
     sk = skeletonize(xyz, cfg, height_m=h.height_m)
     cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
+    groups_xyz = bifurcation_points(sk.tree, sk.join_m)
+    graph = json.loads((cloud_path.parent / "graph.json").read_text())
+    truth_xyz, _, tj = truth_junctions(graph)
+    if plot is not None:
+        plot_junctions(plot, f"{cloud_path.parent.parent.name} {cloud_path.parent.name}: skeleton {len(groups_xyz)} "
+                       f"bifurcations, truth {len(tj)}", sk, offset, groups_xyz + offset, graph)
     return {"n_points": len(xyz), "height_m": h.height_m, "deg3": sk.bifurcations.deg3, "sum": sk.bifurcations.sum,
             "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
             "n_contracted": len(sk.contraction.points), "iterations": sk.contraction.iterations, "cpu_s": cpu,
-            "wall_s": wall}
+            "wall_s": wall, **vars(match_junctions(groups_xyz + offset, truth_xyz[tj], MATCH_M))}
 
 
 def change(worlds: list[Path], overrides: list[str]) -> None:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
-    from scipy.spatial import cKDTree
 
     from sapling_jax.traits.change import ChangeParams, detect_change
     from sapling_jax.traits.measure import measure_traits
@@ -79,7 +121,8 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
     pairs: dict = {}
     for world, sid, season, path, truth, sap in truth_clouds(worlds):
         pairs.setdefault((world, sid), {})[season] = (path, truth, sap)
-    found = 0
+    found, control = 0, 0
+    params = ChangeParams(**ccfg)
     for (world, sid), by_season in pairs.items():
         if not {"summer", "late_summer"} <= set(by_season):
             continue
@@ -101,17 +144,30 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
         edges = np.asarray(graphs[0]["edges"])
         cut = edges[lost[edges[:, 1]]]
         truth_len = float(np.linalg.norm(summer[cut[:, 1]] - summer[cut[:, 0]], axis=1).sum())
-        ch = detect_change(clouds[0].xyz, traits[0], clouds[1].xyz, traits[1], ChangeParams(**ccfg),
+        ch = detect_change(clouds[0].xyz, traits[0], clouds[1].xyz, traits[1], params,
                            clouds[0].labels, clouds[1].labels)
         near = [float(np.min(np.linalg.norm(gone - b.centroid_xyz, axis=1))) for b in ch.lost]
         hit = [b for b, n in zip(ch.lost, near) if n < 0.05]
         found += bool(hit)
         where = (f"base {100 * np.linalg.norm(hit[0].base_xyz - break_xyz):.1f} cm from the break, length "
-                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m)") if hit else "missed"
+                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m)") if hit else (
+            f"truth {truth_len:.2f} m; the late-summer cloud comes within median "
+            f"{100 * np.median(cKDTree(clouds[1].xyz).query(gone)[0]):.1f} cm of its {len(gone)} nodes")
         print(f"{world.name:10s} {sid}: {len(ch.lost)} lost, {len(ch.new)} new parts; broken branch "
               f"{'DETECTED' if hit else 'MISSED'}: {where}", flush=True)
-    print(f"broken branch detected in {found}/{sum({'summer', 'late_summer'} <= set(v) for v in pairs.values())} "
-          f"saplings")
+        half = np.random.default_rng(0).random(len(clouds[0])) < 0.5
+        a, b = clouds[0].select(half), clouds[0].select(~half)
+        ta, tb = (measure_traits(c, {**tcfg, "ground_z": float(by_season["summer"][2]["position_W"][2])}, name=n)
+                  for c, n in ((a, "summer-a"), (b, "summer-b")))
+        same = [detect_change(x.xyz, tx, y.xyz, ty, params, x.labels, y.labels) for x, tx, y, ty in
+                ((a, ta, b, tb), (b, tb, a, ta))]
+        n_same = sum(len(c.lost) for c in same)
+        control += n_same == 0
+        print(f"{'':10s} {sid}: no-change control (summer halves, both ways): {n_same} lost parts "
+              f"({', '.join(f'{x.length_m:.2f} m' for c in same for x in c.lost) or 'none'})", flush=True)
+    n_pairs = sum({'summer', 'late_summer'} <= set(v) for v in pairs.values())
+    print(f"broken branch detected in {found}/{n_pairs} saplings; no lost part in {control}/{n_pairs} no-change "
+          f"controls")
 
 
 def main() -> None:
@@ -124,6 +180,7 @@ def main() -> None:
                     help="WORLD-DIR-NAME:SEASON[:SAPLING] of the fit clouds")
     ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
     ap.add_argument("--change", action="store_true", help="the summer -> late-summer broken-branch check")
+    ap.add_argument("--plots", type=Path, default=None, help="folder for per-cloud skeleton vs truth junction PNGs")
     args = ap.parse_args()
     if args.change:
         change(args.worlds, [f"change.{kv}" for kv in args.set])
@@ -136,9 +193,10 @@ def main() -> None:
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
-          f"{'ms/cpt':>6s}")
+          f"{'ms/cpt':>6s} {'split':>5s} {'false':>5s} {'miss':>5s}")
     for world, sid, season, path, truth, sap in truth_clouds(args.worlds):
-        r = measure(path, sap, cfg)
+        plot = None if args.plots is None else args.plots / f"junctions-{world.name}-{sid}-{season}.png"
+        r = measure(path, sap, cfg, plot)
         row = {"world": world.name, "sapling": sid, "season": season, "species": truth["species"],
                "fit": bool({(world.name, season), (world.name, season, sid)} & fit),
                "truth_deg3": truth["bifurcations_deg3"],
@@ -152,8 +210,8 @@ def main() -> None:
               f"{r['sum']:4d}/{row['truth_sum']:<4d} "
               f"{100 * row['sum_err']:+5.0f}% {100 * row['height_err_m']:+8.1f}cm {r['n_points']:6d} "
               f"{r['n_contracted']:6d} "
-              f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f} {1e3 * r['cpu_s'] / r['n_contracted']:6.3f}",
-              flush=True)
+              f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f} {1e3 * r['cpu_s'] / r['n_contracted']:6.3f} "
+              f"{r['split']:5d} {r['false']:5d} {r['missed']:5d}", flush=True)
 
     def leafy(r):  # the broadleaf winter clouds are bare twigs; the conifer keeps its needles
         return not (r["season"] == "winter" and r["species"] == "broadleaf")
@@ -171,7 +229,9 @@ def main() -> None:
         su = np.array([r["sum_err"] for r in sel])
         print(f"{name:15s} n={len(sel):2d}: deg3 within ±10 % {int((np.abs(d3) <= 0.1).sum()):2d}/{len(sel)} "
               f"(mean |err| {100 * np.abs(d3).mean():4.1f} %), sum within ±10 % {int((np.abs(su) <= 0.1).sum())}/"
-              f"{len(sel)} (mean |err| {100 * np.abs(su).mean():4.1f} %)")
+              f"{len(sel)} (mean |err| {100 * np.abs(su).mean():4.1f} %); junctions split/false/missed "
+              f"{sum(r['split'] for r in sel)}/{sum(r['false'] for r in sel)}/{sum(r['missed'] for r in sel)} of "
+              f"{sum(r['truth_deg3'] for r in sel)} true")
     h = np.array([abs(r["height_err_m"]) for r in rows])
     ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
     print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
