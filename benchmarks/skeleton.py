@@ -150,7 +150,8 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
         hit = [b for b, n in zip(ch.lost, near) if n < 0.05]
         found += bool(hit)
         where = (f"base {100 * np.linalg.norm(hit[0].base_xyz - break_xyz):.1f} cm from the break, length "
-                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m)") if hit else (
+                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m); {len(hit)} lost parts on it, "
+                 f"{sum(b.length_m for b in hit):.2f} m together") if hit else (
             f"truth {truth_len:.2f} m; the late-summer cloud comes within median "
             f"{100 * np.median(cKDTree(clouds[1].xyz).query(gone)[0]):.1f} cm of its {len(gone)} nodes")
         print(f"{world.name:10s} {sid}: {len(ch.lost)} lost, {len(ch.new)} new parts; broken branch "
