@@ -4,6 +4,14 @@
 # 2-stage MLP (64, 64), 6000 Adam steps, flow features;
 # TLS weighs 1/3; threshold: mean over the 2 sources of the median over their clouds of the
 # P(wood) that gives each cloud its true LWR.
+# Held out (benchmarks/traits.py leafwood, leaf-off check on; demo /tmp/fresh10 + plot /tmp/plotw2 worlds, none
+# seen by this model), this model vs mixed.yaml (the same fit without the flow features, default before it):
+# 17 leafy truth clouds wood F1 0.74-0.88 (mean 0.82, >= 0.8 on 11/17) vs 0.66-0.84 (mean 0.77, 7/17); LWR within
+# 25 % on 14/17 both (the misses: conifer plot/s04, needles read as wood, -73...-76 % vs -78...-81 %); small leafy
+# plot s01-s03 + demo s01 F1 0.74-0.81 vs 0.66-0.78; 8 TLS columns F1 0.48-0.79 (mean 0.64) vs 0.47-0.79 (0.61),
+# LWR within 25 % on 5/8 vs 4/8; 5 winter broadleaf LWR 0.00 both; demo NeRF exports LWR -72/-50/-64/-55 % vs
+# -78/-36/-53/-50 % (both far under truth: NeRF leaves read as wood). The same fit on 96 saplings: truth F1 mean
+# 0.82 (12/17), TLS 0.64, NeRF -80...-66 %: not taken.
 fitted_on: generated 48 saplings (FIT_SEED 2026)
 voxel_m: 0.005
 levels_m: [0.005, 0.01, 0.02, 0.04]
