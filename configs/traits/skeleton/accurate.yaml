@@ -30,12 +30,17 @@ stall_window: 3
 # s05 summer deg3 52 -> 35 of 53; L on cell means (merged points) never reaches the termination ratio.
 tiles: 1                   # speed option, off: build L^t on this many slabs, all but one in forked processes
 tile_rings: 3              # slab margin: k-NN graph steps (2: rows at the cut off by up to 36 %; 3: < 1e-3)
-# 22 truth clouds, tiles 2 vs 1 (same code): deg3 13/22 within 10 % both, mean |err| 12.1 vs 11.3 % (per cloud
-# -4..+4, within the build's own noise: it is not invariant to the point order on a collapsing cloud). CPU incl.
-# the worker +5 % (>= 7k contracted points) to +100 % (346): the 31-NN query for the margins (~15 % of a build),
-# the margin (2-14 % of the points), process round trips. A gain needs an idle second core: on this shared
-# 2-core machine (load 13-20) the wall time rose too. Amplification 5 / 10 instead of auto (2 below 10k points):
-# 262 / - builds vs 273, deg3 8/22 (17.6 %) / 7/22 (19.8 %): rejected.
+tile_min_points: 2500      # ... only where every slab gets this many points (smaller: +20..+100 % CPU, no gain)
+# 22 truth clouds, contraction only, tiles 2 vs 1 (same code; load 16-19 on the 2 cores): the 11 clouds >= 5000
+# contracted points are tiled; deg3 13/22 within 10 % both, mean |err| 11.3 % both (sum 13.2 vs 12.8 %); per
+# cloud -4..+4, the build's own noise (it is not invariant to the point order on a collapsing cloud: the same
+# points permuted gave 52/49/50 of 50 for demo s02 summer, 43/41/46 of 48 for plot s05 late summer). CPU of
+# main + worker per contracted point median 0.443 vs 0.422 ms (the 31-NN query for the margins ~15 % of a
+# build, margins 2-14 % of the points); main process alone 0.302 vs 0.422 ms (-28..-40 % on the tiled clouds):
+# the wall time with an idle second core. On this loaded machine the wall time did not improve (1.25 vs 1.29).
+# Amplification 5 / 10 instead of auto (2 below 10k points): 262 / 257 builds vs 273, deg3 8/22 (17.6 %) / 7/22
+# (19.8 %): rejected. Converged points (moved < 0.1 voxel) as fixed rows: with the 3-ring margin the build still
+# covers 84-99 % of the points (plot s05 summer): not pursued.
 node_voxels: 1.5           # skeleton nodes: contracted points averaged on a grid of 1.5 x the voxel (12 mm)
 fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point samples, this share of the points)
 fps_min: 15
