@@ -23,12 +23,13 @@ wall and CPU seconds of the whole traits measurement.
 (``generated_clouds``: seeded, disjoint from every world sapling; truth clouds as sampled, noised and thinned,
 TLS scans); every demo and plot sapling is held out:
 
-    python benchmarks/traits.py fit [--out configs/traits/wood/mixed_flow.yaml] [--flow] [--n-saplings 48]
+    python benchmarks/traits.py fit [--out configs/traits/wood/mixed_flow_extent.yaml] [--flow] [--n-saplings 48]
 
 ``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
 recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
 
-    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow.yaml] [--out DIR] [--no-leaf-off]
+    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent.yaml] [--out DIR]
+        [--no-leaf-off]
 
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
 height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
@@ -125,7 +126,7 @@ def _stage(args) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow") -> None:
+def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent") -> None:
     print(f"{'stage':<18} {'points':>8} {'contracted':>10} {'wall s':>8} {'cpu s':>8} {'ms/pt in':>9} "
           f"{'ms/pt contr':>11} {'peak MB':>8}   peer / limit")
     ctx = mp.get_context("spawn")
@@ -551,7 +552,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["speed", "truth", "clouds", "fit", "leafwood"])
     ap.add_argument("--out", default=None, help="fit: the model config to write; leafwood: folder of its JSON/PNG")
-    ap.add_argument("--model", default="configs/traits/wood/mixed_flow.yaml",
+    ap.add_argument("--model", default="configs/traits/wood/mixed_flow_extent.yaml",
                     help="leafwood: the voxel wood model; speed: its configs/traits/wood name")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
@@ -577,8 +578,8 @@ def main() -> None:
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
-        fit(a.out or "configs/traits/wood/mixed_flow.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden, l2=a.l2,
-            n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow)
+        fit(a.out or "configs/traits/wood/mixed_flow_extent.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden,
+            l2=a.l2, n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
     else:

@@ -1,7 +1,7 @@
 """Source-invariant leaf/wood rule (``traits.leafwood``): voxels, ground plane, metric-ball features and the MLP
-against analytic answers; the default fitted model (``configs/traits/wood/mixed_flow.yaml``: ball + flow
-features) against the truth labels of synthetic saplings outside its fit set: sampled at two densities, standing
-on a ground plane, taller, smaller and leafier, a conifer, leaf-off in winter."""
+against analytic answers; the default fitted model (``configs/traits/wood/mixed_flow_extent.yaml``: ball,
+extent and flow features) against the truth labels of synthetic saplings outside its fit set: sampled at two
+densities, standing on a ground plane, taller, smaller and leafier, a conifer, leaf-off in winter."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from sapling_jax.traits.leafwood import (
 )
 from sapling_jax.traits.segmentation import wood_scores
 
-MODEL = Path(__file__).resolve().parents[1] / "configs" / "traits" / "wood" / "mixed_flow.yaml"
+MODEL = Path(__file__).resolve().parents[1] / "configs" / "traits" / "wood" / "mixed_flow_extent.yaml"
 
 
 def column(name: str) -> int:
@@ -110,14 +110,14 @@ def segment(xyz: np.ndarray):
 
 def test_default_model_has_the_flow_features():
     model = voxel_model_from_config(yaml.safe_load(MODEL.read_text()))
-    assert model.flow and not model.extent
-    assert model.stages[0].names == feature_names(model.levels_m, model.radius_factor, flow=True)
+    assert model.flow and model.extent
+    assert model.stages[0].names == feature_names(model.levels_m, model.radius_factor, extent=True, flow=True)
 
 
 def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
-    """Measured (flow model): wood F1 0.76 / 0.82, LWR −21 % / −23 % of truth at 2e4 / 9e4 points per m²
-    (truth mesh samples ~3 mm and ~1.6 mm apart), the two LWR 6 % apart (mixed.yaml without flow features:
-    0.69 / 0.74, +3 % / −13 %); floors sit below."""
+    """Measured (default model): wood F1 0.78 / 0.81, LWR −13 % / −12 % of truth at 2e4 / 9e4 points per m²
+    (truth mesh samples ~3 mm and ~1.6 mm apart), the two LWR 1.5 % apart (mixed_flow.yaml 0.76 / 0.82, −21 % /
+    −23 %; mixed.yaml 0.69 / 0.74, +3 % / −13 %); floors sit below."""
     lwr = []
     for density in (20_000.0, 90_000.0):
         xyz, _, face = sample_surface(sapling, density, np.random.default_rng(9))
@@ -125,21 +125,21 @@ def test_mixed_model_on_an_unseen_sapling_at_two_densities(sapling):
         leaf, _ = segment(xyz)
         truth = (labels == 1).sum() / (labels == 0).sum()
         lwr.append(leaf.sum() / (~leaf).sum())
-        assert wood_scores(leaf, labels)["wood_f1"] > 0.71
-        assert abs(lwr[-1] - truth) < 0.3 * truth
-    assert abs(lwr[0] - lwr[1]) < 0.15 * min(lwr)  # 4.5x the density moves the LWR by under 15 %
+        assert wood_scores(leaf, labels)["wood_f1"] > 0.73
+        assert abs(lwr[-1] - truth) < 0.25 * truth
+    assert abs(lwr[0] - lwr[1]) < 0.1 * min(lwr)  # 4.5x the density moves the LWR by under 10 %
 
 
 @pytest.mark.parametrize("seed, height_m, species, f1_floor, lwr_tol", [
-    (21, 1.6, "broadleaf", 0.80, 0.25),
-    (11, 0.5, "broadleaf", 0.70, 0.3),  # small and leafy (true LWR 7.8): the hardest case
-    (5, 1.0, "conifer", 0.76, None),  # needles read as wood: LWR well under truth (see mixed_flow.yaml)
+    (21, 1.6, "broadleaf", 0.82, 0.25),
+    (11, 0.5, "broadleaf", 0.72, 0.25),  # small and leafy (true LWR 7.8): the hardest case
+    (5, 1.0, "conifer", 0.76, None),  # needles read as wood: LWR well under truth (see mixed_flow_extent.yaml)
 ])
 def test_mixed_model_on_unseen_saplings_of_other_heights_and_species(seed, height_m, species, f1_floor, lwr_tol):
     """Wood F1 (and LWR for the broadleaf) against the truth labels of saplings outside the fit set at the
-    worlds' 2e4 samples per m². Measured (flow model; mixed.yaml in brackets): 1.6 m broadleaf F1 0.85, LWR
-    −15 % (0.79, −17 %); 0.5 m broadleaf F1 0.75, LWR −23 % (0.64, −23 %); 1.0 m conifer F1 0.81 (0.81), LWR
-    −56 %: its needles, 2 cm x 2 mm, look like twigs at 5 mm voxels."""
+    worlds' 2e4 samples per m². Measured (default model; mixed.yaml in brackets): 1.6 m broadleaf F1 0.86, LWR
+    −13 % (0.79, −17 %); 0.5 m broadleaf F1 0.77, LWR −9 % (0.64, −23 %); 1.0 m conifer F1 0.82 (0.81), LWR
+    −51 %: its needles, 2 cm x 2 mm, look like twigs at 5 mm voxels."""
     mesh = unseen_mesh(seed, height_m, species)
     xyz, _, face = sample_surface(mesh, 20_000.0, np.random.default_rng(9))
     labels = mesh.labels[face]

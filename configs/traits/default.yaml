@@ -1,14 +1,15 @@
 # Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
 # (sapling_jax.traits.leafwood: ground plane set aside, P(wood) from geometric features in metric balls on a 5-40 mm
-# voxel pyramid, so that truth, TLS and NeRF clouds look alike, and the path frequency along the voxel graph; a 2-stage
-# MLP fitted once by `python benchmarks/traits.py fit --flow` on 48 generated saplings' truth clouds and TLS scans,
-# configs/traits/wood/mixed_flow.yaml; the model without the flow features: traits/wood@traits.leaf.model=mixed);
+# voxel pyramid, so that truth, TLS and NeRF clouds look alike, with their extent and the path frequency along the voxel
+# graph; a 2-stage MLP fitted once by `python benchmarks/traits.py fit --flow --extent` on 48 generated saplings' truth
+# clouds and TLS scans, configs/traits/wood/mixed_flow_extent.yaml; without the extent features
+# traits/wood@traits.leaf.model=mixed_flow, without either =mixed);
 # the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
 # terminal subtrees: traits=subtree.
 defaults:
   - skeleton@accurate: accurate
   - skeleton@segmentation: subtree   # light over-skeleton: only the leaf-off (bare twigs) check uses it
-  - wood@leaf.model: mixed_flow
+  - wood@leaf.model: mixed_flow_extent
   - _self_
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base

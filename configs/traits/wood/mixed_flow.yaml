@@ -1,3 +1,4 @@
+# Not the default: mixed_flow_extent.yaml (the same fit plus the extent features) scores higher on every source.
 # Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on
 # generated 48 saplings (FIT_SEED 2026): benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m, summer + late
 # summer truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every other one;
