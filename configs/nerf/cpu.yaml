@@ -37,3 +37,9 @@ optim:
   lr_final: 1.0e-3
 loss:
   distortion: 0.01        # s01 true poses, 600 steps, export defaults: F@2cm vs true surface 0.83 vs 0.24 at 0 (fog)
+  # LiDAR line-of-sight losses stay off (default.yaml: lidar_free = lidar_termination = 0). Demo, 1000 steps, seed 0,
+  # nerf.lidar.batch 512 / budget 16384: free 0.001 took s01-07's fog out (height 1.03 -> 0.86 m, true 0.84; F@1/2/5cm
+  # vs truth 0.41/0.58/0.63 -> 0.45/0.64/0.69) but erased the other saplings (s01-08 height 0.76 -> 0.14 m, s02-07
+  # 1.11 -> 0.24, s02-08 1.14 -> 0.36; F@2cm -> 0.01/0/0): the beams pass between the thin branches, whose density
+  # goes with the space around them. Free 0.1 emptied s01-07 (no export); + termination 0.01 left s02-08 0.10 m tall.
+  # Step cost +24 to +46 % CPU (146-162 vs 111-119 ms/step).
