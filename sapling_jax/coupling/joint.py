@@ -154,35 +154,62 @@ class JointCoupling:
         self.c_F = z[:, :3, 3].mean(axis=0)
         # S·(x' + c_F) − offset = s R x' + (t + s R c_F − offset): the local S for centred SfM points x'
         t0_local = self.t0 + self.s0 * self.R0 @ self.c_F - self.offset
-        dt = self.dtype
-        self._s0, self._R0, self._t0 = (jnp.asarray(a, dt) for a in (self.s0, self.R0, t0_local))
-        self._Rz, self._tz = jnp.asarray(z[:, :3, :3], dt), jnp.asarray(z[:, :3, 3] - self.c_F, dt)
-        self._Ry, self._ty = jnp.asarray(y[:, :3, :3], dt), jnp.asarray(y[:, :3, 3] - self.offset, dt)
-        self._inv_sig = jnp.asarray(1.0 / self.slam_sigma[rows], dt)
-        self._inv_sig_delta = jnp.asarray(1.0 / self.delta_sigma, dt)
-        return {"sim3": sim3_params_zero(dt), "delta": jnp.zeros((len(rows), 6), dt)}
+        self._host = {"s0": np.float64(self.s0), "R0": self.R0, "t0": t0_local, "Rz": z[:, :3, :3],
+                      "tz": z[:, :3, 3] - self.c_F, "Ry": y[:, :3, :3], "ty": y[:, :3, 3] - self.offset,
+                      "inv_sig": 1.0 / self.slam_sigma[rows], "inv_sig_delta": 1.0 / self.delta_sigma}
+        self._data = {k: jnp.asarray(v, self.dtype) for k, v in self._host.items()}
+        return {"sim3": sim3_params_zero(self.dtype), "delta": jnp.zeros((len(rows), 6), self.dtype)}
 
-    def all_poses(self, params: dict) -> tuple[jnp.ndarray, jnp.ndarray]:
-        """``P_k`` for every frame: ``R (N, 3, 3)``, ``t (N, 3)`` in the local frame."""
-        s, R, t = sim3_apply_params(params["sim3"], self._s0, self._R0, self._t0)
+    def all_poses(self, params: dict, data: dict | None = None) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """``P_k`` for every frame: ``R (N, 3, 3)``, ``t (N, 3)`` in the local frame (``data``: of
+        :meth:`device_data`, padded rows included; default this frame set's own arrays)."""
+        d = self._data if data is None else data
+        s, R, t = sim3_apply_params(params["sim3"], d["s0"], d["R0"], d["t0"])
         D = se3_exp(params["delta"])
-        RRz = R @ self._Rz
+        RRz = R @ d["Rz"]
         Rc = RRz @ D[:, :3, :3]
-        tc = jnp.einsum("nij,nj->ni", RRz, D[:, :3, 3]) + s * self._tz @ R.T + t
+        tc = jnp.einsum("nij,nj->ni", RRz, D[:, :3, 3]) + s * d["tz"] @ R.T + t
         return Rc, tc
 
-    def camera_poses(self, params: dict, cam_idx: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-        R, t = self.all_poses(params)
+    def camera_poses(self, params: dict, cam_idx: jnp.ndarray, data: dict | None = None
+                     ) -> tuple[jnp.ndarray, jnp.ndarray]:
+        R, t = self.all_poses(params, data)
         return R[cam_idx], t[cam_idx]
 
-    def loss(self, params: dict, step: Any = None) -> jnp.ndarray:
-        """``w_tie · tie + w_prior · prior`` (independent of ``step``; annealing is in the schedules)."""
+    def loss(self, params: dict, step: Any = None, data: dict | None = None) -> jnp.ndarray:
+        """``w_tie · tie + w_prior · prior`` (independent of ``step``; annealing is in the schedules); with
+        ``data`` of :meth:`device_data` the means run over its real frames only."""
         cfg = self.cfg
         if cfg.mode == "loose":
             return jnp.zeros((), jnp.float32)
-        R, t = self.all_poses(params)
-        tie = tie_loss(R, t, self._Ry, self._ty, self._inv_sig, cfg.kernel, cfg.kernel_scale)
-        return cfg.tie_weight * tie + cfg.prior_weight * delta_prior(params["delta"], self._inv_sig_delta)
+        d = self._data if data is None else data
+        R, t = self.all_poses(params, d)
+        real = d.get("real")
+        tie = tie_loss(R, t, d["Ry"], d["ty"], d["inv_sig"], cfg.kernel, cfg.kernel_scale, real)
+        return cfg.tie_weight * tie + cfg.prior_weight * delta_prior(params["delta"], d["inv_sig_delta"], real)
+
+    # --- the trainer's compiled-program reuse (nerf.poses) --------------------------------------------
+    def device_data(self, params: dict, rows: int) -> tuple[dict, dict]:
+        """``(params', data)``: ``δ`` and the frame set's arrays padded to ``rows`` frames (identity poses,
+        unit weights, ``real = 0``), so that every frame set with the same table rows and config runs one
+        compiled training step; the padded ``δ`` rows get no gradient and stay 0."""
+        n = len(self.rows)
+        if rows < n:
+            raise ValueError(f"{rows} rows for {n} frames")
+        fill = {"Rz": np.eye(3), "tz": np.zeros(3), "Ry": np.eye(3), "ty": np.zeros(3), "inv_sig": np.ones(6)}
+        data = {k: jnp.asarray(np.concatenate([v, np.repeat(fill[k][None], rows - n, 0)]) if k in fill else v,
+                               self.dtype) for k, v in self._host.items()}
+        data["real"] = jnp.asarray(np.arange(rows) < n, self.dtype)
+        delta = jnp.concatenate([params["delta"], jnp.zeros((rows - n, 6), self.dtype)])
+        return {"sim3": params["sim3"], "delta": delta}, data
+
+    def trim(self, params: dict) -> dict:
+        """The parameters of the real frames from padded ones (:meth:`device_data`)."""
+        return {"sim3": params["sim3"], "delta": params["delta"][:len(self.rows)]}
+
+    def program_key(self) -> tuple:
+        """All the trainer's compiled step takes from this plug-in besides :meth:`device_data`."""
+        return type(self).__name__, self.cfg, jnp.dtype(self.dtype).name
 
     def optimizer(self) -> optax.GradientTransformation:
         """Separate Adam optimisers (and schedules) for ``S`` and ``δ``; frozen parts get zero updates."""
@@ -216,7 +243,7 @@ class JointCoupling:
     def S_M_F_learned(self, params: dict) -> np.ndarray:
         """(4, 4) the learned ``S = T_M_F`` in the original (un-centred) SfM and map frames."""
         th = {k: np.asarray(v, np.float64) for k, v in params["sim3"].items()}
-        s, R, t_local = sim3_apply_params(th, self.s0, self.R0, np.asarray(self._t0, np.float64))
+        s, R, t_local = sim3_apply_params(th, self.s0, self.R0, np.asarray(self._data["t0"], np.float64))
         s, R, t_local = float(s), np.asarray(R), np.asarray(t_local)
         S = np.eye(4)
         S[:3, :3], S[:3, 3] = s * R, t_local + self.offset - s * R @ self.c_F

@@ -47,13 +47,22 @@ def tie_residuals(R: jnp.ndarray, t: jnp.ndarray, R_y: jnp.ndarray, t_y: jnp.nda
     return se3_log(jnp.concatenate([top, bottom], axis=-2))
 
 
-def tie_loss(R, t, R_y, t_y, inv_sigma: jnp.ndarray, kind: str = "huber", c: float = 2.0) -> jnp.ndarray:
-    """``mean_k ρ(‖r_k‖²_Σ)`` with ``inv_sigma`` (N, 6) or (6,) the inverse SLAM standard deviations."""
+def _mean(x: jnp.ndarray, real: jnp.ndarray | None) -> jnp.ndarray:
+    return jnp.mean(x) if real is None else jnp.sum(x * real) / jnp.sum(real)
+
+
+def tie_loss(R, t, R_y, t_y, inv_sigma: jnp.ndarray, kind: str = "huber", c: float = 2.0,
+             real: jnp.ndarray | None = None) -> jnp.ndarray:
+    """``mean_k ρ(‖r_k‖²_Σ)`` with ``inv_sigma`` (N, 6) or (6,) the inverse SLAM standard deviations; ``real``
+    (N,) 1/0: the mean over the frames with 1 only (padding rows, whose residual is set to 0)."""
+    if real is not None:  # a padding row's pose is y itself: log(I) = 0, finite gradients whatever R, t are
+        R = jnp.where(real[:, None, None] > 0, R, R_y)
+        t = jnp.where(real[:, None] > 0, t, t_y)
     r = tie_residuals(R, t, R_y, t_y) * inv_sigma
-    return jnp.mean(robust_kernel(jnp.sum(r * r, axis=-1), kind, c))
+    return _mean(robust_kernel(jnp.sum(r * r, axis=-1), kind, c), real)
 
 
-def delta_prior(delta: jnp.ndarray, inv_sigma: jnp.ndarray) -> jnp.ndarray:
-    """``mean_k ‖δ_k / σ_δ‖²`` for corrections ``delta`` (N, 6)."""
+def delta_prior(delta: jnp.ndarray, inv_sigma: jnp.ndarray, real: jnp.ndarray | None = None) -> jnp.ndarray:
+    """``mean_k ‖δ_k / σ_δ‖²`` for corrections ``delta`` (N, 6) (the ``real`` rows only, as in :func:`tie_loss`)."""
     d = delta * inv_sigma
-    return jnp.mean(jnp.sum(d * d, axis=-1))
+    return _mean(jnp.sum(d * d, axis=-1), real)

@@ -9,7 +9,8 @@ fuses them); the update donates the state. The occupancy grid is refreshed by it
 on instant-ngp's schedule. ``R`` is adapted between steps so that the budget is just filled; it is a
 traced argument over fixed ``max_rays``-sized ray arrays, so the step compiles once. The step is also the
 same program for every sapling of a preset: what differs between saplings travels as traced data
-(:func:`device_data`: boxes and step, the hash levels ``N_l``, the number of pixels, fixed poses) and the shapes
+(:func:`device_data`: boxes and step, the hash levels ``N_l``, the number of pixels, the pose plug-in's arrays:
+fixed poses, the joint coupling's SfM/SLAM poses ``z_k, y_k``, padded to the table rows) and the shapes
 are bucketed (pixels padded to a power of two, ``sampler.pad_rays``; per-image tables to a multiple of
 ``model.image_bucket``; padded rows are never drawn), so with the persistent compilation cache
 (``train.compile_cache``) the next sapling reads the compiled step back instead of compiling it. Stops at
@@ -90,12 +91,12 @@ def padded_size(n: int, pad: bool) -> int:
 
 
 def device_data(rays: RayData, scene: SceneSetup | None = None, model: RadianceField | None = None,
-                size: int | None = None, poses: np.ndarray | None = None) -> dict[str, Any]:
+                size: int | None = None, pose_data: Any = None) -> dict[str, Any]:
     """What the jitted step reads of one scene, all as arrays, so that another scene with the same shapes runs
     the same compiled step: the pixels ``d_cam, rgb, cam[, depth]`` zero-padded to ``size`` rows with
     ``n_pixels`` the real ones (padded rows are never drawn), the render spec (traced boxes), the field's
-    scene variables (:func:`~.field.shared_field`) and, for fixed poses, ``R, t`` of the ``T_local_cam``
-    ``poses (N', 4, 4)`` (the appearance table's rows; data, not constants of the program)."""
+    scene variables (:func:`~.field.shared_field`) and the pose plug-in's ``pose_data`` (its ``device_data``:
+    e.g. ``R, t`` of fixed poses padded to the appearance table's rows; data, not constants of the program)."""
     n = len(rays.rgb)
     size = n if size is None else int(size)
 
@@ -110,9 +111,8 @@ def device_data(rays: RayData, scene: SceneSetup | None = None, model: RadianceF
         out["spec"] = scene.render
     if model is not None:
         out["field"] = jax.tree_util.tree_map(jnp.asarray, shared_field(model)[1])
-    if poses is not None:
-        T = jnp.asarray(np.asarray(poses, np.float64), jnp.float32)  # as FixedPoses.camera_poses casts them
-        out["R"], out["t"] = T[:, :3, :3], T[:, :3, 3]
+    if pose_data is not None:
+        out["pose"] = pose_data
     return out
 
 
@@ -147,7 +147,7 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
     """``loss_fn(params, pose_params, grid, rays, key, step, n_rays)``: ``n_rays ≤ max_rays`` is traced
     (the ray arrays always hold ``max_rays``, the rest inactive), so adapting it never recompiles.
 
-    ``rays`` is :func:`device_data`: what it carries (``n_pixels``, ``spec``, ``field``, fixed poses ``R, t``)
+    ``rays`` is :func:`device_data`: what it carries (``n_pixels``, ``spec``, ``field``, the plug-in's ``pose``)
     is read from it, traced, instead of from ``n_pixels``/``scene``/``coupling`` (compiled in), so one
     compiled step serves every scene of a preset with the same padded shapes.
 
@@ -164,10 +164,8 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         k_idx, k_march, k_bg = jax.random.split(key, 3)
         idx = jax.random.randint(k_idx, (max_rays,), 0, rays.get("n_pixels", n_pixels))
         cam, target = rays["cam"][idx], rays["rgb"][idx]
-        if "R" in rays:  # fixed poses as data
-            R, t = rays["R"][cam], rays["t"][cam]
-        else:
-            R, t = coupling.camera_poses(pose_params, cam)
+        pose_data = (rays["pose"],) if "pose" in rays else ()  # the plug-in's arrays as data
+        R, t = coupling.camera_poses(pose_params, cam, *pose_data)
         o, d = rays_from_poses(R, t, rays["d_cam"][idx])
         active = share < n_rays // n_dev
         bg = jax.random.uniform(k_bg, (max_rays, 3)) if spec.background == "random" else None
@@ -175,7 +173,7 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         out = render_sharded(shared, fvars, o, d, cam, grid, spec, mesh, key=k_march, background=bg, active=active)
         mask = out["ray_complete"] & active
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
-        loss = l_rgb + coupling.loss(pose_params, step)
+        loss = l_rgb + coupling.loss(pose_params, step, *pose_data)
         aux = {"loss_rgb": l_rgb}
         if float(loss_cfg.distortion) > 0:
             aux["loss_distortion"] = packed_distortion(out["weights"], out["t"], out["first"], out["segment"],
@@ -207,15 +205,19 @@ def _occupancy_due(step: int, occ_cfg) -> bool:
     return step < int(occ_cfg.warmup_steps) or step % int(occ_cfg.update_every) == 0
 
 
-#: the jitted functions of the last fixed-pose preset: the next sapling reuses them without tracing them again
+#: the jitted functions of the last preset: the next sapling reuses them without tracing them again
 _PROGRAMS: dict[tuple, tuple] = {}
 
 
-def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh) -> tuple:
-    """Everything :func:`_programs` compiles in (with fixed poses, whose data is traced)."""
+def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh,
+                 coupling: PosePlugin) -> tuple | None:
+    """Everything :func:`_programs` compiles in (the pose plug-in's ``program_key``; its arrays are traced);
+    None for a plug-in without ``device_data`` and ``program_key`` (its arrays are constants of the program)."""
+    if not (hasattr(coupling, "device_data") and hasattr(coupling, "program_key")):
+        return None
     parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy")}
     return (shared_field(model)[0], scene.render.static(), repr(parts), max_steps, max_rays,
-            None if mesh is None else tuple(d.id for d in mesh.devices.flat))
+            None if mesh is None else tuple(d.id for d in mesh.devices.flat), coupling.program_key())
 
 
 def _programs(model, scene, coupling, ncfg, n_pixels, max_rays, mesh, tx, pose_tx, ema_decay) -> tuple:
@@ -276,6 +278,9 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     scene = scene_setup(ncfg, aabb, len(frames))
     coupling = FixedPoses() if coupling is None else coupling
     pose_params0 = coupling.init(frames)
+    pose_data = None
+    if hasattr(coupling, "device_data"):  # padded to the table rows: the same step for every sapling
+        pose_params0, pose_data = coupling.device_data(pose_params0, scene.field.rows)
 
     max_steps = int(tcfg.max_steps)
     max_seconds = math.inf if tcfg.get("max_seconds") is None else float(tcfg.max_seconds)
@@ -301,14 +306,11 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
         log.info("data parallel: the ray batch is split over %d devices", mesh.size)
         for k in ("params", "opt_state", "pose_params", "pose_opt_state", "ema", "grid"):
             state[k] = replicate(state[k], mesh)
-    fixed = type(coupling) is FixedPoses
-    if fixed:  # the same poses FixedPoses.init stored, padded to the table rows
-        T_rows = np.concatenate([coupling.T, np.repeat(np.eye(4)[None], scene.field.rows - len(frames), 0)])
     size = padded_size(len(rays.rgb), bool(ncfg.sampler.get("pad_rays", False)))
-    rays_dev = replicate(device_data(rays, scene, model, size, T_rows if fixed else None), mesh)
+    rays_dev = replicate(device_data(rays, scene, model, size, pose_data), mesh)
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
-    prog_key = _program_key(model, scene, ncfg, max_steps, max_rays, mesh) if fixed else None
+    prog_key = _program_key(model, scene, ncfg, max_steps, max_rays, mesh, coupling)
     programs = _PROGRAMS.get(prog_key) if prog_key is not None else None
     if programs is None:
         programs = _programs(model, scene, coupling, ncfg, len(rays.rgb), max_rays, mesh, tx, pose_tx, ema_decay)
@@ -391,6 +393,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
                "hash_max_resolution": scene.field.grid.max_resolution, "devices": 1 if mesh is None else mesh.size,
                "history": history}
     write_json(out_dir / "train.json", summary)
+    pp = coupling.trim(pp) if pose_data is not None else pp
     return TrainResult(model, _inference_params(p, ema, ema_decay), grid, scene, pp, coupling, step, seconds, sps,
                        float(last.get("loss", float("nan"))), float(last.get("psnr", float("nan"))), out_dir,
                        history)
