@@ -30,7 +30,7 @@ from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.frames import Frames
 
 from .consistency import DepthMap, support
-from .field import RadianceField
+from .field import RadianceField, shared_field
 from .occupancy import OccupancyGrid, lookup
 from .rays import pixel_directions
 from .renderer import render_camera_rays
@@ -40,6 +40,7 @@ from .visibility import box_exit_gap, see_through_fraction
 
 @partial(jax.jit, static_argnames=("model",))
 def _density_normal_color(model: RadianceField, params, x01: jax.Array, side: float):
+    # model: a shared_field model (params carry the "scene" variables), so one program serves every sapling
     def sigma_sum(x):
         return jnp.sum(model.apply(params, x, method=RadianceField.density))
 
@@ -50,18 +51,27 @@ def _density_normal_color(model: RadianceField, params, x01: jax.Array, side: fl
     return sigma, n, rgb
 
 
+_lookup = jax.jit(lookup)
+
+
 def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: SceneSetup, voxel: float,
                   opacity_threshold: float = 0.5, jitter: bool = False, seed: int = 0, chunk: int = 65536
                   ) -> Cloud:
-    """Points of the voxel grid in ``scene.aabb`` whose cell opacity exceeds the threshold (local coordinates)."""
+    """Points of the voxel grid in ``scene.aabb`` whose cell opacity exceeds the threshold (local coordinates).
+
+    The field (as :func:`~.field.shared_field`: its scene constants as variables) and the occupancy look-up run
+    on chunks of ``chunk`` points: their programs compile once for every sapling of a preset."""
     lo, hi = scene.aabb
     glo, ghi = scene.grid_box
     side = float(ghi[0] - glo[0])
+    shared, own = shared_field(model)
+    params = {**params, **own}
     axes = [np.arange(lo[a] + voxel / 2, hi[a], voxel) for a in range(3)]
     rng = np.random.default_rng(seed)
     xs, ns, cs = [], [], []
     ny, nz = len(axes[1]), len(axes[2])
     yz = np.stack(np.meshgrid(axes[1], axes[2], indexing="ij"), -1).reshape(-1, 2)
+    plane = np.full((-(-ny * nz // chunk) * chunk, 3), -1.0)  # a plane's x01, padded to whole chunks
     pending: list[np.ndarray] = []
     n_pending = 0
 
@@ -70,7 +80,7 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
             p = pts[s:s + chunk]
             pad = np.zeros((chunk, 3), np.float32)
             pad[:len(p)] = (p - glo) / side
-            sigma, n, rgb = jax.device_get(_density_normal_color(model, params, jnp.asarray(pad), side))
+            sigma, n, rgb = jax.device_get(_density_normal_color(shared, params, jnp.asarray(pad), side))
             keep = (1.0 - np.exp(-sigma[:len(p)] * voxel)) > opacity_threshold
             xs.append(p[keep])
             ns.append(n[:len(p)][keep])
@@ -80,7 +90,9 @@ def density_cloud(model: RadianceField, params, grid: OccupancyGrid, scene: Scen
         pts = np.column_stack([np.full(ny * nz, x), yz])
         if jitter:
             pts = pts + rng.uniform(-voxel / 2, voxel / 2, pts.shape)
-        occ = np.asarray(lookup(grid, jnp.asarray((pts - glo) / side, jnp.float32)))
+        plane[:len(pts)] = (pts - glo) / side
+        occ = np.concatenate([np.asarray(_lookup(grid, jnp.asarray(plane[s:s + chunk], jnp.float32)))
+                              for s in range(0, len(plane), chunk)])[:len(pts)]
         pending.append(pts[occ])
         n_pending += int(occ.sum())
         if n_pending >= chunk:
