@@ -7,6 +7,12 @@ compile, ``nerf.compile_log``) and the number of XLA compiles, the cloud's ``n_p
 coordinates (the export must not change).
 
     python benchmarks/export_compile.py RUN1 RUN2 ... [method=density]
+
+Measured 2026-12-13 on the shared 2-core machine (load 10-17: wall and JIT seconds inflated 3-8x), the demo's runs
+s01-07, s01-08, s02-07, s02-08 (``/tmp/f13/demo_out/saplings/*/*/nerf``), ``method=density``. Before (6d35734,
+the field static with its scene constants): 21, 20, 20, 20 XLA compiles per export, JIT 19.0, 13.7, 34.8, 28.9 s,
+CPU 40.2, 35.7, 58.9, 65.3 s; after: 4, 0, 0, 0 compiles, JIT 44.3 (at a higher load), 0, 0, 0 s, CPU 39.6, 28.7,
+51.6, 60.6 s; the clouds identical (8363, 380, 309, 0 points, same coordinate digests).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ step; instant-ngp ≈ 35 M samples/s on an RTX 3090-class GPU.
 ``--steps`` steps) with a fresh persistent compilation cache: seconds spent tracing, lowering and compiling
 per jitted function and stage, first vs second sapling, and each stage's wall and CPU seconds.
 
-    python benchmarks/nerf_train.py --compile A/transforms.json B/transforms.json [--steps 30]
+    python benchmarks/nerf_train.py --compile A/transforms.json B/transforms.json [--steps 30] [--coupling joint]
 
 Measured 2026-12-13 on the shared 2-core machine (load average 12-16: wall seconds inflated 3-8x, CPU seconds
 are the figures to compare), demo saplings s01 (41 training images, N_max 381) then s02 (48, N_max 458), 30
@@ -24,6 +24,14 @@ steps, fresh cache. Before (29dbd59): second sapling train 31.8 CPU s with 60.5 
 (one LPIPS read back from the cache); the whole chain 119.0 -> 91.5 CPU s; held-out PSNR 17.32 / 16.93 dB
 before and after. In a second process (``--cache`` shared), another sapling's train read all 138 programs
 back from the persistent cache: 4.0 s instead of 54.1 s of XLA compile, 9.9 instead of 30.1 CPU s.
+
+``--coupling joint`` (same saplings s01-07 then s02-07, 30 steps, fresh cache; shared 2-core machine at load
+12-17, so wall and JIT seconds are inflated 3-8x, CPU seconds are the figures to compare), 2026-12-13. Before
+(6d35734, the plug-in's poses compiled into the step): second sapling train 41.9 CPU s, its train step traced and
+compiled again (jit(loss_fn) 109.4 s, apply_update 6.8 s of XLA compile); after (the plug-in's arrays as padded
+data): 12.0 CPU s, loss_fn/apply_update/occ_fn neither traced nor compiled (what is left, 49 compiles, are eager
+one-op programs of the sapling's own host-side shapes); batch PSNR 16.86 / 16.56 dB and held-out 17.40 / 16.97 dB
+before and after alike.
 """
 
 from __future__ import annotations
@@ -88,9 +96,11 @@ def held_out_psnr(res, frames, imgs) -> float:
     return float(np.mean(vals))
 
 
-def compile_chain(paths: list[str], config: str, steps: int, cache: str | None = None) -> None:
+def compile_chain(paths: list[str], config: str, steps: int, cache: str | None = None, coupling: str = "loose"
+                  ) -> None:
     """Train + eval of each sapling in turn in this process; compile seconds per stage and function. ``cache``: a
-    persistent compilation cache folder kept between runs (another process's compiles), else a fresh one."""
+    persistent compilation cache folder kept between runs (another process's compiles), else a fresh one;
+    ``coupling``: the train stage's ``coupling=`` (joint | slam_only need ``transforms_slam.json`` beside the data)."""
     import jax.experimental.compilation_cache.compilation_cache as cc
 
     from experiments.eval import _app as eval_app
@@ -107,7 +117,8 @@ def compile_chain(paths: list[str], config: str, steps: int, cache: str | None =
                 tcfg = compose("train", overrides=[f"nerf={config}", f"data.path={path}", f"out={run}",
                                                    f"train.max_steps={steps}", "train.val_every=0",
                                                    "train.checkpoint_every=500", "train.progress=false",
-                                                   f"train.compile_cache={cache or tmp + '/xla'}"])
+                                                   f"train.compile_cache={cache or tmp + '/xla'}",
+                                                   f"coupling={coupling}"])
                 ecfg = compose("eval", overrides=[f"run={run}", f"out={run}/eval", "orbit_frames=12"])
                 for stage, fn, cfg, out in (("train", train_fn, tcfg, run), ("eval", eval_fn, ecfg, run / "eval")):
                     t0, c0 = time.perf_counter(), time.process_time()
@@ -134,6 +145,8 @@ def main() -> None:
     ap.add_argument("--compile", nargs="+", default=None, metavar="TRANSFORMS",
                     help="compile seconds of train+eval, sapling after sapling (the demo's chain)")
     ap.add_argument("--cache", default=None, help="--compile: persistent cache folder to keep (default: a fresh one)")
+    ap.add_argument("--coupling", default="loose", help="--compile: the train stage's coupling (loose | joint | "
+                    "slam_only)")
     ap.add_argument("--config", default="cpu")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--psnr", type=float, default=25.0)
@@ -142,7 +155,7 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="a transforms.json to train on instead of the sphere")
     a = ap.parse_args()
     if a.compile:
-        return compile_chain(a.compile, a.config, a.steps, a.cache)
+        return compile_chain(a.compile, a.config, a.steps, a.cache, a.coupling)
     print(f"backend {jax.default_backend()} ({jax.devices()[0].device_kind} x{jax.device_count()}), "
           f"config nerf={a.config}, repo {REPO}")
     frames, imgs, test, test_imgs = scene() if a.data is None else demo_scene(a.data)
