@@ -205,17 +205,16 @@ def test_pose_plugin_gets_gradients_and_depth_loss_runs(tmp_path, scene):
 
 def test_max_seconds_count_from_the_end_of_the_compiling_first_step(tmp_path, scene):
     """A 1 ms budget is shorter than any step, yet training goes past the first step (which compiles): a loaded
-    machine's compile time does not eat the budget."""
-    frames = scene[0].subset(np.arange(4))
-    res = train(frames, config(tmp_path, "train.max_steps=50", "train.max_seconds=0.001"), tmp_path)
-    assert 2 <= res.steps < 50
+    machine's compile time does not eat the budget. (The resume test's frames and max_steps: its compiled step.)"""
+    res = train(scene[0], config(tmp_path, "train.max_steps=12", "train.max_seconds=0.001"), tmp_path)
+    assert 2 <= res.steps < 12
 
 
 def test_nan_in_training_stops_with_step_and_cause(tmp_path, scene):
     frames = scene[0]
     images = [np.full((32, 32, 3), np.nan, np.float32) for _ in range(len(frames))]
     with pytest.raises(TrainingDiverged, match="step 0: non-finite") as err:
-        train(frames, config(tmp_path, "train.max_steps=5"), tmp_path, images=images)
+        train(frames, config(tmp_path, "train.max_steps=12"), tmp_path, images=images)  # the resume test's step
     assert err.value.step == 0
 
 
@@ -317,6 +316,26 @@ def test_second_sapling_compiles_nothing_new(two_saplings):
     # every XLA compile B triggered was a persistent-cache read; the train step itself came from memory
     assert log_b.count("compile") == log_b.cache["hits"] == log_b.cache["requests"], log_b.events["compile"]
     assert log_b.count("trace", "loss_fn") == 0
+
+
+def test_density_export_of_a_second_sapling_compiles_nothing_new(two_saplings):
+    """The density export runs A's programs (field with normals and colours, occupancy look-up) for B, whose field
+    has other scene constants, box and voxel count."""
+    from sapling_jax.nerf.compile_log import CompileLog
+
+    runs, _ = two_saplings
+    logs, clouds = [], []
+    for name in ("a", "b"):
+        res = runs[name][2]
+        with CompileLog() as log:
+            clouds.append(density_cloud(res.model, res.params, res.grid, res.scene, voxel=0.04,
+                                        opacity_threshold=-1.0, chunk=4096))  # every occupied voxel (10 steps)
+        logs.append(log)
+    assert logs[0].count("compile", "jit(_density_normal_color)") == 1 and len(clouds[0]) > 0, logs[0].seconds()
+    assert logs[0].count("compile", "jit(lookup)") == 1
+    assert logs[1].count("compile") == 0 and logs[1].count("trace") == 0, logs[1].seconds()
+    lo, hi = runs["b"][2].scene.aabb
+    assert len(clouds[1]) > 0 and np.all((clouds[1].xyz >= lo) & (clouds[1].xyz <= hi))
 
 
 def test_padding_never_changes_the_math(two_saplings, tmp_path):

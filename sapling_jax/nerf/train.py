@@ -205,8 +205,10 @@ def _occupancy_due(step: int, occ_cfg) -> bool:
     return step < int(occ_cfg.warmup_steps) or step % int(occ_cfg.update_every) == 0
 
 
-#: the jitted functions of the last preset: the next sapling reuses them without tracing them again
+#: the jitted functions of the last ``_KEEP`` presets, latest last: the next sapling reuses them without tracing them
+#: again (a few, so that alternating presets, e.g. a test suite's or an ablation's, do not evict each other)
 _PROGRAMS: dict[tuple, tuple] = {}
+_KEEP = 4
 
 
 def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, max_rays: int, mesh,
@@ -216,7 +218,8 @@ def _program_key(model: RadianceField, scene: SceneSetup, ncfg, max_steps: int, 
     if not (hasattr(coupling, "device_data") and hasattr(coupling, "program_key")):
         return None
     parts = {k: OmegaConf.to_container(ncfg[k], resolve=True) for k in ("loss", "optim", "occupancy")}
-    return (shared_field(model)[0], scene.render.static(), repr(parts), max_steps, max_rays,
+    steps = None if str(ncfg.optim.schedule) == "constant" else max_steps  # only the lr schedule reads it
+    return (shared_field(model)[0], scene.render.static(), repr(parts), steps, max_rays,
             None if mesh is None else tuple(d.id for d in mesh.devices.flat), coupling.program_key())
 
 
@@ -311,12 +314,13 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     lo, hi = int(ncfg.sampler.min_rays), int(ncfg.sampler.max_rays)
     max_rays = hi if bool(ncfg.sampler.adapt_rays) else int(ncfg.sampler.n_rays)
     prog_key = _program_key(model, scene, ncfg, max_steps, max_rays, mesh, coupling)
-    programs = _PROGRAMS.get(prog_key) if prog_key is not None else None
+    programs = _PROGRAMS.pop(prog_key, None) if prog_key is not None else None
     if programs is None:
         programs = _programs(model, scene, coupling, ncfg, len(rays.rgb), max_rays, mesh, tx, pose_tx, ema_decay)
-        if prog_key is not None:
-            _PROGRAMS.clear()  # the last preset's programs only
-            _PROGRAMS[prog_key] = programs
+    if prog_key is not None:
+        _PROGRAMS[prog_key] = programs  # the latest last
+        while len(_PROGRAMS) > _KEEP:
+            del _PROGRAMS[next(iter(_PROGRAMS))]
     grad_fn, update_fn, fused_fn, occ_fn = programs
     occ_cfg = ncfg.occupancy
     occ_data = {k: rays_dev[k] for k in ("spec", "field")}
