@@ -75,16 +75,11 @@ def test_two_devices_give_the_single_device_loss_and_gradients(tmp_path):
     out = tmp_path / "two.npz"
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
     code = f"from tests.test_nerf_parallel import _two_device_worker; _two_device_worker({str(out)!r})"
-    # the two-device process runs while this one computes the single-device step (two cores: half the wall time)
-    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        one = loss_and_grads(None)
-        _, err = proc.communicate(timeout=600)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0, err[-3000:]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
     two = dict(np.load(out))
+    one = loss_and_grads(None)
     assert set(two) == set(one)
     assert int(two["n_complete"]) == MAX_RAYS and int(one["n_valid"]) > MAX_RAYS * 10  # a real, untruncated batch
     assert int(two["n_valid"]) == int(one["n_valid"])
