@@ -3,6 +3,8 @@ contraction on it against the one-piece contraction and the analytic / synthetic
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,7 @@ import yaml
 from test_traits import TREE_BIFURCATIONS, TREE_TOP, analytic_tree
 
 from sapling_jax.traits.measure import skeletonize
-from sapling_jax.traits.skeleton import LbcParams, _laplacian, _pool, sample_for_contraction, tile_sets
+from sapling_jax.traits.skeleton import LbcParams, _laplacian, sample_for_contraction, tile_sets
 
 ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
 K = 30
@@ -22,6 +24,12 @@ def leafy_points() -> np.ndarray:
     """The analytic tree with leaves, voxel-sampled and scaled as the contraction sees it (≈ 2.2k points)."""
     P, _ = sample_for_contraction(analytic_tree(spacing=0.004, leaves=True).xyz, LbcParams())
     return (P - P.mean(axis=0)) * 1.6 / np.linalg.norm(np.ptp(P, axis=0))
+
+
+def worker_pool(tiles: int) -> ProcessPoolExecutor:
+    """Workers for the slabs. Spawned, not forked as ``skeleton._pool`` does: in a test session JAX may already
+    be loaded by another test module, and ``_pool`` then (rightly) gives no pool at all."""
+    return ProcessPoolExecutor(max_workers=tiles - 1, mp_context=get_context("spawn"))
 
 
 def row_error(A, B) -> np.ndarray:
@@ -45,7 +53,7 @@ def test_slabs_partition_the_points_and_their_margins_hold_the_knn_of_their_poin
 @pytest.mark.parametrize("tiles", [2, 4])
 def test_tiled_laplacian_equals_the_one_piece_build(leafy_points, tiles):
     L, m = _laplacian(leafy_points, K)
-    pool = _pool(tiles)
+    pool = worker_pool(tiles)
     try:
         Lt, mt = _laplacian(leafy_points, K, tiles=tiles, pool=pool)
         L0, _ = _laplacian(leafy_points, K, tiles=tiles, pool=pool, rings=0)
@@ -61,7 +69,7 @@ def test_tiled_laplacian_equals_the_one_piece_build(leafy_points, tiles):
 
 
 def test_in_process_slabs_equal_the_pooled_slabs(leafy_points):
-    pool = _pool(2)
+    pool = worker_pool(2)
     try:
         Lp, mp = _laplacian(leafy_points, K, tiles=2, pool=pool)
     finally:
