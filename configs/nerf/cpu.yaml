@@ -37,6 +37,9 @@ optim:
   lr_final: 1.0e-3
 loss:
   distortion: 0.01        # s01 true poses, 600 steps, export defaults: F@2cm vs true surface 0.83 vs 0.24 at 0 (fog)
+  # The distortion loss is in scene units (t along the ray): 0.01 is tuned for a sapling box in metres. On scenes in
+  # other units set it to 0: llff_fern ÷2, 60-75 s, held-out PSNR / SSIM / LPIPS 16.19 / 0.31 / 0.73 at 0.01 vs
+  # 23.08 / 0.71 / 0.31 at 0; fruit_nerf ÷8 26.38 / 0.82 / 0.135 vs 27.56 / 0.82 / 0.097.
   # LiDAR line-of-sight losses stay off (default.yaml: lidar_free = lidar_termination = 0). Demo, 1000 steps, seed 0,
   # nerf.lidar.batch 512 / budget 16384: free 0.001 took s01-07's fog out (height 1.03 -> 0.86 m, true 0.84; F@1/2/5cm
   # vs truth 0.41/0.58/0.63 -> 0.45/0.64/0.69) but erased the other saplings (s01-08 height 0.76 -> 0.14 m, s02-07
