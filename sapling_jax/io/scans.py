@@ -12,7 +12,7 @@ import numpy as np
 from .calibration import check_rigid, read_calibration
 from .cloud_files import read_cloud
 from .errors import InputError
-from .session import scan_name_to_ns
+from .session import stamped_files
 
 log = logging.getLogger("sapling_jax.io")
 
@@ -53,8 +53,8 @@ def read_scans(session_root: str | Path, t_start_ns: int, t_end_ns: int) -> Scan
     clouds = root / "individual_clouds"
     if not clouds.is_dir():
         raise InputError(clouds, "session has no individual_clouds/ folder (LiDAR scans)")
-    pairs = sorted((scan_name_to_ns(p), p) for p in clouds.glob("*.pcd"))
-    pairs = [(t, p) for t, p in pairs if int(t_start_ns) <= t <= int(t_end_ns)]
-    points = [np.asarray(read_cloud(p).xyz, np.float64) for _, p in pairs]
-    return ScanWindow(np.asarray([t for t, _ in pairs], np.int64), points, read_T_base_lidar(root),
-                      [p for _, p in pairs])
+    t_ns, paths = stamped_files(sorted(clouds.glob("*.pcd")))
+    keep = (t_ns >= int(t_start_ns)) & (t_ns <= int(t_end_ns))
+    paths = [p for p, k in zip(paths, keep, strict=True) if k]
+    points = [np.asarray(read_cloud(p).xyz, np.float64) for p in paths]
+    return ScanWindow(t_ns[keep], points, read_T_base_lidar(root), paths)

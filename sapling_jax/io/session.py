@@ -64,7 +64,8 @@ def scan_name_to_ns(name: str | Path) -> int:
     return int(m.group(1)) * 1_000_000_000 + int(m.group(2))
 
 
-def _stamped(paths: list[Path]) -> tuple[np.ndarray, list[Path]]:
+def stamped_files(paths: list[Path]) -> tuple[np.ndarray, list[Path]]:
+    """Scan (``.pcd``) or image files sorted by the stamp in their names; two files with one stamp are an error."""
     pairs = sorted((scan_name_to_ns(p) if p.suffix == ".pcd" else image_name_to_ns(p), p) for p in paths)
     t = np.asarray([t for t, _ in pairs], np.int64)
     dup = np.flatnonzero(np.diff(t) == 0)
@@ -81,7 +82,7 @@ def read_session(root: str | Path) -> Session:
     name = root.name
     traj = read_vilens_csv(root / "slam_poses.csv", frame=f"M_{name}")
     clouds = root / "individual_clouds"
-    scan_t, scan_paths = _stamped(sorted(clouds.glob("*.pcd"))) if clouds.is_dir() else (np.zeros(0, np.int64), [])
+    scan_t, scan_paths = stamped_files(sorted(clouds.glob("*.pcd"))) if clouds.is_dir() else (np.zeros(0, np.int64), [])
     gnss_files = [root / "gnss.csv"] if (root / "gnss.csv").is_file() else sorted(root.glob("*.nmea"))
     gnss = read_gnss(gnss_files[0]) if gnss_files else None
     calib = read_calibration(root / "calibration.yaml") if (root / "calibration.yaml").is_file() else None
@@ -90,7 +91,7 @@ def read_session(root: str | Path) -> Session:
         for cam_dir in sorted(d for d in (root / "images").iterdir() if d.is_dir()):
             files = [p for p in cam_dir.iterdir() if p.suffix.lower() in IMAGE_EXTS]
             if files:
-                images[cam_dir.name] = _stamped(files)
+                images[cam_dir.name] = stamped_files(files)
     graph_path = root / "slam_pose_graph.g2o"
     graph = read_pose_graph(graph_path) if graph_path.is_file() else None
     return Session(name, root, traj, scan_t, scan_paths, gnss, calib, images, graph)
