@@ -546,6 +546,14 @@ def plot_leafwood(rows: list[dict], path) -> None:
     plt.close(fig)
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer ≥ 1 (a fit on 0 saplings or 0 steps has nothing to learn from)."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def main() -> None:
     from pathlib import Path
 
@@ -557,11 +565,11 @@ def main() -> None:
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
     ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
-    ap.add_argument("--stages-n", type=int, default=2, help="fit: stages of the auto-context cascade")
+    ap.add_argument("--stages-n", type=positive_int, default=2, help="fit: stages of the auto-context cascade")
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="fit: MLP hidden layer widths")
     ap.add_argument("--l2", type=float, default=1e-4, help="fit: MLP weight decay")
-    ap.add_argument("--n-saplings", type=int, default=FIT_N, help="fit: generated saplings")
-    ap.add_argument("--steps", type=int, default=6000, help="fit: Adam steps per stage")
+    ap.add_argument("--n-saplings", type=positive_int, default=FIT_N, help="fit: generated saplings")
+    ap.add_argument("--steps", type=positive_int, default=6000, help="fit: Adam steps per stage")
     ap.add_argument("--extent", action="store_true", help="fit: add the extent and axis-consistency features")
     ap.add_argument("--flow", action="store_true", help="fit: add the path-frequency and geodesic features")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")

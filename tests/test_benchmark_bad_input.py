@@ -20,3 +20,12 @@ def test_missing_world_is_one_line_and_exit_2(tmp_path, args):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and lines[0].startswith(f"{args[0]}: error:") and "no_world" in lines[0], proc.stderr
+
+
+def test_a_wood_fit_on_no_saplings_is_refused_before_any_work(tmp_path):
+    out = tmp_path / "model.yaml"
+    proc = subprocess.run([sys.executable, "benchmarks/traits.py", "fit", "--n-saplings", "0", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].endswith("argument --n-saplings: must be >= 1, got 0")
+    assert not out.exists()
