@@ -126,9 +126,24 @@ def capture_window(frames: Frames, source) -> tuple[int, int]:
     return int(t.min()), int(t.max())
 
 
+def check_lidar_settings(cfg: DictConfig) -> None:
+    """Refuse LiDAR settings that would silently do nothing or cannot run: negative loss weights, a margin < 0, an
+    empty beam batch or sample budget, noise or ε factor < 0."""
+    for k in ("lidar_free", "lidar_termination", "depth"):
+        if float(cfg.nerf.loss.get(k, 0.0)) < 0:
+            raise InputError(None, f"nerf.loss.{k} must be >= 0 (0 = off), got {cfg.nerf.loss[k]}")
+    lcfg = cfg.nerf.get("lidar")
+    if lcfg is None:
+        return
+    for k, low in (("margin_s", 0.0), ("range_sigma", 0.0), ("n_sigma", 0.0), ("batch", 1), ("budget", 1)):
+        if float(lcfg[k]) < low:
+            raise InputError(None, f"nerf.lidar.{k} must be >= {low}, got {lcfg[k]}")
+
+
 def load_lidar(cfg: DictConfig, frames: Frames) -> LidarRays | None:
     """The beams of ``nerf.lidar.session`` in the capture's window, in the frames' local frame (None when unset)."""
     lcfg = cfg.nerf.get("lidar")
+    check_lidar_settings(cfg)
     if lcfg is None or not lcfg.get("session"):
         if float(cfg.nerf.loss.get("depth", 0.0)) > 0:
             raise InputError(None, "nerf.loss.depth > 0 needs LiDAR returns: set nerf.lidar.session=DIR")

@@ -227,6 +227,11 @@ def test_missing_or_empty_lidar_input_is_one_input_error(session, tmp_path):
     with pytest.raises(InputError, match="nerf.lidar.session"):
         load_lidar(tiny_cfg(tmp_path, "nerf.loss.depth=0.1"), frames)
     assert load_lidar(tiny_cfg(tmp_path), frames) is None  # no LiDAR asked for: the LLFF / real-data case
+    # settings that would silently do nothing (a negative weight) or cannot run (an empty batch) are refused
+    with pytest.raises(InputError, match="nerf.loss.lidar_free must be >= 0"):
+        load_lidar(lidar_cfg(tmp_path, ses, traj, "nerf.loss.lidar_free=-0.1"), frames)
+    with pytest.raises(InputError, match="nerf.lidar.batch must be >= 1"):
+        load_lidar(lidar_cfg(tmp_path, ses, traj, "nerf.lidar.batch=0"), frames)
 
 
 def sphere_images(frames: Frames, root: Path) -> Frames:
