@@ -2,15 +2,16 @@
 
     python benchmarks/skeleton.py [WORLD ...] [--config configs/traits/skeleton/accurate.yaml] [--set key=value]
                                   [--fit plotw:summer plotw:winter:s01] [--out /tmp/skeleton_bench.json]
-    python benchmarks/skeleton.py [WORLD ...] --change [--set match_tol_m=0.02]
+    python benchmarks/skeleton.py [WORLD ...] --change [--set cover_spacings=2.5]
 
 ``--change``: each sapling's summer → late-summer pair of truth clouds (one first-order branch broken off
 between them) through the traits (``configs/traits.yaml``) and ``detect_change`` (``configs/change.yaml``);
 the truth break is the summer graph's nodes missing from the late-summer graph. A lost part counts as the
 broken branch when its centroid lies within 5 cm of those nodes; its base is compared with the break point.
-A missed break prints how close the late-summer cloud still comes to the lost truth nodes (a node is only
-missing when no point lies within ``match_tol_m``). No-change control: the summer cloud split into two random
-halves (independent samples of one surface), compared both ways, must report no lost part.
+Each pair prints how much of the broken branch's summer wood (and of the rest) the late-summer cloud
+covers (within ``cover_spacings`` x its spacing), what ``detect_change`` decides on. No-change control: the
+summer cloud split into two random halves (independent samples of one surface), compared both ways, must
+report no lost part.
 
 Junctions: each skeleton bifurcation (a ``join_voxels`` group, at its mean position) is matched to the truth
 graph's degree ≥ 3 nodes within 4 cm: ``split`` counts groups beyond the first on one truth node, ``false``
@@ -112,7 +113,7 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from sapling_jax.traits.change import ChangeParams, detect_change
+    from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change
     from sapling_jax.traits.measure import measure_traits
 
     with initialize_config_dir(str(REPO / "configs"), version_base=None):
@@ -121,7 +122,7 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
     pairs: dict = {}
     for world, sid, season, path, truth, sap in truth_clouds(worlds):
         pairs.setdefault((world, sid), {})[season] = (path, truth, sap)
-    found, control = 0, 0
+    found, control, errors, false_lost, false_new = 0, 0, [], 0, 0
     params = ChangeParams(**ccfg)
     for (world, sid), by_season in pairs.items():
         if not {"summer", "late_summer"} <= set(by_season):
@@ -144,31 +145,47 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
         edges = np.asarray(graphs[0]["edges"])
         cut = edges[lost[edges[:, 1]]]
         truth_len = float(np.linalg.norm(summer[cut[:, 1]] - summer[cut[:, 0]], axis=1).sum())
+        t = time.process_time()
         ch = detect_change(clouds[0].xyz, traits[0], clouds[1].xyz, traits[1], params,
                            clouds[0].labels, clouds[1].labels)
+        t = time.process_time() - t
         near = [float(np.min(np.linalg.norm(gone - b.centroid_xyz, axis=1))) for b in ch.lost]
         hit = [b for b, n in zip(ch.lost, near) if n < 0.05]
         found += bool(hit)
-        where = (f"base {100 * np.linalg.norm(hit[0].base_xyz - break_xyz):.1f} cm from the break, length "
+        false_lost += len(ch.lost) - len(hit)
+        false_new += len(ch.new)  # nothing grew between summer and late summer
+        if hit:
+            errors.append(float(np.linalg.norm(hit[0].base_xyz - break_xyz)))
+        # why a branch is missed: the late-summer cloud near the lost truth nodes, and how much of the lost
+        # branch's summer wood (the traits' split) it covers
+        wood = SessionTraits.from_traits(traits[0]).wood_points(clouds[0].xyz)
+        on_lost = cKDTree(gone).query(wood)[0] < cKDTree(late).query(wood)[0]
+        eps = params.cover_spacings * np.median(cKDTree(clouds[1].xyz).query(clouds[1].xyz, k=2)[0][:, 1])
+        covered = cKDTree(clouds[1].xyz).query(wood)[0] <= eps
+        where = (f"base {100 * errors[-1]:.1f} cm from the break, length "
                  f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m); {len(hit)} lost parts on it, "
                  f"{sum(b.length_m for b in hit):.2f} m together") if hit else (
             f"truth {truth_len:.2f} m; the late-summer cloud comes within median "
             f"{100 * np.median(cKDTree(clouds[1].xyz).query(gone)[0]):.1f} cm of its {len(gone)} nodes")
-        print(f"{world.name:10s} {sid}: {len(ch.lost)} lost, {len(ch.new)} new parts; broken branch "
-              f"{'DETECTED' if hit else 'MISSED'}: {where}", flush=True)
+        print(f"{world.name:10s} {sid}: {len(ch.lost)} lost ({len(ch.lost) - len(hit)} off the broken branch), "
+              f"{len(ch.new)} new parts; broken branch {'DETECTED' if hit else 'MISSED'}: {where}; late summer covers "
+              f"{100 * covered[on_lost].mean():.0f} % of its summer wood, {100 * covered[~on_lost].mean():.0f} % of "
+              f"the rest; change {t:.1f} s CPU", flush=True)
         half = np.random.default_rng(0).random(len(clouds[0])) < 0.5
         a, b = clouds[0].select(half), clouds[0].select(~half)
         ta, tb = (measure_traits(c, {**tcfg, "ground_z": float(by_season["summer"][2]["position_W"][2])}, name=n)
                   for c, n in ((a, "summer-a"), (b, "summer-b")))
         same = [detect_change(x.xyz, tx, y.xyz, ty, params, x.labels, y.labels) for x, tx, y, ty in
                 ((a, ta, b, tb), (b, tb, a, ta))]
-        n_same = sum(len(c.lost) for c in same)
+        n_same, n_grew = sum(len(c.lost) for c in same), sum(len(c.new) for c in same)
         control += n_same == 0
         print(f"{'':10s} {sid}: no-change control (summer halves, both ways): {n_same} lost parts "
-              f"({', '.join(f'{x.length_m:.2f} m' for c in same for x in c.lost) or 'none'})", flush=True)
+              f"({', '.join(f'{x.length_m:.2f} m' for c in same for x in c.lost) or 'none'}), {n_grew} new", flush=True)
     n_pairs = sum({'summer', 'late_summer'} <= set(v) for v in pairs.values())
-    print(f"broken branch detected in {found}/{n_pairs} saplings; no lost part in {control}/{n_pairs} no-change "
-          f"controls")
+    err = (f"base to the truth break median {100 * np.median(errors):.1f} cm, max {100 * np.max(errors):.1f} cm"
+           if errors else "none located")
+    print(f"broken branch detected in {found}/{n_pairs} saplings ({err}); {false_lost} lost parts off the broken "
+          f"branch, {false_new} new parts (none grew); no lost part in {control}/{n_pairs} no-change controls")
 
 
 def main() -> None:

@@ -1,19 +1,28 @@
 """Change of one sapling between two sessions (before ``B``, after ``A``).
 
-1. Registration ``T_B_A`` by point-to-point ICP (open3d) on the stable parts only: points within
-   ``stem_radius_m`` of the bole (branch order 0 of the accurate skeleton, below its lowest branch point) and
-   ground points (label 2 or the lowest ``ground_band_m``), so lost branches and leaves do not pull the
-   alignment; a rotation above ``icp_max_rotation_deg`` (yaw drift about the stem) → translation only.
+1. Registration ``T_B_A`` by ICP (open3d) on the stable parts only: ground points (label 2 or the lowest
+   ``ground_band_m``) and points within ``stem_radius_m`` of the **shared bole** — the order-0 skeleton nodes below
+   the lowest branch point that the two sessions' skeletons agree on (each within ``stem_radius_m`` of the other's),
+   cut at one common height — so both stable sets cover the same piece of stem, and lost branches and leaves do
+   not pull the alignment. A rotation above ``icp_max_rotation_deg`` (yaw about the stem is unobservable) →
+   translation only.
 2. Cloud-to-cloud distances ``d(a, B)`` and ``d(b, A)`` (nearest neighbour) after registration.
-3. Skeleton matching: skeleton nodes of ``B`` farther than ``match_tol_m`` from the registered ``A``
-   cloud are missing; each maximal missing subtree at least ``min_branch_m`` long is a lost branch,
-   located at the node where it leaves the present part. New branches: the same from ``A`` to ``B``.
+3. Skeleton matching on structure, not on any point nearby: a **wood** point ``w`` of ``B`` (the traits' leaf/wood
+   split) is *covered* when the registered ``A`` cloud has a point within ``ε = cover_spacings · h_A`` (``h_A``: the
+   median nearest-neighbour spacing of ``A``). A skeleton node of ``B`` is missing when at least
+   ``min_uncovered_fraction`` of the ``B`` wood points within ``cover_radius_m`` of it are uncovered (at least
+   ``min_wood_points`` of them; fewer: no evidence, the node follows its parent). Each maximal missing subtree
+   at least ``min_branch_m`` long with ``min_missing_nodes`` nodes of evidence is a lost branch, located at the node
+   where it leaves the present part. New branches: the same from ``A`` to ``B``. Leaves of neighbouring branches
+   that fill the space of a lost branch do not cover its bark: on the synthetic plot's s01 the late-summer cloud
+   stays within 1.5 cm of every lost skeleton node, but covers 7 % of the lost wood (≥ 96 % of the kept wood).
 4. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
 
 Each session enters as :class:`SessionTraits` — what change needs of the traits stage's result (the accurate
-tree, the ground height, the leaf profile, the ``traits.json`` record) — so traits measured once (by the
-``traits`` stage, read back with ``experiments.traits.read_traits``) are reused instead of re-measured;
-:meth:`SessionTraits.from_traits` takes a freshly measured :class:`Traits`.
+tree, the ground height, the leaf profile, the ``traits.json`` record, the wood mask when known) — so traits
+measured once (by the ``traits`` stage, read back with ``experiments.traits.read_traits``) are reused instead of
+re-measured; :meth:`SessionTraits.from_traits` takes a freshly measured :class:`Traits`. A session without a wood
+mask tests all its points (leaves then can hide a lost branch, as before).
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ class SessionTraits:
     profile_z_m: np.ndarray  # leaf KDE heights above the ground
     profile_density: np.ndarray
     record: dict[str, Any]  # the traits.json record; DELTA_KEYS at least
+    wood: np.ndarray | None = None  # (N,) bool over the cloud's finite points: wood (not leaf, not ground)
 
     def __post_init__(self) -> None:
         missing = [k for k in DELTA_KEYS if k not in self.record]
@@ -50,7 +60,17 @@ class SessionTraits:
     @classmethod
     def from_traits(cls, t: Traits) -> SessionTraits:
         tree = TreeGraph(t.accurate.tree.nodes + t.offset, t.accurate.tree.parent, t.accurate.tree.root)
-        return cls(tree, float(t.height.ground_z + t.offset[2]), t.profile.z_m, t.profile.density, t.summary())
+        lw = t.leaf_wood
+        wood = ~lw.leaf if lw.other is None else ~lw.leaf & ~lw.other
+        return cls(tree, float(t.height.ground_z + t.offset[2]), t.profile.z_m, t.profile.density, t.summary(), wood)
+
+    def wood_points(self, xyz: np.ndarray) -> np.ndarray:
+        """The wood points of this session's cloud ``xyz`` (all of them when the split is unknown or empty)."""
+        if self.wood is None:
+            return xyz
+        if len(self.wood) != len(xyz):
+            raise ValueError(f"the wood mask has {len(self.wood)} entries, the cloud {len(xyz)} points")
+        return xyz[self.wood] if self.wood.any() else xyz
 
 
 def as_session(t: Traits | SessionTraits) -> SessionTraits:
@@ -64,8 +84,12 @@ class ChangeParams:
     icp_max_distance_m: float = 0.05
     icp_iterations: int = 50
     icp_min_gain: float = 0.1
-    icp_max_rotation_deg: float = 5.0
-    match_tol_m: float = 0.03
+    icp_max_rotation_deg: float = 1.0
+    cover_spacings: float = 3.0
+    cover_radius_m: float = 0.03
+    min_wood_points: int = 3
+    min_uncovered_fraction: float = 0.5
+    min_missing_nodes: int = 2
     min_branch_m: float = 0.08
 
 
@@ -107,19 +131,38 @@ class Change:
                 **self.deltas, "kde_jensen_shannon": self.kde_js}
 
 
-def stable_mask(xyz: np.ndarray, traits: SessionTraits, p: ChangeParams,
-                labels: np.ndarray | None = None) -> np.ndarray:
-    """Points on the bole (near order-0 skeleton nodes below the stem's lowest branch point) or on the ground;
-    ``xyz`` in the input frame. Higher up the stem runs through the crown, whose leaves change between
-    sessions (summer → late summer moved a translation-only fit 4.8 cm off on the synthetic demo's s02)."""
+def bole_nodes(traits: SessionTraits, p: ChangeParams) -> np.ndarray:
+    """(K, 3) order-0 skeleton nodes below the stem's lowest branch point (all of the stem when it has none)."""
     tree = traits.tree
     _, order = branches(tree)
     stem = order == 0
     z = tree.nodes[:, 2]
     forks = stem & (tree.degree >= 3) & (z > traits.ground_z + 2 * p.ground_band_m)  # not the ground's star
-    bole = stem & (z <= z[forks].min()) if forks.any() else stem
-    d, _ = cKDTree(tree.nodes[bole]).query(xyz, k=1, workers=-1)
-    mask = (d < p.stem_radius_m) | (xyz[:, 2] < traits.ground_z + p.ground_band_m)
+    return tree.nodes[stem & (z <= z[forks].min())] if forks.any() else tree.nodes[stem]
+
+
+def shared_bole(before: SessionTraits, after: SessionTraits, p: ChangeParams
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The bole both skeletons agree on: each session's bole nodes within ``stem_radius_m`` of the other's, and
+    the common top height (the lower of the two tops). A broken branch moves the lowest branch point, and a
+    skeleton's longest path may leave the stem along a side branch (synthetic plot s02, late summer, from 0.36 m):
+    stable sets of different extent slid a translation-only fit 2.7 cm along the stem. Sessions too far apart
+    to agree keep their own boles."""
+    nb, na = bole_nodes(before, p), bole_nodes(after, p)
+    kb = cKDTree(na).query(nb, k=1)[0] < p.stem_radius_m
+    ka = cKDTree(nb).query(na, k=1)[0] < p.stem_radius_m
+    if kb.any() and ka.any():
+        nb, na = nb[kb], na[ka]
+    return nb, na, float(min(nb[:, 2].max(), na[:, 2].max()))
+
+
+def stable_mask(xyz: np.ndarray, bole: np.ndarray, top_z: float, ground_z: float, p: ChangeParams,
+                labels: np.ndarray | None = None) -> np.ndarray:
+    """Points within ``stem_radius_m`` of the ``bole`` nodes up to ``top_z``, or on the ground; ``xyz`` in the
+    input frame. Higher up the stem runs through the crown, whose leaves change between sessions (summer → late
+    summer moved a translation-only fit 4.8 cm off on the synthetic demo's s02)."""
+    d, _ = cKDTree(bole).query(xyz, k=1, workers=-1)
+    mask = ((d < p.stem_radius_m) & (xyz[:, 2] <= top_z)) | (xyz[:, 2] < ground_z + p.ground_band_m)
     if labels is not None:
         mask |= labels == 2
     return mask
@@ -131,7 +174,8 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
     A stem is a vertical cylinder and the ground a plane: the yaw about the stem is unobservable and ICP
     drifts along it (24° on the synthetic demo's s02 summer → late summer, which turned every branch into a
     lost and a new one). Sessions share the plot map's frame, so a rotation above ``icp_max_rotation_deg``
-    is drift: the fit falls back to a translation-only ICP. The result is kept only where it lowers the
+    is drift: the fit falls back to a translation-only ICP (at 5° a 4.7° yaw of the synthetic plot's s06 passed and
+    moved its crown 7 cm). The result is kept only where it lowers the
     inlier RMSE of the identity by ``min_gain``.
     """
     reg_ = o3d.pipelines.registration
@@ -176,35 +220,60 @@ def translation_icp(source: np.ndarray, target: np.ndarray, max_distance: float,
     return t
 
 
-def branch_changes(tree: TreeGraph, other: np.ndarray, T_other: np.ndarray, p: ChangeParams) -> list[BranchChange]:
-    """Maximal subtrees of ``tree`` absent from the cloud ``other`` (both in one frame; ``T_other`` maps the
-    locations reported into the output frame).
+def median_spacing(xyz: np.ndarray) -> float:
+    """Median distance from a point to its nearest neighbour."""
+    d, _ = cKDTree(xyz).query(xyz, k=2, workers=-1)
+    return float(np.median(d[:, 1]))
 
-    A node is missing when ``other`` has no point within ``match_tol_m``; a missing node whose parent is
-    present roots a lost part, which grows through missing children. Parts shorter than
-    ``min_branch_m`` are noise. Branch ids are not used, so a lost leader (order 0) is found too.
+
+def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams) -> np.ndarray:
+    """(K,) per skeleton node: 1 missing, 0 present, −1 no evidence.
+
+    A wood point ``w`` of ``tree``'s session is uncovered when ``other`` has no point within
+    ``ε = cover_spacings · h`` (``h``: ``other``'s median spacing, so resampling is not change). A node is missing
+    when at least ``min_uncovered_fraction`` of the ≥ ``min_wood_points`` wood points within ``cover_radius_m``
+    are uncovered: the ball reaches the bark of a leafy branch, whose skeleton runs 1–4 cm off it."""
+    eps = p.cover_spacings * median_spacing(other)
+    d, _ = cKDTree(other).query(wood, k=1, workers=-1)
+    uncovered = (d > eps).astype(np.float64)
+    near = cKDTree(wood).query_ball_point(tree.nodes, p.cover_radius_m, workers=-1)
+    n = np.array([len(i) for i in near])
+    n_un = np.array([uncovered[i].sum() if i else 0.0 for i in near])
+    state = (n_un >= p.min_uncovered_fraction * n).astype(np.int64)
+    state[n < p.min_wood_points] = -1
+    return state
+
+
+def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other: np.ndarray,
+                   p: ChangeParams) -> list[BranchChange]:
+    """Maximal subtrees of ``tree`` whose wood ``wood`` (its session's wood points) the cloud ``other`` does not
+    cover (all in one frame; ``T_other`` maps the locations reported into the output frame).
+
+    A missing node (:func:`missing_nodes`) whose parent is present roots a lost part, which grows through
+    missing children and through children without evidence (leaf-only twigs of a lost branch); a node without
+    evidence never roots one. Parts shorter than ``min_branch_m`` or with fewer than ``min_missing_nodes``
+    missing nodes are noise. Branch ids are not used, so a lost leader (order 0) is found too.
     """
     nodes = tree.nodes
-    d, _ = cKDTree(other).query(nodes, k=1, workers=-1)
-    missing = d > p.match_tol_m
+    state = missing_nodes(tree, wood, other, p)
     _, order = branches(tree)
     length = tree.edge_length
     part = np.full(len(nodes), -1, dtype=np.int64)
     roots = []
     for u in tree.order():
-        if not missing[u]:
-            continue
         par = tree.parent[u]
-        if par >= 0 and part[par] >= 0:
-            part[u] = part[par]
-        else:
-            part[u] = len(roots)
-            roots.append(int(u))
+        inside = par >= 0 and part[par] >= 0
+        if state[u] == 1 or (state[u] == -1 and inside):
+            if inside:
+                part[u] = part[par]
+            else:
+                part[u] = len(roots)
+                roots.append(int(u))
     out = []
     for k, r in enumerate(roots):
         members = np.flatnonzero(part == k)
         total = float(length[members].sum())
-        if total < p.min_branch_m:
+        if total < p.min_branch_m or int((state[members] == 1).sum()) < p.min_missing_nodes:
             continue
         base = nodes[tree.parent[r]] if tree.parent[r] >= 0 else nodes[r]
         out.append(BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, nodes[members].mean(axis=0)),
@@ -240,15 +309,16 @@ def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_
     ``before``/``after``: the traits of the clouds ``before_xyz``/``after_xyz`` (the same finite points the
     traits were measured on), measured now (:class:`Traits`) or read back (:class:`SessionTraits`)."""
     before, after = as_session(before), as_session(after)
-    sb = stable_mask(before_xyz, before, p, before_labels)
-    sa = stable_mask(after_xyz, after, p, after_labels)
+    bole_b, bole_a, top_z = shared_bole(before, after, p)
+    sb = stable_mask(before_xyz, bole_b, top_z, before.ground_z, p, before_labels)
+    sa = stable_mask(after_xyz, bole_a, top_z, after.ground_z, p, after_labels)
     T_B_A, fitness, rmse = icp(after_xyz[sa], before_xyz[sb], p, before_xyz.mean(axis=0))
     after_in_B = after_xyz @ T_B_A[:3, :3].T + T_B_A[:3, 3]
     d_ab, _ = cKDTree(before_xyz).query(after_in_B, k=1, workers=-1)
     d_ba, _ = cKDTree(after_in_B).query(before_xyz, k=1, workers=-1)
-    lost = branch_changes(before.tree, after_in_B, np.eye(4), p)
-    # new branches: the after skeleton against the before cloud moved into A, located in B
-    new = branch_changes(after.tree, _to_A(before_xyz, T_B_A), T_B_A, p)
+    lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p)
+    # new branches: the after skeleton and wood against the before cloud moved into A, located in B
+    new = branch_changes(after.tree, after.wood_points(after_xyz), _to_A(before_xyz, T_B_A), T_B_A, p)
     rb, ra = before.record, after.record
     deltas = {f"delta_{k}": ra[k] - rb[k] for k in DELTA_KEYS}
     deltas.update({"lwr_before": rb["lwr"], "lwr_after": ra["lwr"],
