@@ -62,6 +62,8 @@ loss:
   photometric: huber      # huber | l2
   huber_delta: 0.1
   distortion: 0.0
+  distortion_space: normalised  # normalised: on s = (t - t_near)/(t_far - t_near) of each ray's interval through the
+                                # box (Mip-NeRF 360; one weight for every scene unit) | metric: on t (scene units)
   opacity: 0.0
   depth: 0.0              # per-pixel LiDAR depth |D - D_lidar| weight: the train stage projects the in-box returns of
                           # nerf.lidar.session into every training view (z-buffer); needs nerf.lidar.session

@@ -24,7 +24,7 @@ from .occupancy import OccupancyGrid
 from .renderer import RenderSpec, render_rays
 
 AXIS = "batch"
-_PER_RAY = ("rgb", "depth", "depth_median", "acc", "ray_complete")
+_PER_RAY = ("rgb", "depth", "depth_median", "acc", "ray_complete", "t_near", "t_far")
 _PER_SAMPLE = ("weights", "t", "tau", "segment", "first")
 
 

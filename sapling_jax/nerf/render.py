@@ -104,3 +104,17 @@ def packed_normalised_median_depth(weights: jnp.ndarray, tau: jnp.ndarray, t: jn
     q = 0.5 * jnp.concatenate([acc, jnp.zeros((1,), acc.dtype)])[segment]
     d = packed_quantile_depth(weights, tau, t, first, segment, n_rays, delta, q)
     return jnp.where(acc > 0, d, jnp.inf)
+
+
+def packed_normalised_distance(t: jnp.ndarray, t_near: jnp.ndarray, t_far: jnp.ndarray, segment: jnp.ndarray,
+                               delta: float | jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Normalised ray distance of packed samples (Mip-NeRF 360 with the identity as ``g``, a bounded scene):
+    ``s_i = (t_i − t_n) / ℓ`` and interval ``Δs_i = δ / ℓ`` with ``ℓ = max(t_f − t_n, δ)`` of the sample's ray
+    (``t_near``/``t_far (R,)``: its interval through the marching box; on padding, ``segment = R``, ``ℓ = δ``).
+
+    ``ℓ ≥ δ`` because a ray that grazes the box (a chord shorter than one step) still gets a sample of length
+    ``δ``: its ``Δs`` would exceed the whole ray and its intra-interval term ``⅓ w² Δs`` dominate the batch."""
+    pad = jnp.zeros((1,), t_near.dtype)
+    near = jnp.concatenate([t_near, pad])[segment]
+    length = jnp.maximum(jnp.concatenate([t_far, pad])[segment] - near, delta)
+    return (t - near) / length, delta / length

@@ -110,8 +110,9 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
                 background: jax.Array | None = None, active: jax.Array | None = None,
                 jitter: jax.Array | None = None) -> dict[str, jax.Array]:
     """Render ``R`` rays: ``rgb (R, 3)``, ``depth (R,)`` (mean), ``depth_median (R,)``, ``acc (R,)``,
-    ``ray_complete (R,)``, ``n_valid``, and the packed samples ``weights``/``t``/``segment``/``first``
-    (B,) (``segment`` = ray, ``R`` on padding).
+    ``ray_complete (R,)``, ``t_near``/``t_far (R,)`` (each ray's interval through the marching box, what the
+    distortion loss normalises by; ``t_far = t_near`` for inactive rays), ``n_valid``, and the packed samples
+    ``weights``/``t``/``tau``/``segment``/``first`` (B,) (``segment`` = ray, ``R`` on padding).
 
     ``background (R, 3)`` overrides the spec's background colour; rays with ``active (R,)`` False get no
     samples (a fixed ray-array shape serving a varying number of rays without recompiling); ``jitter (R, 1)``
@@ -133,7 +134,8 @@ def render_rays(model: RadianceField, field_params, origins: jax.Array, dirs: ja
     color, depth, acc = packed_composite(weights, rgb, t, segment, r, bg)
     median = packed_median_depth(weights, tau, t, first, segment, r, spec.step)
     return {"rgb": color, "depth": depth, "depth_median": median, "acc": acc, "weights": weights, "t": t,
-            "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid}
+            "tau": tau, "segment": segment, "first": first, "ray_complete": s.ray_complete, "n_valid": s.n_valid,
+            "t_near": near, "t_far": far}
 
 
 @partial(jax.jit, static_argnames=("model", "spread", "normalised"))

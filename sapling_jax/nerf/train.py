@@ -44,6 +44,7 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from sapling_jax.io.atomic import write_json, write_text
+from sapling_jax.io.errors import InputError
 from sapling_jax.io.frames import Frames
 
 from .checkpoint import fingerprint, latest_checkpoint, restore_checkpoint, save_checkpoint
@@ -56,6 +57,7 @@ from .optim import ema_update, make_optimizer
 from .parallel import batch_mesh, check_divisible, render_sharded, replicate
 from .poses import FixedPoses, PosePlugin, field_variables
 from .rays import rays_from_poses
+from .render import packed_normalised_distance
 from .renderer import render_camera_rays
 from .scene import SceneSetup, scene_setup, shape_config
 
@@ -169,6 +171,7 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
     n_levels = scene.field.grid.n_levels
     w_free, w_term = float(loss_cfg.get("lidar_free", 0.0)), float(loss_cfg.get("lidar_termination", 0.0))
     use_lidar = lidar_cfg is not None and (w_free > 0 or w_term > 0)
+    normalised_distortion = distortion_space(loss_cfg) == "normalised"
 
     def loss_fn(params, pose_params, grid, rays, key, step, n_rays):
         spec = rays.get("spec", scene.render)
@@ -186,9 +189,10 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         l_rgb = photometric(out["rgb"], target, mask, str(loss_cfg.photometric), float(loss_cfg.huber_delta))
         loss = l_rgb + coupling.loss(pose_params, step, *pose_data)
         aux = {"loss_rgb": l_rgb}
-        if float(loss_cfg.distortion) > 0:
-            aux["loss_distortion"] = packed_distortion(out["weights"], out["t"], out["first"], out["segment"],
-                                                       spec.step, mask)
+        if float(loss_cfg.distortion) > 0:  # on the normalised ray distance s, or on t (scene units)
+            s, ds = (packed_normalised_distance(out["t"], out["t_near"], out["t_far"], out["segment"], spec.step)
+                     if normalised_distortion else (out["t"], spec.step))
+            aux["loss_distortion"] = packed_distortion(out["weights"], s, out["first"], out["segment"], ds, mask)
             loss = loss + float(loss_cfg.distortion) * aux["loss_distortion"]
         if float(loss_cfg.depth) > 0 and "depth" in rays:
             aux["loss_depth"] = depth_l1(out["depth"], rays["depth"][idx], mask)
@@ -206,6 +210,17 @@ def make_loss_fn(model: RadianceField, scene: SceneSetup, coupling: PosePlugin, 
         return loss, aux
 
     return loss_fn
+
+
+def distortion_space(loss_cfg) -> str:
+    """``nerf.loss.distortion_space``, ``normalised`` (the default, see :mod:`.losses`) or ``metric``; an unknown
+    space or a negative ``nerf.loss.distortion`` (0 = off) is an :class:`InputError`."""
+    space = str(loss_cfg.get("distortion_space", "normalised"))
+    if space not in ("normalised", "metric"):
+        raise InputError(None, f"nerf.loss.distortion_space must be normalised or metric, got {space!r}")
+    if float(loss_cfg.distortion) < 0:
+        raise InputError(None, f"nerf.loss.distortion must be >= 0 (0 = off), got {loss_cfg.distortion}")
+    return space
 
 
 def _adapt_rays(n_rays: int, n_valid: int, budget: int, lo: int, hi: int) -> int:
@@ -291,6 +306,7 @@ def train(frames_train: Frames, cfg, out_dir: str | Path, coupling: PosePlugin |
     out_dir.mkdir(parents=True, exist_ok=True)
     check_frames(frames_train)
     ncfg, tcfg = cfg.nerf, cfg.train
+    distortion_space(ncfg.loss)  # before any work
     downscale = int(cfg.data.downscale) if images is None else 1
     frames = scaled_frames(frames_train, downscale)
     if images is None:
