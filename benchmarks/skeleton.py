@@ -7,7 +7,8 @@
 ``--change``: each sapling's summer → late-summer pair of truth clouds (one first-order branch broken off
 between them) through the traits (``configs/traits.yaml``) and ``detect_change`` (``configs/change.yaml``);
 the truth break is the summer graph's nodes missing from the late-summer graph. A lost part counts as the
-broken branch when its centroid lies within 5 cm of those nodes; its base is compared with the break point.
+broken branch when its centroid lies within 5 cm of those nodes; its base and its wood break point are compared
+with the truth break point.
 Each pair prints how much of the broken branch's summer wood (and of the rest) the late-summer cloud
 covers (within ``cover_spacings`` x its spacing), what ``detect_change`` decides on. No-change control: the
 summer cloud split into two random halves (independent samples of one surface), compared both ways, must
@@ -122,7 +123,7 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
     pairs: dict = {}
     for world, sid, season, path, truth, sap in truth_clouds(worlds):
         pairs.setdefault((world, sid), {})[season] = (path, truth, sap)
-    found, control, errors, false_lost, false_new = 0, 0, [], 0, 0
+    found, control, errors, break_errors, false_lost, false_new = 0, 0, [], [], 0, 0
     params = ChangeParams(**ccfg)
     for (world, sid), by_season in pairs.items():
         if not {"summer", "late_summer"} <= set(by_season):
@@ -156,14 +157,15 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
         false_new += len(ch.new)  # nothing grew between summer and late summer
         if hit:
             errors.append(float(np.linalg.norm(hit[0].base_xyz - break_xyz)))
+            break_errors.append(float(np.linalg.norm(hit[0].break_xyz - break_xyz)))
         # why a branch is missed: the late-summer cloud near the lost truth nodes, and how much of the lost
         # branch's summer wood (the traits' split) it covers
         wood = SessionTraits.from_traits(traits[0]).wood_points(clouds[0].xyz)
         on_lost = cKDTree(gone).query(wood)[0] < cKDTree(late).query(wood)[0]
         eps = params.cover_spacings * np.median(cKDTree(clouds[1].xyz).query(clouds[1].xyz, k=2)[0][:, 1])
         covered = cKDTree(clouds[1].xyz).query(wood)[0] <= eps
-        where = (f"base {100 * errors[-1]:.1f} cm from the break, length "
-                 f"{hit[0].length_m:.2f} m (truth {truth_len:.2f} m); {len(hit)} lost parts on it, "
+        where = (f"base {100 * errors[-1]:.1f} cm, wood break point {100 * break_errors[-1]:.1f} cm from the break, "
+                 f"length {hit[0].length_m:.2f} m (truth {truth_len:.2f} m); {len(hit)} lost parts on it, "
                  f"{sum(b.length_m for b in hit):.2f} m together") if hit else (
             f"truth {truth_len:.2f} m; the late-summer cloud comes within median "
             f"{100 * np.median(cKDTree(clouds[1].xyz).query(gone)[0]):.1f} cm of its {len(gone)} nodes")
@@ -182,7 +184,8 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
         print(f"{'':10s} {sid}: no-change control (summer halves, both ways): {n_same} lost parts "
               f"({', '.join(f'{x.length_m:.2f} m' for c in same for x in c.lost) or 'none'}), {n_grew} new", flush=True)
     n_pairs = sum({'summer', 'late_summer'} <= set(v) for v in pairs.values())
-    err = (f"base to the truth break median {100 * np.median(errors):.1f} cm, max {100 * np.max(errors):.1f} cm"
+    err = (f"to the truth break: base median {100 * np.median(errors):.1f} cm, max {100 * np.max(errors):.1f} cm; "
+           f"wood break point median {100 * np.median(break_errors):.1f} cm, max {100 * np.max(break_errors):.1f} cm"
            if errors else "none located")
     print(f"broken branch detected in {found}/{n_pairs} saplings ({err}); {false_lost} lost parts off the broken "
           f"branch, {false_new} new parts (none grew); no lost part in {control}/{n_pairs} no-change controls")

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 import open3d as o3d
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import jensenshannon
 
@@ -97,7 +99,8 @@ class ChangeParams:
 class BranchChange:
     branch_id: int  # index of the lost part
     order: int  # branch order where it starts
-    base_xyz: np.ndarray  # (3,) where the branch leaves its parent (input frame of ``before``)
+    base_xyz: np.ndarray  # (3,) skeleton node where the part leaves the present part (input frame of ``before``)
+    break_xyz: np.ndarray  # (3,) where its lost wood meets the present wood (see :func:`break_point`)
     centroid_xyz: np.ndarray  # (3,)
     length_m: float
     n_nodes: int
@@ -118,7 +121,7 @@ class Change:
 
     def summary(self) -> dict:
         def rows(bs):
-            return [{"branch_id": b.branch_id, "order": b.order, "base_xyz": b.base_xyz,
+            return [{"branch_id": b.branch_id, "order": b.order, "base_xyz": b.base_xyz, "break_xyz": b.break_xyz,
                      "centroid_xyz": b.centroid_xyz, "length_m": b.length_m,
                      "n_nodes": b.n_nodes} for b in bs]
         d_a, d_b = self.d_after_to_before, self.d_before_to_after
@@ -226,8 +229,9 @@ def median_spacing(xyz: np.ndarray) -> float:
     return float(np.median(d[:, 1]))
 
 
-def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams) -> np.ndarray:
-    """(K,) per skeleton node: 1 missing, 0 present, −1 no evidence.
+def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams
+                  ) -> tuple[np.ndarray, np.ndarray, list]:
+    """(K,) per skeleton node: 1 missing, 0 present, −1 no evidence; (W,) uncovered wood; each node's wood indices.
 
     A wood point ``w`` of ``tree``'s session is uncovered when ``other`` has no point within
     ``ε = cover_spacings · h`` (``h``: ``other``'s median spacing, so resampling is not change). A node is missing
@@ -241,7 +245,61 @@ def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: Chang
     n_un = np.array([uncovered[i].sum() if i else 0.0 for i in near])
     state = (n_un >= p.min_uncovered_fraction * n).astype(np.int64)
     state[n < p.min_wood_points] = -1
-    return state
+    return state, uncovered > 0, near
+
+
+def wood_pieces(wood: np.ndarray, link_m: float) -> tuple[int, np.ndarray]:
+    """Connected pieces of the points ``wood`` (links shorter than ``link_m``): count and (W,) labels."""
+    pairs = cKDTree(wood).query_pairs(link_m, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(wood), len(wood)))
+    return connected_components(graph, directed=False)
+
+
+@dataclass
+class WoodBody:
+    """The covered wood of the largest connected piece (the tree that is still there, without the few lost-branch
+    points a neighbour's leaf happens to cover), its geodesic distance from its lowest point along the link graph,
+    and the uncovered wood's connected pieces (a lost branch is one piece however the skeleton splits it)."""
+
+    index: np.ndarray  # (P,) indices into the session's wood points
+    geodesic_m: np.ndarray  # (P,)
+    lost_piece: np.ndarray  # (W,) piece label of each uncovered wood point, -1 for covered ones
+    link_m: float
+
+
+def wood_body(wood: np.ndarray, uncovered: np.ndarray, link_spacings: float = 6.0) -> WoodBody:
+    link = link_spacings * median_spacing(wood)
+    lost_piece = np.full(len(wood), -1, dtype=np.int64)
+    if uncovered.any():
+        lost_piece[uncovered] = wood_pieces(wood[uncovered], link)[1]
+    covered = np.flatnonzero(~uncovered)
+    if len(covered) < 2:
+        return WoodBody(covered, np.zeros(len(covered)), lost_piece, link)
+    _, label = wood_pieces(wood[covered], link)
+    body = covered[label == np.bincount(label).argmax()]
+    pts = wood[body]
+    pairs = cKDTree(pts).query_pairs(link, output_type="ndarray")
+    w = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1)
+    graph = sp.coo_matrix((np.maximum(w, 1e-9), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
+    geo = dijkstra(graph, directed=False, indices=int(np.argmin(pts[:, 2])))
+    return WoodBody(body, geo, lost_piece, link)
+
+
+def break_point(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody, fallback: np.ndarray) -> np.ndarray:
+    """Where a lost part broke off: of the present body's points within a link of the lost wood's pieces, the one
+    nearest the base along the body — independent of where the skeleton joins the part to the tree (its MST wires a
+    leafy branch through its leaves, up to 39 cm from the junction on the synthetic plot's s06)."""
+    pieces = np.unique(body.lost_piece[lost_wood])
+    pieces = pieces[pieces >= 0]
+    if len(pieces) == 0 or len(body.index) == 0:
+        return fallback
+    lost = wood[np.isin(body.lost_piece, pieces)]
+    d, _ = cKDTree(lost).query(wood[body.index], k=1, distance_upper_bound=body.link_m, workers=-1)
+    touch = np.flatnonzero(np.isfinite(d))
+    if len(touch) == 0:  # the piece lies apart from the body: its point nearest to it
+        d, j = cKDTree(wood[body.index]).query(lost, k=1, workers=-1)
+        return wood[body.index[j[np.argmin(d)]]]
+    return wood[body.index[touch[np.argmin(body.geodesic_m[touch])]]]
 
 
 def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other: np.ndarray,
@@ -255,7 +313,8 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
     missing nodes are noise. Branch ids are not used, so a lost leader (order 0) is found too.
     """
     nodes = tree.nodes
-    state = missing_nodes(tree, wood, other, p)
+    state, uncovered, near = missing_nodes(tree, wood, other, p)
+    body = wood_body(wood, uncovered)
     _, order = branches(tree)
     length = tree.edge_length
     part = np.full(len(nodes), -1, dtype=np.int64)
@@ -276,8 +335,10 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
         if total < p.min_branch_m or int((state[members] == 1).sum()) < p.min_missing_nodes:
             continue
         base = nodes[tree.parent[r]] if tree.parent[r] >= 0 else nodes[r]
-        out.append(BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, nodes[members].mean(axis=0)),
-                                total, len(members)))
+        lost_wood = np.unique(np.concatenate([np.asarray(near[u], dtype=np.int64) for u in members]))
+        brk = break_point(wood, lost_wood, body, base)
+        out.append(BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, brk),
+                                _apply(T_other, nodes[members].mean(axis=0)), total, len(members)))
     return out
 
 
