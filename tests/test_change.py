@@ -1,13 +1,22 @@
-"""Change between two sessions of an analytic sapling: a removed branch is found where it was."""
+"""Change between two sessions of an analytic sapling and of a generated one (summer → late summer, a first-order
+branch broken off, the neighbours' leaves kept around it): a removed branch is found where it was; a resampled cloud
+changes nothing."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from scipy.spatial import cKDTree
 from test_traits import TREE, analytic_tree
 
 from experiments.traits import read_traits, write_traits
 from sapling_jax.io import Cloud, InputError
+from sapling_jax.synth.mesh import sample_surface
+from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, season_variant
 from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change, kde_distance
 from sapling_jax.traits.measure import measure_traits
 
@@ -46,6 +55,7 @@ def test_lost_branch_detected_and_located(sessions):
     a, b = np.asarray(lost[0], float), np.asarray(lost[1], float)
     found = ch.lost[0]
     assert np.linalg.norm(found.base_xyz - a) < 0.05  # where the branch left the stem
+    assert np.linalg.norm(found.break_xyz - a) < 0.04  # where its wood met the stem's
     assert np.linalg.norm(found.centroid_xyz - (a + b) / 2) < 0.06
     assert found.length_m == pytest.approx(np.linalg.norm(b - a), rel=0.3)
     assert ch.summary()["n_lost_branches"] == 1
@@ -99,3 +109,59 @@ def test_translation_only_icp_recovers_a_known_shift_and_rotation_angle():
     T = np.eye(4)
     T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     assert rotation_deg(T) == pytest.approx(7.0)
+
+
+def test_wood_mask_must_belong_to_the_cloud(sessions):
+    before, _, _, _, tb, _ = sessions
+    st = SessionTraits.from_traits(tb)
+    assert st.wood is not None and len(st.wood_points(before.xyz)) == int(st.wood.sum())
+    with pytest.raises(ValueError, match="wood mask"):
+        st.wood_points(before.xyz[:-1])
+
+
+# ---------------------------------------------------------------- generated sapling, summer -> late summer
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def surface(sapling, seed: int) -> Cloud:
+    mesh = sapling_mesh(sapling, 1, np.random.default_rng(seed))
+    xyz, _, face = sample_surface(mesh, 25_000.0, np.random.default_rng(seed + 1))
+    return Cloud(xyz, labels=mesh.labels[face].astype(np.int32))
+
+
+@pytest.fixture(scope="module")
+def broken():
+    """A 0.8 m broadleaf in summer, resampled in summer, and in late summer (7 % of the leaves dropped, the first-order
+    branch ``_branch_to_break`` picks gone past its stub) with the project's traits config; the truth break point
+    (the stub's end) and the summer graph nodes that are gone."""
+    with initialize_config_dir(str(REPO / "configs"), version_base=None):
+        cfg = OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits, resolve=True)
+    cfg["ground_z"] = 0.0
+    s = grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(2))
+    summer, late = season_variant(s, "summer"), season_variant(s, "late_summer")
+    clouds = [surface(summer, 10), surface(late, 20), surface(summer, 30)]
+    d, _ = cKDTree(late.graph.xyz).query(summer.graph.xyz)
+    gone = summer.graph.xyz[d > 1e-9]
+    d_stub, i_stub = cKDTree(late.graph.xyz).query(gone)
+    return clouds, [measure_traits(c, cfg) for c in clouds], late.graph.xyz[i_stub[np.argmin(d_stub)]], gone
+
+
+def test_broken_branch_hidden_by_leaves_is_found_at_its_stub(broken):
+    (before, after, _), (tb, ta, _), break_xyz, gone = broken
+    # the hard case: the late-summer cloud (neighbouring leaves) still comes within 3 cm of the lost branch
+    assert np.median(cKDTree(after.xyz).query(gone)[0]) < 0.03
+    ch = detect_change(before.xyz, tb, after.xyz, ta, ChangeParams(), before.labels, after.labels)
+    assert len(ch.lost) >= 1 and ch.new == []
+    for part in ch.lost:  # every lost part is the broken branch, broken off at its stub
+        assert np.linalg.norm(part.break_xyz - break_xyz) < 0.05
+        assert np.linalg.norm(part.base_xyz - break_xyz) < 0.08
+    assert sum(p.length_m for p in ch.lost) > 0.5 * np.linalg.norm(np.ptp(gone, axis=0))
+
+
+def test_resampled_generated_sapling_loses_and_gains_nothing(broken):
+    (before, _, again), (tb, _, tc), _, _ = broken
+    for x, tx, y, ty in ((before, tb, again, tc), (again, tc, before, tb)):
+        ch = detect_change(x.xyz, tx, y.xyz, ty, ChangeParams(), x.labels, y.labels)
+        assert ch.lost == [] and ch.new == []
+        np.testing.assert_allclose(ch.T_B_A, np.eye(4), atol=2e-3)  # one frame: the shared bole agrees
