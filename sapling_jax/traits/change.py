@@ -178,8 +178,7 @@ def icp(source: np.ndarray, target: np.ndarray, p: ChangeParams, centre: np.ndar
     drifts along it (24° on the synthetic demo's s02 summer → late summer, which turned every branch into a
     lost and a new one). Sessions share the plot map's frame, so a rotation above ``icp_max_rotation_deg``
     is drift: the fit falls back to a translation-only ICP (at 5° a 4.7° yaw of the synthetic plot's s06 passed and
-    moved its crown 7 cm). The result is kept only where it lowers the
-    inlier RMSE of the identity by ``min_gain``.
+    moved its crown 7 cm). The result is kept only where it lowers the inlier RMSE of the identity by ``min_gain``.
     """
     reg_ = o3d.pipelines.registration
 
