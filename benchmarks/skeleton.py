@@ -48,7 +48,7 @@ from scipy.spatial import cKDTree  # noqa: E402
 from sapling_jax.io import read_cloud, write_figure, write_json  # noqa: E402
 from sapling_jax.traits.bifurcations import bifurcation_points, match_junctions  # noqa: E402
 from sapling_jax.traits.height import stem_height  # noqa: E402
-from sapling_jax.traits.measure import skeletonize  # noqa: E402
+from sapling_jax.traits.measure import leaf_points, skeletonize  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PC_SKELETOR_MS = (1.1, 1.7)
@@ -90,13 +90,16 @@ def plot_junctions(path: Path, title: str, sk, offset: np.ndarray, groups_xyz: n
     write_figure(path, fig)
 
 
-def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None) -> dict:
+def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, leaf_cfg: dict | None = None) -> dict:
+    """One truth cloud; ``leaf_cfg``: the traits' ``leaf`` options, whose wood model gives the leaf mask that
+    ``spur_leaf_share`` needs (timed with the skeleton)."""
     cloud = read_cloud(cloud_path)
     offset = cloud.xyz.mean(axis=0)
     xyz = cloud.xyz - offset
     h = stem_height(xyz, float(sap["position_W"][2]) - offset[2])
     t_cpu, t_wall = time.process_time(), time.perf_counter()
-    sk = skeletonize(xyz, cfg, height_m=h.height_m)
+    sk = skeletonize(xyz, cfg, height_m=h.height_m,
+                     leaf=None if leaf_cfg is None else lambda: leaf_points(xyz, leaf_cfg, h))
     cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
     groups_xyz = bifurcation_points(sk.tree, sk.join_m)
     graph = json.loads((cloud_path.parent / "graph.json").read_text())
@@ -108,6 +111,15 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None) ->
             "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
             "n_contracted": len(sk.contraction.points), "iterations": sk.contraction.iterations, "cpu_s": cpu,
             "wall_s": wall, **vars(match_junctions(groups_xyz + offset, truth_xyz[tj], MATCH_M))}
+
+
+def traits_leaf_config() -> dict:
+    """``configs/traits.yaml``'s ``traits.leaf`` (the wood model the traits stage uses)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(REPO / "configs"), version_base=None):
+        return OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits.leaf, resolve=True)
 
 
 def change(worlds: list[Path], overrides: list[str]) -> None:
@@ -211,13 +223,14 @@ def main() -> None:
         k, v = kv.split("=", 1)
         cfg[k] = yaml.safe_load(v)
     fit = {tuple(f.split(":")) for f in args.fit}
+    leaf_cfg = traits_leaf_config() if cfg.get("spur_leaf_share") is not None else None
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
           f"{'ms/cpt':>6s} {'split':>5s} {'false':>5s} {'miss':>5s}")
     for world, sid, season, path, truth, sap in truth_clouds(args.worlds):
         plot = None if args.plots is None else args.plots / f"junctions-{world.name}-{sid}-{season}.png"
-        r = measure(path, sap, cfg, plot)
+        r = measure(path, sap, cfg, plot, leaf_cfg)
         row = {"world": world.name, "sapling": sid, "season": season, "species": truth["species"],
                "fit": bool({(world.name, season), (world.name, season, sid)} & fit),
                "truth_deg3": truth["bifurcations_deg3"],

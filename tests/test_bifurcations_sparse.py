@@ -9,7 +9,10 @@ Conifer: three 0.8 m needled conifers (summer) at ≈ 20 000 points/m² (as the 
 are no sheets, so the same rule applies. Measured: Σ(deg − 2) 102/90 pooled (without the rule 28/90: the
 contraction retracts the needled twigs). deg3 84/54 (``match_junctions`` at 4 cm against the truth graph):
 17 split (a whorl, one truth node of degree 5–7, met by its branches at nodes up to 7 cm apart), 23 false
-(needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed.
+(needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed. Twigs of
+needle-only nodes pruned (``spur_leaf_share`` 0.9): with the truth leaf labels deg3 68/54, 13 split, 13 false,
+8 missed; with the traits' wood model's leaf mask (what ``measure_traits`` uses) 70/54, 12 split, 19 false,
+9 missed (3 true junctions lost: the model calls the wood of some needled twigs leaf).
 """
 
 from __future__ import annotations
@@ -21,19 +24,33 @@ import pytest
 import yaml
 
 from sapling_jax.synth.mesh import sample_surface
-from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, sapling_traits, season_variant
-from sapling_jax.traits.measure import skeletonize
+from sapling_jax.synth.sapling import (
+    LEAF,
+    SaplingSpec,
+    graph_in_W,
+    grow_sapling,
+    sapling_mesh,
+    sapling_traits,
+    season_variant,
+)
+from sapling_jax.traits.bifurcations import bifurcation_points, match_junctions
+from sapling_jax.traits.height import stem_height
+from sapling_jax.traits.measure import leaf_points, skeletonize
 from sapling_jax.traits.skeleton import LbcParams, _eigen, linear_points, linearity, sample_for_contraction, sheet_share
 
 ACCURATE = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/skeleton/accurate.yaml").read_text())
 
 
 def truth_cloud(spec: SaplingSpec, season: str, seed: int, density: float) -> tuple[np.ndarray, dict]:
-    """Surface samples of a generated sapling (centred) and its truth traits."""
+    """Surface samples of a generated sapling (centred) and its truth traits, with its points' ``leaf`` mask and
+    its branch nodes of degree >= 3 (``junctions``, same frame)."""
     s = season_variant(grow_sapling("s", spec, np.zeros(3), np.random.default_rng(seed)), season)
     mesh = sapling_mesh(s, 1, np.random.default_rng(seed + 1))
     xyz, _, face = sample_surface(mesh, density, np.random.default_rng(seed + 2))
-    return xyz - xyz.mean(axis=0), sapling_traits(s, mesh, mesh.labels[face])
+    centre = xyz.mean(axis=0)
+    junctions = graph_in_W(s)["nodes_xyz"][s.graph.degree() >= 3] - centre
+    return xyz - centre, {**sapling_traits(s, mesh, mesh.labels[face]), "leaf": mesh.labels[face] == LEAF,
+                          "junctions": junctions}
 
 
 @pytest.fixture(scope="module")
@@ -127,3 +144,44 @@ def test_a_noisy_cloud_without_sheets_or_curves_keeps_the_strict_threshold():
     bare, _ = twig_and_leaf_points(rng, 0)
     gated = linear_points(bare, 10, 0.9, ACCURATE["max_sheets"], ACCURATE["bare_freeze"], ACCURATE["min_curves"])
     assert np.array_equal(gated, linearity(bare, 10) >= ACCURATE["bare_freeze"])
+
+
+def junction_errors(clouds, cfg, leaf) -> np.ndarray:
+    """Pooled (deg3, split, false, missed) at 4 cm against the truth junctions; ``leaf(xyz, t)``: the leaf mask."""
+    out = np.zeros(4, dtype=np.int64)
+    for xyz, t in clouds:
+        sk = skeletonize(xyz, cfg, height_m=t["height_m"], leaf=leaf(xyz, t))
+        m = match_junctions(bifurcation_points(sk.tree, sk.join_m), t["junctions"], 0.04)
+        out += (sk.bifurcations.deg3, m.split, m.false, m.missed)
+    return out
+
+
+def traits_leaf_config() -> dict:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(Path(__file__).resolve().parents[1] / "configs"), version_base=None):
+        return OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits.leaf, resolve=True)
+
+
+def test_needle_spurs_are_pruned_without_losing_true_junctions(conifers):
+    t3 = sum(t["bifurcations_deg3"] for _, t in conifers)
+    assert ACCURATE["spur_leaf_share"] == 0.9
+    before = junction_errors(conifers, ACCURATE, lambda xyz, t: None)
+    truth = junction_errors(conifers, ACCURATE, lambda xyz, t: t["leaf"])
+    lcfg = traits_leaf_config()
+    model = junction_errors(conifers, ACCURATE, lambda xyz, t: leaf_points(xyz, lcfg, stem_height(xyz)))
+    for after in (truth, model):
+        assert after[0] < before[0] and after[0] >= t3, (before, after, t3)  # fewer, whorls still split
+        assert after[2] < before[2] and after[1:].sum() < before[1:].sum(), (before, after)
+    assert truth[2] <= 0.7 * before[2] and truth[3] <= before[3] + 2, (before, truth)  # false go, true stay
+
+
+def test_needle_spur_pruning_leaves_bare_twigs_alone(winter):
+    """Bare winter clouds are clouds of curves too: a leaf mask that marks nothing must change nothing, and
+    neither does the wood model's (bare twigs are wood)."""
+    lcfg = traits_leaf_config()
+    before = junction_errors(winter, ACCURATE, lambda xyz, t: None)
+    assert np.array_equal(junction_errors(winter, ACCURATE, lambda xyz, t: t["leaf"]), before)
+    after = junction_errors(winter, ACCURATE, lambda xyz, t: leaf_points(xyz, lcfg, stem_height(xyz)))
+    assert abs(after[0] - before[0]) <= 1 and after[3] <= before[3] + 1, (before, after)

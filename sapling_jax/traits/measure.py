@@ -11,11 +11,12 @@ graph; the vertical profile of the leaf points. Coordinates are re-centred on th
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.errors import InputError
@@ -23,7 +24,7 @@ from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bi
 from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
 from sapling_jax.traits.features import neighbours, point_features
 from sapling_jax.traits.height import Height, stem_height
-from sapling_jax.traits.leafwood import segment_from_config
+from sapling_jax.traits.leafwood import segment_from_config, voxel_model_from_config, voxel_wood_probability
 from sapling_jax.traits.profile import Profile, vertical_profile
 from sapling_jax.traits.segmentation import (
     LeafWood,
@@ -34,7 +35,16 @@ from sapling_jax.traits.segmentation import (
     wood_scores,
 )
 from sapling_jax.traits.skeleton import Contraction, LbcParams, contract, voxel_down_sample
-from sapling_jax.traits.topology import Topology, TreeGraph, build_tree, collapse, farthest_point_sample, prune
+from sapling_jax.traits.topology import (
+    Topology,
+    TreeGraph,
+    build_tree,
+    collapse,
+    farthest_point_sample,
+    node_share,
+    prune,
+    prune_spurs,
+)
 
 MIN_POINTS = 50
 # The paper's operating points (used where the config names none): accurate skeleton, over-skeleton.
@@ -121,22 +131,25 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     cfg = dict(cfg or {})
     names = {f.name for f in fields(LbcParams)}
     unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
-                                    "prune_height_fraction", "node_voxels", "join_voxels"}
+                                    "prune_height_fraction", "node_voxels", "join_voxels", "spur_leaf_share"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
 
 
 def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), progress: bool = False,
-                height_m: float | None = None) -> Skeleton:
+                height_m: float | None = None, leaf: np.ndarray | Callable[[], np.ndarray] | None = None) -> Skeleton:
     """Contraction → nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
-    sapling's height, for ``prune_length_m: height``).
+    sapling's height, for ``prune_length_m: height``; ``leaf``: (N,) leaf mask of ``xyz``, or a function giving
+    it, called only where ``spur_leaf_share`` applies).
 
     Nodes: with ``node_voxels`` the means of the contracted points on a grid of ``node_voxels`` × the
     contraction voxel (the node spacing follows the sampling, so a sparse winter cloud keeps as many nodes per
     metre of branch as a leafy one); else PC-Skeletor's ``fps_fraction`` farthest points (a share of the points:
     34 nodes for the 346 points of a 0.54 m winter sapling with 16 tips). Junctions within ``join_voxels`` ×
-    the voxel along the tree count as one bifurcation."""
+    the voxel along the tree count as one bifurcation. With ``spur_leaf_share`` and ``leaf``, on a cloud of curves
+    (at least ``min_curves`` of the contracted points frozen: bare or needled, not broad-leaved) twigs whose
+    every node stands for more than this share of leaf points are removed too (:func:`prune_spurs`)."""
     cfg = dict(cfg or {})
     c = contract(xyz, lbc_params(cfg), progress=progress)
     if cfg.get("node_voxels") is not None:
@@ -149,7 +162,26 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m,
                                   height_m, float(cfg.get("prune_height_fraction", 0.031)))
     pruned = prune(tree, length)
+    curves = c.n_frozen > 0 and c.n_frozen >= float(cfg.get("min_curves", 0.0)) * len(c.points)
+    if cfg.get("spur_leaf_share") is not None and curves:
+        leaf = leaf() if callable(leaf) else leaf
+        if leaf is not None:
+            point_leaf = np.asarray(leaf, dtype=bool)[cKDTree(xyz).query(c.points)[1]]  # voxel means: nearest
+            share = node_share(pruned.nodes, c.contracted, point_leaf)
+            pruned = prune_spurs(pruned, share, float(cfg["spur_leaf_share"]))
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
+
+
+def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height) -> np.ndarray | None:
+    """(N,) leaf mask by the ``features`` rule's voxel wood model (``P(wood) <=`` its threshold; ground is not
+    leaf), or None where ``leaf_cfg`` names no voxel model."""
+    model_cfg = leaf_cfg.get("model") or {}
+    if leaf_cfg.get("rule") != "features" or model_cfg.get("voxel_m") is None:
+        return None
+    model = voxel_model_from_config(model_cfg)
+    p, _ = voxel_wood_probability(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z)
+    threshold = leaf_cfg.get("threshold", "model")
+    return np.nan_to_num(p, nan=np.inf) <= float(model.threshold if threshold == "model" else threshold)
 
 
 def prune_length(value, voxels: float, voxel_m: float, height_m: float | None = None,
@@ -209,8 +241,9 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
 
     t = time.perf_counter()
     try:
-        accurate = skeletonize(xyz, cfg.get("accurate", ACCURATE), cfg.get("pruning_curve_m", (0.0,)), progress,
-                               height.height_m)
+        acfg = cfg.get("accurate", ACCURATE)
+        accurate = skeletonize(xyz, acfg, cfg.get("pruning_curve_m", (0.0,)), progress, height.height_m,
+                               lambda: leaf_points(xyz, cfg.get("leaf", {}), height))
         seconds["skeleton_accurate"] = time.perf_counter() - t
         t = time.perf_counter()
         over = skeletonize(xyz, cfg.get("segmentation", SEGMENTATION), (0.0,), progress)

@@ -100,6 +100,11 @@ def _join_components(nodes: np.ndarray, graph: sp.csr_matrix) -> sp.csr_matrix:
                 graph[a, b] = max(d[i], 1e-12)
 
 
+def node_labels(nodes: np.ndarray, contracted: np.ndarray) -> np.ndarray:
+    """(M,) the node each contracted point stands for: its nearest node (Cao et al. 2010 §5)."""
+    return cKDTree(nodes).query(contracted)[1].astype(np.int64)
+
+
 def build_tree(nodes: np.ndarray, k: int = 15) -> TreeGraph:
     """MST over the kNN graph of ``nodes`` (K, 3), joined into one tree rooted at the lowest node."""
     nodes = np.asarray(nodes, dtype=np.float64)
@@ -136,6 +141,28 @@ def _tip_chains(tree: TreeGraph) -> list[tuple[int, list[int], float]]:
     return out
 
 
+def _drop_twigs(tree: TreeGraph, is_twig) -> TreeGraph:
+    """Remove terminal chains with ``is_twig(chain, length)`` (chain: original node ids), repeatedly, keeping
+    each junction's longest chain where all of its children would go (no branch is shortened)."""
+    ids = np.arange(len(tree.nodes))
+    while True:
+        deg = tree.degree
+        by_junction: dict[int, list[tuple[list[int], float]]] = {}
+        for j, chain, total in _tip_chains(tree):
+            if is_twig(ids[chain], total):
+                by_junction.setdefault(j, []).append((chain, total))
+        drop = np.zeros(len(tree.nodes), dtype=bool)
+        for j, short in by_junction.items():
+            n_child = deg[j] - (0 if j == tree.root else 1)
+            if len(short) >= n_child:  # all children are twigs: keep the longest
+                short = sorted(short, key=lambda s: s[1])[:-1]
+            for chain, _ in short:
+                drop[chain] = True
+        if not drop.any():
+            return tree
+        tree, ids = tree.subset(~drop), ids[~drop]
+
+
 def prune(tree: TreeGraph, min_length: float) -> TreeGraph:
     """Remove terminal twigs shorter than ``min_length`` m, repeatedly, keeping each branch's longest twig.
 
@@ -144,23 +171,23 @@ def prune(tree: TreeGraph, min_length: float) -> TreeGraph:
     """
     if min_length <= 0:
         return tree
-    while True:
-        chains = _tip_chains(tree)
-        deg = tree.degree
-        by_junction: dict[int, list[tuple[list[int], float]]] = {}
-        for j, chain, total in chains:
-            if total < min_length:
-                by_junction.setdefault(j, []).append((chain, total))
-        drop = np.zeros(len(tree.nodes), dtype=bool)
-        for j, short in by_junction.items():
-            n_child = deg[j] - (0 if j == tree.root else 1)
-            if len(short) >= n_child:  # all children are short twigs: keep the longest
-                short = sorted(short, key=lambda s: s[1])[:-1]
-            for chain, _ in short:
-                drop[chain] = True
-        if not drop.any():
-            return tree
-        tree = tree.subset(~drop)
+    return _drop_twigs(tree, lambda chain, total: total < min_length)
+
+
+def node_share(nodes: np.ndarray, contracted: np.ndarray, flag: np.ndarray) -> np.ndarray:
+    """(K,) share of the contracted points standing for each node (:func:`node_labels`) with ``flag`` (M,) set
+    (0 where a node stands for none)."""
+    label = node_labels(nodes, contracted)
+    n = np.bincount(label, minlength=len(nodes))
+    return np.bincount(label, weights=np.asarray(flag, dtype=np.float64), minlength=len(nodes)) / np.maximum(n, 1)
+
+
+def prune_spurs(tree: TreeGraph, share: np.ndarray, max_share: float) -> TreeGraph:
+    """Remove terminal twigs every node of which has ``share`` (K,) above ``max_share``, at any length.
+
+    With ``share`` the leaf share of the points behind each node: a twig made of needles only is the contracted
+    needle envelope of its parent branch (a spur), not a branch; a real branch's nodes stand for its wood too."""
+    return _drop_twigs(tree, lambda chain, total: bool(np.all(share[chain] > max_share)))
 
 
 @dataclass

@@ -46,6 +46,18 @@ fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point 
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
 join_voxels: 2.0           # junctions within 2 x the voxel (16 mm) along the tree are one bifurcation
+spur_leaf_share: 0.9       # on a cloud of curves (>= min_curves frozen: bare, needled) twigs whose every node stands
+# for > 90 % leaf points (traits' wood model) are pruned at any length: the conifer's needle spurs. 0.9 a priori
+# (0.7: same fit cloud, 0.5: -1 true junction on 2 bare clouds). 22 truth clouds: deg3 13/22 within 10 % (=), mean
+# |err| 11.3 -> 10.3 %, junctions split/false/missed 99/316/320 -> 98/311/320 (conifer 13/32/12 -> 12/27/12,
+# nothing else moves); conifer deg3 +50/+39/+19 -> +42/+32/+12 %, but its sum +2/+2/-14 -> -7/-4/-21 %: the sum
+# was right by false spurs cancelling missed tips. Ungated (leafy broadleaf too) 3/22, 38 %: leafy twigs are
+# leaf-only nodes. Measured and rejected on the same benchmark (mean |deg3 err|, split/false/missed):
+# Cao's connectivity surgery (edges only where the input points behind two nodes are kNN neighbours, 8 within
+# 2 voxels) 15.3 %, 110/332/306; 3 voxels 13.5 %, 110/324/310; edges needing input points within 1-2 voxels
+# of their midpoints 20-43 %, more false (stem axes lie a radius from any point); twigs shorter than 0.75-2 x
+# the junction's envelope radius 16.5-38 %; laterals re-hung where their fitted axis meets the parent
+# 10.9 %, 96/307/324 (noise); node grid 1.0 / 2.0 voxels 14.6 / 13.6 %; knn 6 / 30 12.0 / 11.3 %.
 prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
 # freeze on/off, node grid (12/16 mm vs FPS), join (0/16 mm) and this fraction were chosen together on the synthetic
 # plot's 6 summer clouds (0.54-2.55 m, one conifer) only; tau 0.9 a priori (0.8 also freezes leaf points: +106..+161 %
