@@ -23,7 +23,7 @@ API other stages use:
 - ``renderer.render_rays(model, field_params, origins, dirs, image_idx, grid, spec, key=None,
   background=None, active=None)`` — pure, jit/grad-safe (``spec = result.scene.render`` or
   ``result.scene.eval_render()``; ``image_idx = -1`` is the mean appearance); ``rgb, depth, depth_median,
-  acc, ray_complete`` per ray, ``weights``/``t`` per packed sample (B,), not (R, S);
+  acc, ray_complete, t_near, t_far`` per ray, ``weights``/``t`` per packed sample (B,), not (R, S);
   ``renderer.render_camera_rays(...)`` renders a whole view in chunks.
 - ``pose_refine.refine_poses(model, params, grid, spec, T0 (M,4,4), d_cam [M], rgb [M], steps, lr, lr_final,
   n_rays) -> (T, losses)`` — test views' poses with the field frozen (eval and the coupling ablation).

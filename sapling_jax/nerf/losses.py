@@ -1,8 +1,9 @@
 """Training losses over a ray batch (means over the rays selected by ``mask``).
 
 - photometric: Huber ``ρ_δ(r) = ½r²`` for ``|r| ≤ δ`` else ``δ(|r| − ½δ)`` (instant-ngp) or L2;
-- distortion (Mip-NeRF 360, eq. 15): ``L_dist = Σ_ij w_i w_j |s_i − s_j| + ⅓ Σ_i w_i² Δs_i`` in the O(S) form
-  ``2 Σ_i w_i (s_i W_{<i} − (ws)_{<i}) + ⅓ Σ_i w_i² Δs_i`` (``W_{<i} = Σ_{j<i} w_j``, ``(ws)_{<i} = Σ_{j<i} w_j s_j``),
+- distortion (Mip-NeRF 360, Barron et al. 2022): ``L_dist = Σ_ij w_i w_j |s_i − s_j| + ⅓ Σ_i w_i² Δs_i``
+  in the O(S) form ``2 Σ_i w_i (s_i W_{<i} − (ws)_{<i}) + ⅓ Σ_i w_i² Δs_i`` (``W_{<i} = Σ_{j<i} w_j``,
+  ``(ws)_{<i} = Σ_{j<i} w_j s_j``),
   on the normalised ray distance ``s = (g(t) − g(t_n)) / (g(t_f) − g(t_n))`` with ``g`` the identity (a bounded
   scene, no contraction) and ``[t_n, t_f]`` the ray's own interval through the marching box: ``s_i = (t_i − t_n)/ℓ``,
   ``Δs_i = δ/ℓ``, ``ℓ = max(t_f − t_n, δ)`` (:func:`~.render.packed_normalised_distance`). ``L_dist`` is then a number
