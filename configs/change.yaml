@@ -22,7 +22,8 @@ change:
   icp_max_rotation_deg: 1.0 # yaw about a stem on flat ground is unobservable: above this, translation-only ICP
   cover_spacings: 3.0       # a wood point is covered when the other cloud has a point within 3 x its median spacing
   cover_radius_m: 0.03      # a skeleton node's evidence: the session's wood points within this radius ...
-  min_wood_points: 3        # ... at least this many (fewer: no evidence, the node follows its parent)
+  min_wood_points: 5        # ... at least this many (fewer: no evidence, the node follows its parent; 3 let a
+                            #   sparse twig tip of one half of a resampled cloud read as lost)
   min_uncovered_fraction: 0.5  # ... a node is missing when this share of them is uncovered
   min_missing_nodes: 2      # a lost subtree needs this many missing nodes ...
   min_branch_m: 0.08        # ... and this length (shorter: noise)

@@ -89,7 +89,7 @@ class ChangeParams:
     icp_max_rotation_deg: float = 1.0
     cover_spacings: float = 3.0
     cover_radius_m: float = 0.03
-    min_wood_points: int = 3
+    min_wood_points: int = 5
     min_uncovered_fraction: float = 0.5
     min_missing_nodes: int = 2
     min_branch_m: float = 0.08
