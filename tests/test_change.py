@@ -122,6 +122,7 @@ def test_wood_mask_must_belong_to_the_cloud(sessions):
 # ---------------------------------------------------------------- generated sapling, summer -> late summer
 
 REPO = Path(__file__).resolve().parents[1]
+WOOD_MODEL = "traits/wood@traits.leaf.model=mixed_flow_extent"
 
 
 def surface(sapling, seed: int) -> Cloud:
@@ -135,8 +136,10 @@ def broken():
     """A 0.8 m broadleaf in summer, resampled in summer, and in late summer (7 % of the leaves dropped, the first-order
     branch ``_branch_to_break`` picks gone past its stub) with the project's traits config; the truth break point
     (the stub's end) and the summer graph nodes that are gone."""
+    # the wood model pinned (the one the cover thresholds were measured with) so a change of the default is not
+    # mistaken for a change of the sapling
     with initialize_config_dir(str(REPO / "configs"), version_base=None):
-        cfg = OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits, resolve=True)
+        cfg = OmegaConf.to_container(compose("traits", overrides=["cloud=none", WOOD_MODEL]).traits, resolve=True)
     cfg["ground_z"] = 0.0
     s = grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(2))
     summer, late = season_variant(s, "summer"), season_variant(s, "late_summer")
