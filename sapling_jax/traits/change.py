@@ -13,9 +13,10 @@
    ``min_uncovered_fraction`` of the ``B`` wood points within ``cover_radius_m`` of it are uncovered (at least
    ``min_wood_points`` of them; fewer: no evidence, the node follows its parent). Each maximal missing subtree
    at least ``min_branch_m`` long with ``min_missing_nodes`` nodes of evidence is a lost branch, located at the node
-   where it leaves the present part. New branches: the same from ``A`` to ``B``. Leaves of neighbouring branches
-   that fill the space of a lost branch do not cover its bark: on the synthetic plot's s01 the late-summer cloud
-   stays within 1.5 cm of every lost skeleton node, but covers 7 % of the lost wood (≥ 96 % of the kept wood).
+   where it leaves the present part (``base_xyz``) and where its uncovered wood meets the present wood nearest the
+   base (``break_xyz``, :func:`break_point`). New branches: the same from ``A`` to ``B``. Leaves of neighbouring
+   branches that fill the space of a lost branch do not cover its bark: on the synthetic plot's s01 the late-summer
+   cloud stays within 1.5 cm of the lost skeleton nodes, but covers ≤ 7 % of the lost wood (≥ 96 % of the kept wood).
 4. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
 
 Each session enters as :class:`SessionTraits` — what change needs of the traits stage's result (the accurate
@@ -267,6 +268,8 @@ class WoodBody:
 
 
 def wood_body(wood: np.ndarray, uncovered: np.ndarray, link_spacings: float = 6.0) -> WoodBody:
+    """:class:`WoodBody` of one session's wood, links ``link_spacings`` × its median spacing (6: ~2 cm on truth clouds,
+    where 3 left the predicted wood in hundreds of pieces)."""
     link = link_spacings * median_spacing(wood)
     lost_piece = np.full(len(wood), -1, dtype=np.int64)
     if uncovered.any():
