@@ -17,7 +17,20 @@ report no lost part.
 Junctions: each skeleton bifurcation (a ``join_voxels`` group, at its mean position) is matched to the truth
 graph's degree ≥ 3 nodes within 4 cm: ``split`` counts groups beyond the first on one truth node, ``false``
 groups with no truth node near, ``missed`` truth nodes with no group near. ``--plots DIR``: per cloud a PNG of
-the skeleton, the truth graph and both sets of junctions.
+the skeleton, the truth graph and both sets of junctions. ``spur_leaf_share`` needs a leaf mask: the traits
+stage's wood model (``configs/traits.yaml`` ``traits.leaf``) gives it, timed with the skeleton.
+
+Topology structure (issue 8; all 22 clouds, mean |deg3 err|, split/false/missed; before 11.3 %, 99/316/320):
+the false and missed junctions of the leafy clouds are mostly one junction displaced (a false one lies a median
+5.6 cm from a truth junction, a missed one 5.5 cm from a skeleton junction) because the contracted leaf envelope
+pulls the nodes off the wood (median 2.1 cm, 90 % 4.3 cm from the truth axes; 301 of the 397 terminal twigs of
+those clouds follow no truth branch within 3 cm). Connectivity surgery (Cao §5: edges only between nodes whose
+input points are neighbours) 13.5–19.1 %, 110/324/310 at best: touching leaves and needles connect the input
+too; edges through empty space dropped 20–43 % (the axis lies a radius from any input point); twigs shorter
+than 0.75–2 envelope radii pruned 16.5–38 %; laterals re-hung where their axis meets the parent 10.9 %,
+96/307/324. Kept: short needle-only twigs pruned on clouds of curves (``spur_leaf_share``) 10.4 %, 98/312/320.
+Conifer bridges (edges joining truth branches > 3 edge lengths + 3 cm apart along the truth graph): 20–29 per
+cloud with or without surgery; two prongs 1–2 cm apart contract onto one midline (``tests/test_topology.py``).
 
 For every truth cloud ``WORLD/ground_truth/saplings/<id>/<season>/cloud.ply`` (default worlds: the demo's
 ``/tmp/demo_run/world`` and the plot's ``/tmp/plotw``) the height (above the world's ground under the sapling)

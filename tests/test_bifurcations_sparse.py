@@ -9,8 +9,8 @@ Conifer: three 0.8 m needled conifers (summer) at ≈ 20 000 points/m² (as the 
 are no sheets, so the same rule applies. Measured: Σ(deg − 2) 102/90 pooled (without the rule 28/90: the
 contraction retracts the needled twigs). deg3 84/54 (``match_junctions`` at 4 cm against the truth graph):
 17 split (a whorl, one truth node of degree 5–7, met by its branches at nodes up to 7 cm apart), 23 false
-(needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed. Twigs of
-needle-only nodes pruned (``spur_leaf_share`` 0.9): with the truth leaf labels deg3 68/54, 13 split, 13 false,
+(needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed. Twigs under
+6.4 cm of needle-only nodes pruned (``spur_leaf_share`` 0.9, ``spur_max_voxels`` 8): with the truth leaf labels deg3 68/54, 13 split, 13 false,
 8 missed; with the traits' wood model's leaf mask (what ``measure_traits`` uses) 70/54, 12 split, 19 false,
 9 missed (3 true junctions lost: the model calls the wood of some needled twigs leaf).
 """
@@ -157,16 +157,15 @@ def junction_errors(clouds, cfg, leaf) -> np.ndarray:
 
 
 def traits_leaf_config() -> dict:
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    with initialize_config_dir(str(Path(__file__).resolve().parents[1] / "configs"), version_base=None):
-        return OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits.leaf, resolve=True)
+    """The ``features`` leaf rule with the voxel wood model the traits used when this was measured."""
+    model = yaml.safe_load((Path(__file__).resolve().parents[1] / "configs/traits/wood/mixed_flow_extent.yaml")
+                           .read_text())
+    return {"rule": "features", "threshold": "model", "model": model}
 
 
 def test_needle_spurs_are_pruned_without_losing_true_junctions(conifers):
     t3 = sum(t["bifurcations_deg3"] for _, t in conifers)
-    assert ACCURATE["spur_leaf_share"] == 0.9
+    assert (ACCURATE["spur_leaf_share"], ACCURATE["spur_max_voxels"]) == (0.9, 8)
     before = junction_errors(conifers, ACCURATE, lambda xyz, t: None)
     truth = junction_errors(conifers, ACCURATE, lambda xyz, t: t["leaf"])
     lcfg = traits_leaf_config()

@@ -102,6 +102,7 @@ def test_prune_spurs_removes_leaf_only_twigs_at_any_length_and_keeps_branches_wi
     share[8] = 0.95  # now the branch is leaf-only too: both side twigs go, the stem stays whole
     out = prune_spurs(tree, share, 0.9)
     assert count_bifurcations(out).deg3 == 0 and len(out.nodes) == 8
+    assert len(prune_spurs(tree, share, 0.9, max_length=0.05).nodes) == 11  # only the 4 cm spur is short enough
     # where every child of a junction is leaf-only, the longest stays (no branch is shortened)
     share[:] = 1.0
     out = prune_spurs(tree, share, 0.9)

@@ -131,7 +131,8 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     cfg = dict(cfg or {})
     names = {f.name for f in fields(LbcParams)}
     unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
-                                    "prune_height_fraction", "node_voxels", "join_voxels", "spur_leaf_share"}
+                                    "prune_height_fraction", "node_voxels", "join_voxels", "spur_leaf_share",
+                                    "spur_max_voxels"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
@@ -148,8 +149,9 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     metre of branch as a leafy one); else PC-Skeletor's ``fps_fraction`` farthest points (a share of the points:
     34 nodes for the 346 points of a 0.54 m winter sapling with 16 tips). Junctions within ``join_voxels`` ×
     the voxel along the tree count as one bifurcation. With ``spur_leaf_share`` and ``leaf``, on a cloud of curves
-    (at least ``min_curves`` of the contracted points frozen: bare or needled, not broad-leaved) twigs whose
-    every node stands for more than this share of leaf points are removed too (:func:`prune_spurs`)."""
+    (at least ``min_curves`` of the contracted points frozen: bare or needled, not broad-leaved) twigs shorter
+    than ``spur_max_voxels`` × the voxel whose every node stands for more than this share of leaf points are
+    removed too (:func:`prune_spurs`)."""
     cfg = dict(cfg or {})
     c = contract(xyz, lbc_params(cfg), progress=progress)
     if cfg.get("node_voxels") is not None:
@@ -168,7 +170,8 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
         if leaf is not None:
             point_leaf = np.asarray(leaf, dtype=bool)[cKDTree(xyz).query(c.points)[1]]  # voxel means: nearest
             share = node_share(pruned.nodes, c.contracted, point_leaf)
-            pruned = prune_spurs(pruned, share, float(cfg["spur_leaf_share"]))
+            spur_m = float(cfg.get("spur_max_voxels") or np.inf) * c.voxel_m
+            pruned = prune_spurs(pruned, share, float(cfg["spur_leaf_share"]), spur_m)
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
 
 

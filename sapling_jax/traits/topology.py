@@ -182,12 +182,13 @@ def node_share(nodes: np.ndarray, contracted: np.ndarray, flag: np.ndarray) -> n
     return np.bincount(label, weights=np.asarray(flag, dtype=np.float64), minlength=len(nodes)) / np.maximum(n, 1)
 
 
-def prune_spurs(tree: TreeGraph, share: np.ndarray, max_share: float) -> TreeGraph:
-    """Remove terminal twigs every node of which has ``share`` (K,) above ``max_share``, at any length.
+def prune_spurs(tree: TreeGraph, share: np.ndarray, max_share: float, max_length: float = np.inf) -> TreeGraph:
+    """Remove terminal twigs shorter than ``max_length`` m every node of which has ``share`` (K,) above
+    ``max_share``.
 
     With ``share`` the leaf share of the points behind each node: a twig made of needles only is the contracted
     needle envelope of its parent branch (a spur), not a branch; a real branch's nodes stand for its wood too."""
-    return _drop_twigs(tree, lambda chain, total: bool(np.all(share[chain] > max_share)))
+    return _drop_twigs(tree, lambda chain, total: total < max_length and bool(np.all(share[chain] > max_share)))
 
 
 @dataclass

@@ -46,13 +46,16 @@ fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point 
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
 join_voxels: 2.0           # junctions within 2 x the voxel (16 mm) along the tree are one bifurcation
-spur_leaf_share: 0.9       # on a cloud of curves (>= min_curves frozen: bare, needled) twigs whose every node stands
-# for > 90 % leaf points (traits' wood model) are pruned at any length: the conifer's needle spurs. 0.9 a priori
-# (0.7: same fit cloud, 0.5: -1 true junction on 2 bare clouds). 22 truth clouds: deg3 13/22 within 10 % (=), mean
-# |err| 11.3 -> 10.3 %, junctions split/false/missed 99/316/320 -> 98/311/320 (conifer 13/32/12 -> 12/27/12,
-# nothing else moves); conifer deg3 +50/+39/+19 -> +42/+32/+12 %, but its sum +2/+2/-14 -> -7/-4/-21 %: the sum
-# was right by false spurs cancelling missed tips. Ungated (leafy broadleaf too) 3/22, 38 %: leafy twigs are
-# leaf-only nodes. Measured and rejected on the same benchmark (mean |deg3 err|, split/false/missed):
+spur_leaf_share: 0.9       # on a cloud of curves (>= min_curves frozen: bare, needled) twigs shorter than
+spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 % leaf points (traits' wood model)
+# are pruned: the conifer's needle spurs. 0.9 a priori (0.7: same fit cloud, 0.5: -1 true junction on 2 bare
+# clouds). 22 truth clouds: deg3 13/22 within 10 % (=), mean |err| 11.3 -> 10.4 %, junctions split/false/missed
+# 99/316/320 -> 98/312/320 (conifer 13/32/12 -> 12/28/12, nothing else moves); conifer deg3 +50/+39/+19 ->
+# +42/+32/+12 %, its sum +2/+2/-14 -> -7/-4/-21 %: the sum was right by false spurs cancelling missed tips.
+# Uncapped: 10.3 %, 98/311/320, but the real AdTree trees 174 -> 130, 136 -> 120 (the model calls 27-42 % of
+# their crown points leaf; no truth): capped at 5 or 8 voxels they are unchanged, the synthetic gain stays.
+# Ungated (leafy broadleaf too) 3/22, 38 %: leafy twigs are leaf-only nodes.
+# Measured and rejected on the same benchmark (mean |deg3 err|, split/false/missed):
 # Cao's connectivity surgery (edges only where the input points behind two nodes are kNN neighbours, 8 within
 # 2 voxels) 15.3 %, 110/332/306; 3 voxels 13.5 %, 110/324/310; edges needing input points within 1-2 voxels
 # of their midpoints 20-43 %, more false (stem axes lie a radius from any point); twigs shorter than 0.75-2 x
