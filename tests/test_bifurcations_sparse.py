@@ -10,9 +10,10 @@ are no sheets, so the same rule applies. Measured: Σ(deg − 2) 102/90 pooled (
 contraction retracts the needled twigs). deg3 84/54 (``match_junctions`` at 4 cm against the truth graph):
 17 split (a whorl, one truth node of degree 5–7, met by its branches at nodes up to 7 cm apart), 23 false
 (needled spurs and links between neighbouring needled branches, no truth node near) and 6 missed. Twigs under
-6.4 cm of needle-only nodes pruned (``spur_leaf_share`` 0.9, ``spur_max_voxels`` 8): with the truth leaf labels deg3 68/54, 13 split, 13 false,
-8 missed; with the traits' wood model's leaf mask (what ``measure_traits`` uses) 70/54, 12 split, 19 false,
-9 missed (3 true junctions lost: the model calls the wood of some needled twigs leaf).
+6.4 cm of needle-only nodes pruned (``spur_leaf_share`` 0.9, ``spur_max_voxels`` 8): with the truth leaf labels
+deg3 68/54, 13 split, 13 false, 8 missed; with the traits' wood model's leaf mask (what ``measure_traits``
+uses) 70/54, 12 split, 19 false, 9 missed (3 true junctions lost: the model calls the wood of some needled twigs
+leaf).
 """
 
 from __future__ import annotations
