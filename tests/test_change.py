@@ -16,7 +16,7 @@ from test_traits import TREE, analytic_tree
 from experiments.traits import read_traits, write_traits
 from sapling_jax.io import Cloud, InputError
 from sapling_jax.synth.mesh import sample_surface
-from sapling_jax.synth.sapling import SaplingSpec, grow_sapling, sapling_mesh, season_variant
+from sapling_jax.synth.sapling import SaplingSpec, graph_in_W, grow_sapling, sapling_mesh, season_variant
 from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change, kde_distance
 from sapling_jax.traits.measure import measure_traits
 
@@ -141,13 +141,14 @@ def broken():
     with initialize_config_dir(str(REPO / "configs"), version_base=None):
         cfg = OmegaConf.to_container(compose("traits", overrides=["cloud=none", WOOD_MODEL]).traits, resolve=True)
     cfg["ground_z"] = 0.0
-    s = grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(2))
+    s = grow_sapling("s", SaplingSpec(height_m=0.8), np.zeros(3), np.random.default_rng(3))
     summer, late = season_variant(s, "summer"), season_variant(s, "late_summer")
     clouds = [surface(summer, 10), surface(late, 20), surface(summer, 30)]
-    d, _ = cKDTree(late.graph.xyz).query(summer.graph.xyz)
-    gone = summer.graph.xyz[d > 1e-9]
-    d_stub, i_stub = cKDTree(late.graph.xyz).query(gone)
-    return clouds, [measure_traits(c, cfg) for c in clouds], late.graph.xyz[i_stub[np.argmin(d_stub)]], gone
+    g_summer, g_late = graph_in_W(summer)["nodes_xyz"], graph_in_W(late)["nodes_xyz"]  # the mesh's frame
+    d, _ = cKDTree(g_late).query(g_summer)
+    gone = g_summer[d > 1e-9]
+    d_stub, i_stub = cKDTree(g_late).query(gone)
+    return clouds, [measure_traits(c, cfg) for c in clouds], g_late[i_stub[np.argmin(d_stub)]], gone
 
 
 def test_broken_branch_hidden_by_leaves_is_found_at_its_stub(broken):
@@ -156,9 +157,9 @@ def test_broken_branch_hidden_by_leaves_is_found_at_its_stub(broken):
     assert np.median(cKDTree(after.xyz).query(gone)[0]) < 0.03
     ch = detect_change(before.xyz, tb, after.xyz, ta, ChangeParams(), before.labels, after.labels)
     assert len(ch.lost) >= 1 and ch.new == []
-    for part in ch.lost:  # every lost part is the broken branch, broken off at its stub
-        assert np.linalg.norm(part.break_xyz - break_xyz) < 0.05
-        assert np.linalg.norm(part.base_xyz - break_xyz) < 0.08
+    for part in ch.lost:  # every lost part lies on the broken branch and broke off at its stub
+        assert np.min(np.linalg.norm(gone - part.centroid_xyz, axis=1)) < 0.05
+        assert np.linalg.norm(part.break_xyz - break_xyz) < 0.03
     assert sum(p.length_m for p in ch.lost) > 0.5 * np.linalg.norm(np.ptp(gone, axis=0))
 
 
