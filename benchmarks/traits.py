@@ -238,8 +238,8 @@ def clouds(paths: list[str], configs: list[str], overrides: list[str]) -> None:
                   f"prune {tr.accurate.prune_length_m * 100:.1f} cm | {wall:6.1f} s wall {cpu:6.1f} s CPU", flush=True)
 
 
-WORLDS = {"demo": "/tmp/fresh10/demo_out/world", "plot": "/tmp/plotw2"}
-NERF = "/tmp/fresh10/demo_out/saplings"  # NeRF exports of the demo saplings: <id>/<2026-07|2026-08>/export/cloud.ply
+WORLDS = {"demo": "/tmp/demo_run/world", "plot": "/tmp/plotw"}
+NERF = "/tmp/f15/demo_out/saplings"  # NeRF exports of the demo saplings: <id>/<2026-07|2026-08>/export/cloud.ply
 NERF_SEASON = {"2026-07": "summer", "2026-08": "late_summer", "2026-12": "winter"}
 TLS_COLUMN = (0.8, 2.5)  # half width, height (m): the pipeline's tls_column defaults (configs/config.yaml)
 AUGMENT = ((1.0, 0.0), (1.0, 0.003), (0.35, 0.005))  # truth clouds for the fit: (kept share, noise sigma m)
@@ -374,60 +374,83 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
 
 def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages: int = 2, seed: int = 0,
         hidden=(64, 64), l2: float = 1e-4, n_saplings: int = FIT_N, fit_seed: int = FIT_SEED,
-        steps: int = 6000, extent: bool = False, flow: bool = False) -> None:
-    """Fit the voxel wood model on ``n_saplings`` generated saplings (:func:`generated_clouds`: summer and late
-    summer truth, each cloud with one of ``AUGMENT`` in turn; TLS scans of every other one) and write its
+        steps: int = 6000, extent: bool = False, flow: bool = False, seasons=("summer", "late_summer"),
+        threshold_rule: str = "fixed", winter_weight: float = 1.0) -> None:
+    """Fit the voxel wood model on ``n_saplings`` generated saplings (:func:`generated_clouds`: truth of each of
+    ``seasons``, each cloud with one of ``AUGMENT`` in turn, a winter one weighing ``winter_weight``; TLS scans
+    of every other one) and write its
     config; every world sapling stays held out. Threshold: the median over the fit clouds with leaves of the
-    smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1)."""
+    smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1);
+    with ``threshold_rule`` "expected" the model sets it per cloud (``leafwood.expected_leaf_threshold``) and
+    the fixed one is kept as the fallback of ``threshold_rule: fixed``. Printed: the LWR errors of the rule
+    on the fit clouds themselves (a calibration check, not a held-out figure)."""
     import yaml
     from tqdm import tqdm
 
     from sapling_jax.io import write_text
     from sapling_jax.traits.classifier import cascade_probability, fit_mlp_cascade, smooth
-    from sapling_jax.traits.leafwood import VoxelWoodModel, feature_names
+    from sapling_jax.traits.leafwood import VoxelWoodModel, feature_names, leaf_threshold
 
     ground = {"cell_m": 0.1, "band_m": 0.02, "min_cover": 0.7}
     rng = np.random.default_rng(seed)
     clouds = []
-    for k, c in enumerate(generated_clouds(n_saplings, fit_seed)):
+    for k, c in enumerate(generated_clouds(n_saplings, fit_seed, tuple(seasons))):
         share, sigma = AUGMENT[k % len(AUGMENT)] if c["source"] == "truth" else (1.0, 0.0)
         keep = rng.random(len(c["xyz"])) < share
-        clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"]))
+        clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"],
+                       winter_weight if c["season"] == "winter" else 1.0))
     data, points = [], []
     tls_weight = 2.0  # 2 truth clouds per sapling, a TLS scan every other one: TLS is 1/3 of the weight
-    for xyz, labels, source in tqdm(clouds, desc="voxel features", unit="cloud"):
+    for xyz, labels, source, weight in tqdm(clouds, desc="voxel features", unit="cloud"):
         f, y, c, w, lab, inverse = voxel_training_set(xyz, labels, levels_m, ground, extent, flow)
-        data.append((f, y, c, w * (tls_weight if source == "tls" else 1.0)))
+        data.append((f, y, c, w * weight * (tls_weight if source == "tls" else 1.0)))
         points.append((lab, inverse, source))
     stages = fit_mlp_cascade(data, feature_names(levels_m, extent=extent, flow=flow), n_stages, seed=seed,
                              hidden=tuple(hidden), l2=l2, steps=steps)
-    thresholds = {"truth": [], "tls": []}
-    for (f, _, c, _), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probability on the non-ground
+    thresholds, probabilities = {"truth": [], "tls": []}, []
+    for (f, _, c, _), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probabilities on the non-ground
         known = lab < 2
+        raw = cascade_probability(stages, f, c)
+        p = smooth(raw, c, smooth_k, smooth_rounds)[inverse]
+        probabilities.append((p[known], raw[inverse][known], lab[known]))
         if (lab == 1).any() and (lab == 0).any():
-            p = smooth(cascade_probability(stages, f, c), c, smooth_k, smooth_rounds)[inverse]
             thresholds[source].append(float(np.quantile(p[known], np.mean(lab[known] == 1))))
     model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m),
-                           extent=extent, flow=flow)
+                           extent=extent, flow=flow, threshold_rule=threshold_rule)
     model.threshold = float(np.mean([np.median(t) for t in thresholds.values()]))  # sources weigh alike
+    errors, bare = [], []
+    for p, raw, lab in probabilities:
+        leaf = p <= leaf_threshold(model, p, raw)
+        lwr = leaf.sum() / max((~leaf).sum(), 1)
+        if (lab == 1).any():
+            errors.append(abs(lwr / lwr_of(lab) - 1))
+        else:
+            bare.append(lwr)
+    errors = np.asarray(errors)
+    calibration = (f"{threshold_rule} threshold on the fit clouds: leafy |LWR error| median "
+                   f"{100 * np.median(errors):.0f} %, within 25 % on {np.sum(errors <= 0.25)}/{len(errors)}; bare "
+                   f"clouds LWR <= {max(bare, default=0.0):.3f}")
     per_source = ", ".join(f"{k} {np.min(t):.3f}-{np.max(t):.3f} (median {np.median(t):.3f})"
                            for k, t in thresholds.items())
-    tag = f"generated {n_saplings} saplings (FIT_SEED {fit_seed})"
+    tag = f"generated {n_saplings} saplings (FIT_SEED {fit_seed}; {'/'.join(seasons)})"
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
-              f"# {tag}: benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m, summer + late\n"
-              f"# summer truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every other one;\n"
+              f"# {tag}: benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m,\n"
+              f"# {' + '.join(seasons)} truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every\n"
+              f"# other one;\n"
               f"# {n_stages}-stage MLP {tuple(hidden)}, {steps} Adam steps{', extent features' if extent else ''}"
-              f"{', flow features' if flow else ''};\n"
+              f"{', flow features' if flow else ''}; winter clouds weigh {winter_weight:g}; P(wood) smoothed over "
+              f"{smooth_k} neighbours x {smooth_rounds};\n"
               f"# TLS weighs 1/3; threshold: mean over the 2 sources of the median over their clouds of the\n"
-              f"# P(wood) that gives each cloud its true LWR.\n")
+              f"# P(wood) that gives each cloud its true LWR; threshold_rule {threshold_rule}; {calibration}.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
            "extent_features": extent, "flow_features": flow, "threshold": model.threshold,
+           "threshold_rule": threshold_rule,
            "smooth_k": smooth_k,
            "smooth_rounds": smooth_rounds, "ground": ground, "stages": [rounded(m.as_dict()) for m in stages]}
     write_text(out, header + yaml.safe_dump(cfg, default_flow_style=None, sort_keys=False, width=100_000))
     n_weights = sum(w.size + b.size for m in stages for w, b in m.layers)
     print(f"wrote {out}: {len(data)} clouds, {sum(len(d[1]) for d in data)} voxels, threshold {model.threshold:.3f} "
-          f"(per cloud: {per_source}), {n_weights} weights", flush=True)
+          f"(per cloud: {per_source}), {n_weights} weights; {calibration}", flush=True)
 
 
 def rounded(obj):
@@ -441,21 +464,32 @@ def rounded(obj):
     return obj
 
 
-def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off: bool = True) -> list[dict]:
+def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off: bool = True,
+             subtree: bool = False) -> list[dict]:
     """Per sapling × season × source: wood precision/recall/F1 and LWR of the voxel feature rule vs truth,
-    the segmentation's wall/CPU seconds (the over-skeleton of the leaf-off check timed apart)."""
+    the segmentation's wall/CPU seconds (the over-skeleton of the leaf-off check timed apart); with ``subtree``
+    (needs ``leaf_off``: the same over-skeleton) beside it the wood F1 and LWR of ``configs/traits/subtree.yaml``'s
+    terminal-subtree rule over the same points (the ground set aside)."""
     from pathlib import Path
 
     from omegaconf import OmegaConf
 
     from sapling_jax.traits.height import stem_height
-    from sapling_jax.traits.leafwood import segment_voxel_features, voxel_model_from_config, voxel_wood_probability
+    from sapling_jax.traits.leafwood import (
+        leaf_threshold,
+        segment_voxel_features,
+        voxel_model_from_config,
+        voxel_wood_probabilities,
+    )
+    from sapling_jax.traits.segmentation import segment_subtrees
 
     model = voxel_model_from_config(OmegaConf.to_container(OmegaConf.load(model_path)))
     fit_set = set(model.fitted_on.split(", "))  # world saplings an older model was fitted on
     rows = []
     print(f"{'sapling':<9} {'season':<11} {'source':<5} {'set':<4} {'points':>7} {'ground':>6} | {'P':>5} {'R':>5} "
-          f"{'F1':>5} | {'LWR':>6} {'truth':>6} {'err':>6} | {'seg s':>6} {'CPU s':>6} {'skel s':>6}  rule")
+          f"{'F1':>5} | {'LWR':>6} {'truth':>6} {'err':>6} | {'seg s':>6} {'CPU s':>6} {'skel s':>6}  rule"
+          + (" | subtree F1, LWR err" if subtree else ""))
+    sub_cfg = _config("traits/subtree.yaml")["leaf"] if subtree else None
     for c in labelled_clouds(worlds):
         xyz = c["xyz"] - c["xyz"].mean(axis=0)
         h = stem_height(xyz)
@@ -471,8 +505,8 @@ def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off:
             leaf, other = lw.leaf, lw.other
             rule = "leaf-off" if "leaf-off" in lw.radius_method else lw.radius_method.split(";")[-2].strip()
         else:
-            p, other = voxel_wood_probability(xyz, model, base, h.top_z)
-            leaf, rule = (p <= model.threshold) & ~other, "no leaf-off check"
+            p, raw, other = voxel_wood_probabilities(xyz, model, base, h.top_z)
+            leaf, rule = (p <= leaf_threshold(model, p, raw)) & ~other, "no leaf-off check"
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         labels = c["labels"]
         known = ~other if labels is None else (labels < 2)
@@ -480,16 +514,27 @@ def leafwood(worlds: dict[str, str], model_path: str, out: str | None, leaf_off:
         t_lwr = lwr_of(labels) if labels is not None else c.get("truth_lwr")
         sc = wood_scores(leaf, labels, other_pred=other) if labels is not None else {}
         err = 100 * (lwr - t_lwr) / t_lwr if t_lwr else float("nan")
+        sub = {}
+        if subtree and leaf_off:
+            st = segment_subtrees(xyz, sk.tree, (sk.contraction.points, sk.contraction.contracted),
+                                  float(sub_cfg["subtree_height_fraction"]) * h.height_m,
+                                  float(sub_cfg["min_bushiness"])).leaf
+            s_lwr = float(st[known & ~other].sum() / max((~st[known] & ~other[known]).sum(), 1))
+            sub = {"subtree_lwr": s_lwr,
+                   "subtree_lwr_err_pct": 100 * (s_lwr - t_lwr) / t_lwr if t_lwr else float("nan"),
+                   "subtree_wood_f1": wood_scores(st, labels, other_pred=other)["wood_f1"] if labels is not None
+                   else float("nan")}
         row = {"sapling": c["sapling"], "season": c["season"], "source": c["source"],
                "set": "fit" if c["sapling"] in fit_set else "held", "n": len(xyz), "ground": int(other.sum()),
                **sc, "lwr": lwr, "truth_lwr": t_lwr, "lwr_err_pct": err, "seg_wall_s": wall, "seg_cpu_s": cpu,
-               "skeleton_s": t_skel, "rule": rule}
+               "skeleton_s": t_skel, "rule": rule, **sub}
         rows.append(row)
         f = (f"{sc['wood_precision']:5.2f} {sc['wood_recall']:5.2f} {sc['wood_f1']:5.2f}" if sc else
              f"{'-':>5} {'-':>5} {'-':>5}")
         print(f"{c['sapling']:<9} {c['season']:<11} {c['source']:<5} {row['set']:<4} {len(xyz):>7} {row['ground']:>6} "
               f"| {f} | {lwr:6.2f} {t_lwr if t_lwr is not None else float('nan'):6.2f} {err:+5.0f}% | {wall:6.2f} "
-              f"{cpu:6.2f} {t_skel:6.1f}  {rule}", flush=True)
+              f"{cpu:6.2f} {t_skel:6.1f}  {rule}"
+              + (f" | {sub['subtree_wood_f1']:5.2f} {sub['subtree_lwr_err_pct']:+5.0f}%" if sub else ""), flush=True)
     leafy = [r for r in rows if r["source"] == "truth" and r["truth_lwr"]]
     for source in ("truth", "tls"):
         rs = [r for r in rows if r["source"] == source and r["truth_lwr"]]
@@ -564,6 +609,7 @@ def main() -> None:
                     help="leafwood: the voxel wood model; speed: its configs/traits/wood name")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
+    ap.add_argument("--subtree", action="store_true", help="leafwood: the terminal-subtree rule's F1/LWR beside")
     ap.add_argument("--levels", type=float, nargs="+", default=[0.005, 0.01, 0.02, 0.04], help="fit: voxel levels (m)")
     ap.add_argument("--stages-n", type=positive_int, default=2, help="fit: stages of the auto-context cascade")
     ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="fit: MLP hidden layer widths")
@@ -572,6 +618,13 @@ def main() -> None:
     ap.add_argument("--steps", type=positive_int, default=6000, help="fit: Adam steps per stage")
     ap.add_argument("--extent", action="store_true", help="fit: add the extent and axis-consistency features")
     ap.add_argument("--flow", action="store_true", help="fit: add the path-frequency and geodesic features")
+    ap.add_argument("--seasons", nargs="+", default=["summer", "late_summer"],
+                    choices=["summer", "late_summer", "winter"], help="fit: seasons of the generated truth clouds")
+    ap.add_argument("--winter-weight", type=float, default=1.0, help="fit: weight of a winter cloud (a leafy one: 1)")
+    ap.add_argument("--smooth-k", type=positive_int, default=8, help="fit: P(wood) smoothing neighbours (1: none)")
+    ap.add_argument("--smooth-rounds", type=int, default=2, help="fit: P(wood) smoothing rounds")
+    ap.add_argument("--threshold-rule", default="fixed", choices=["fixed", "expected"],
+                    help="fit: the model's leaf threshold: fixed, or per cloud from the expected leaf count")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
     ap.add_argument("--configs", nargs="+", default=["default", "subtree"])
     ap.add_argument("--override", nargs="*", default=[], help="clouds: Hydra overrides of the traits app")
@@ -587,9 +640,11 @@ def main() -> None:
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":
         fit(a.out or "configs/traits/wood/mixed_flow_extent.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden,
-            l2=a.l2, n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow)
+            l2=a.l2, n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow, seasons=a.seasons,
+            threshold_rule=a.threshold_rule, winter_weight=a.winter_weight, smooth_k=a.smooth_k,
+            smooth_rounds=a.smooth_rounds)
     elif a.what == "leafwood":
-        leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off)
+        leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off, a.subtree)
     else:
         truth(a.seeds, a.density, a.fast)
 

@@ -96,9 +96,10 @@ def default_cfg():
 
 def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
     """The tiny world's sapling (0.9 m, sparse: ~2k points, voxel centroids ~8 mm apart) is unseen. Measured
-    with the default mixed_flow_extent model: summer F1 0.57, LWR +107 % (mixed.yaml: 0.61, +7 %; subtree rule
-    F1 0.37): so sparse a cloud breaks the flow graph into ~200 pieces and leaves twigs leafy, a known weakness;
-    the floors sit below so a regression to the subtree or tip-radius rule's wood F1 fails."""
+    with the default mixed_flow_extent_winter model: summer F1 0.63, LWR +4 % (its expected leaf count; with the
+    fixed threshold of mixed_flow_extent.yaml 0.57, +107 %: so sparse a cloud breaks the flow graph into ~200
+    pieces and P(wood) of its twigs drops under the fixed threshold; subtree rule F1 0.37); winter: leaf-off.
+    The F1 floor sits below so a regression to the subtree or tip-radius rule's wood F1 fails."""
     assert default_cfg["leaf"]["rule"] == "features"
     gt = tiny_world / "ground_truth" / "saplings"
     seen = set()
@@ -116,7 +117,7 @@ def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
         else:
             assert t.leaf_wood.rule == "features"
             assert scores["wood_f1"] > 0.5, scores
-            assert abs(t.leaf_wood.lwr - truth["lwr"]) / truth["lwr"] < 1.3
+            assert abs(t.leaf_wood.lwr - truth["lwr"]) / truth["lwr"] < 0.25
             assert 0.0 < np.mean(t.leaf_wood.score[cloud.labels == 1]) < np.mean(t.leaf_wood.score[cloud.labels == 0])
     assert {"summer", "winter"} <= seen
 

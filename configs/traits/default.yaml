@@ -1,15 +1,17 @@
 # Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
 # (sapling_jax.traits.leafwood: ground plane set aside, P(wood) from geometric features in metric balls on a 5-40 mm
 # voxel pyramid, so that truth, TLS and NeRF clouds look alike, with their extent and the path frequency along the voxel
-# graph; a 2-stage MLP fitted once by `python benchmarks/traits.py fit --flow --extent` on 48 generated saplings' truth
-# clouds and TLS scans, configs/traits/wood/mixed_flow_extent.yaml; without the extent features
-# traits/wood@traits.leaf.model=mixed_flow, without either =mixed);
+# graph; a 2-stage MLP fitted once by `python benchmarks/traits.py fit --flow --extent --seasons summer late_summer
+# winter --threshold-rule expected` on 48 generated saplings' truth clouds (leafy and bare) and TLS scans,
+# configs/traits/wood/mixed_flow_extent_winter.yaml, whose leaf threshold is set per cloud from the expected leaf count
+# Σ(1 − P); the same features without winter clouds and with one fixed threshold:
+# traits/wood@traits.leaf.model=mixed_flow_extent; without the extent features =mixed_flow, without either =mixed);
 # the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
 # terminal subtrees: traits=subtree.
 defaults:
   - skeleton@accurate: accurate
   - skeleton@segmentation: subtree   # light over-skeleton: only the leaf-off (bare twigs) check uses it
-  - wood@leaf.model: mixed_flow_extent
+  - wood@leaf.model: mixed_flow_extent_winter
   - _self_
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base
@@ -19,8 +21,9 @@ height:
 pruning_curve_m: [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12]
 leaf:
   rule: features             # leaf = smoothed P(wood) <= threshold
-  threshold: model           # "model": the model's calibrated threshold (pooled LWR = truth on its sapling)
-  smooth_k: 8                # P(wood) averaged over the k nearest neighbours, smooth_rounds times
+  threshold: model           # "model": the model's threshold_rule (fixed, or per cloud: the expected leaf count)
+  smooth_k: 8                # raw-point models (demo_s01): P(wood) averaged over the k nearest neighbours, smooth_rounds
+                             # times; a voxel model (a voxel_m key) carries its own smooth_k / smooth_rounds
   smooth_rounds: 2
   # Leaf-off check: terminal subtrees of the light over-skeleton shorter than leaf_off_length_m whose median
   # bushiness (edge length / reach) is below min_bushiness are bare twigs: no leaf. Fixed 0.2 m (not a share of

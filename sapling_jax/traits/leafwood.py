@@ -9,8 +9,13 @@ smoothing are computed on the ``c_v``, and every point takes the ``P(wood)`` of 
 features include the connectivity of the ``c_v`` graph (``features.flow_features``: how many voxels' shortest
 paths to the stem base run next to ``c_v``), which tells a twig inside the crown from the leaves around it.
 The ground of a TLS column or a NeRF export (a plane under the sapling) is neither leaf nor wood:
-``ground_mask`` sets it aside before the voxels are built. The model (``configs/traits/wood/*.yaml`` with a
-``voxel_m`` key) is fitted by ``python benchmarks/traits.py fit`` on a mix of sources.
+``ground_mask`` sets it aside before the voxels are built. The leaf threshold is either the model's fixed
+``threshold`` or (``threshold_rule: expected``) set per cloud from the expected leaf count: with ``P_n`` the
+last stage's P(wood) of point ``n``'s voxel, a calibrated ``P`` expects ``Σ_n (1 − P_n)`` leaf points, and
+``t`` is the quantile of the smoothed ``P̄`` at that share (a needle-leaved conifer, whose needles score
+0.4–0.6, and a leafy broadleaf need thresholds ~0.2 apart; the expected count sees both). The model
+(``configs/traits/wood/*.yaml`` with a ``voxel_m`` key) is fitted by ``python benchmarks/traits.py fit`` on a mix
+of sources.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ class VoxelWoodModel:
     radius_factor: float = 4.0  # ball radius of a level = factor x its voxel edge
     extent: bool = False  # features.extent_features and axis_consistency after the base features
     flow: bool = False  # features.flow_features (path frequency, geodesic ratio) last
+    threshold_rule: str = "fixed"  # "fixed": ``threshold``; "expected": expected_leaf_threshold per cloud
 
 
 def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
@@ -68,7 +74,13 @@ def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
                           dict(cfg.get("ground") or {}), str(cfg.get("fitted_on", "")),
                           tuple(float(v) for v in cfg.get("levels_m", (cfg["voxel_m"],))),
                           float(cfg.get("radius_factor", 4.0)), bool(cfg.get("extent_features", False)),
-                          bool(cfg.get("flow_features", False)))
+                          bool(cfg.get("flow_features", False)), threshold_rule(cfg.get("threshold_rule", "fixed")))
+
+
+def threshold_rule(rule: str) -> str:
+    if rule not in ("fixed", "expected"):
+        raise ValueError(f"unknown wood model threshold_rule {rule!r} (fixed or expected)")
+    return rule
 
 
 def voxel_centroids(xyz: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -155,34 +167,60 @@ def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], ba
     return np.concatenate(cols, axis=1)
 
 
-def voxel_wood_probability(xyz: np.ndarray, model: VoxelWoodModel, base_z: float,
-                           top_z: float) -> tuple[np.ndarray, np.ndarray]:
-    """(N,) smoothed ``P(wood)`` of each point's voxel (NaN on the ground) and (N,) the ground mask."""
+def voxel_wood_probabilities(xyz: np.ndarray, model: VoxelWoodModel, base_z: float,
+                             top_z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N,) smoothed ``P̄(wood)`` and (N,) unsmoothed last-stage ``P(wood)`` of each point's voxel (both NaN on
+    the ground) and (N,) the ground mask."""
     options = {k: v for k, v in model.ground.items() if k != "enabled"}
     ground = ground_mask(xyz, **options) if model.ground.get("enabled", True) else np.zeros(len(xyz), dtype=bool)
-    p = np.full(len(xyz), np.nan)
+    p, raw = np.full(len(xyz), np.nan), np.full(len(xyz), np.nan)
     keep = np.flatnonzero(~ground)
     if len(keep) == 0:
-        return p, ground
+        return p, raw, ground
     c, inverse = voxel_centroids(xyz[keep], model.voxel_m)
     knn = neighbours(c, max(CONTEXT_K))
     f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor, model.extent, model.flow)
     pv = cascade_probability(model.stages, f, c, knn[1])
     p[keep] = smooth(pv, c, model.smooth_k, model.smooth_rounds, knn[1])[inverse]
+    raw[keep] = pv[inverse]
+    return p, raw, ground
+
+
+def voxel_wood_probability(xyz: np.ndarray, model: VoxelWoodModel, base_z: float,
+                           top_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) smoothed ``P(wood)`` of each point's voxel (NaN on the ground) and (N,) the ground mask."""
+    p, _, ground = voxel_wood_probabilities(xyz, model, base_z, top_z)
     return p, ground
+
+
+def expected_leaf_threshold(p_smoothed: np.ndarray, p_raw: np.ndarray) -> float:
+    """``t`` with ``|{n : P̄_n ≤ t}| ≈ Σ_n (1 − P_n)`` over the finite entries: the quantile of the smoothed
+    ``P̄`` at the expected leaf share ``mean(1 − P)`` of the unsmoothed ``P`` (−inf: no point is leaf, on a
+    cloud without finite entries or expecting none)."""
+    ok = np.isfinite(p_smoothed) & np.isfinite(p_raw)
+    share = float(np.mean(1.0 - p_raw[ok])) if ok.any() else 0.0
+    if share <= 0.0:
+        return -np.inf
+    return float(np.quantile(p_smoothed[ok], min(share, 1.0)))
+
+
+def leaf_threshold(model: VoxelWoodModel, p_smoothed: np.ndarray, p_raw: np.ndarray) -> float:
+    """The model's leaf threshold on ``P̄`` for this cloud: fixed, or :func:`expected_leaf_threshold`."""
+    return expected_leaf_threshold(p_smoothed, p_raw) if model.threshold_rule == "expected" else model.threshold
 
 
 def segment_voxel_features(xyz: np.ndarray, model: VoxelWoodModel, base_z: float, top_z: float, tree: TreeGraph,
                            contraction: tuple[np.ndarray, np.ndarray], leaf_off_length_m: float = 0.2,
                            min_bushiness: float = 1.4, threshold: float | None = None) -> LeafWood:
-    """Leaf = non-ground points whose voxel's smoothed ``P(wood)`` is at most the model's threshold (or
-    ``threshold``), with :func:`segmentation.segment_features`' leaf-off check on ``tree``; ground points are
-    ``other`` (neither leaf nor wood)."""
-    p, ground = voxel_wood_probability(xyz, model, base_z, top_z)
-    t = model.threshold if threshold is None else float(threshold)
+    """Leaf = non-ground points whose voxel's smoothed ``P(wood)`` is at most the model's threshold
+    (:func:`leaf_threshold`, or ``threshold``), with :func:`segmentation.segment_features`' leaf-off check on
+    ``tree``; ground points are ``other`` (neither leaf nor wood)."""
+    p, raw, ground = voxel_wood_probabilities(xyz, model, base_z, top_z)
+    t = leaf_threshold(model, p, raw) if threshold is None else float(threshold)
+    how = "expected leaf count" if threshold is None and model.threshold_rule == "expected" else "fixed"
     return segment_features(xyz, np.where(ground, np.inf, p), t, tree, contraction, leaf_off_length_m,
-                            min_bushiness, f"features: P(wood) <= {t:.3f} on {model.voxel_m * 100:g} cm voxels, "
-                            f"model {model.fitted_on}; {int(ground.sum())} ground points", other=ground)
+                            min_bushiness, f"features: P(wood) <= {t:.3f} ({how}) on {model.voxel_m * 100:g} cm "
+                            f"voxels, model {model.fitted_on}; {int(ground.sum())} ground points", other=ground)
 
 
 def segment_from_config(xyz: np.ndarray, leaf_cfg: Mapping, base_z: float, top_z: float, tree: TreeGraph,

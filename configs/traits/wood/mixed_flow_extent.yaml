@@ -4,7 +4,7 @@
 # 2-stage MLP (64, 64), 6000 Adam steps, extent features, flow features;
 # TLS weighs 1/3; threshold: mean over the 2 sources of the median over their clouds of the
 # P(wood) that gives each cloud its true LWR.
-# Default wood model. Held out (benchmarks/traits.py leafwood, no leaf-off check; demo /tmp/fresh10 + plot /tmp/plotw2
+# The default wood model before mixed_flow_extent_winter.yaml (fixed threshold, no winter clouds). Held out (benchmarks/traits.py leafwood, no leaf-off check; demo /tmp/fresh10 + plot /tmp/plotw2
 # worlds, none seen by this model) vs mixed_flow.yaml (flow features only) vs mixed.yaml (neither, the default before):
 # 17 leafy truth clouds wood F1 0.74-0.89, mean 0.83, >= 0.8 on 13/17 (mixed_flow 0.74-0.88, 0.82, 11/17; mixed
 # 0.66-0.84, 0.77, 7/17); LWR within 25 % on 14/17 all three (misses: conifer plot/s04, needles read as wood, -73 %);
