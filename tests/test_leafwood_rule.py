@@ -217,7 +217,9 @@ def test_mixed_model_sets_the_ground_aside(sapling):
 
 
 def test_winter_sapling_is_wood():
-    """Bare twigs: a low LWR from the voxel rule itself (the bushiness check, 1.66 here, does not fire)."""
+    """Bare twigs: a low LWR from the voxel rule itself (the bushiness check, 1.66 here, does not fire). Measured
+    0.009 (mixed_flow_extent.yaml, fixed threshold: 0.016; its weights with the expected leaf count: 0.100, which
+    is why the default model was fitted on bare winter clouds too)."""
     from sapling_jax.traits.leafwood import segment_from_config
     from sapling_jax.traits.measure import skeletonize
 
