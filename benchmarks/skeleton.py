@@ -16,7 +16,8 @@ report no lost part.
 
 Junctions: each skeleton bifurcation (a ``join_voxels`` group, at its mean position) is matched to the truth
 graph's degree ≥ 3 nodes within 4 cm: ``split`` counts groups beyond the first on one truth node, ``false``
-groups with no truth node near, ``missed`` truth nodes with no group near. ``--plots DIR``: per cloud a PNG of
+groups with no truth node near, ``missed`` truth nodes with no group near; ``bridge`` counts skeleton edges
+joining two truth branches (:func:`bridges`). ``--plots DIR``: per cloud a PNG of
 the skeleton, the truth graph and both sets of junctions. ``spur_leaf_share`` needs a leaf mask: the traits
 stage's wood model (``configs/traits.yaml`` ``traits.leaf``) gives it, timed with the skeleton.
 
@@ -55,7 +56,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
 import yaml  # noqa: E402
+from scipy.sparse.csgraph import dijkstra  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from sapling_jax.io import read_cloud, write_figure, write_json  # noqa: E402
@@ -82,6 +85,23 @@ def truth_junctions(graph: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     xyz, edges = np.asarray(graph["nodes_xyz"], float), np.asarray(graph["edges"], np.int64)
     deg = np.bincount(edges.ravel(), minlength=len(xyz))
     return xyz, edges, np.flatnonzero(deg >= 3)
+
+
+def bridges(nodes: np.ndarray, edges: np.ndarray, graph: dict, near_m: float = 0.03) -> int:
+    """Skeleton edges (E, 2) between nodes (K, 3) that join two truth branches: both ends within ``near_m`` of
+    truth nodes that lie more than 3 × the edge's length + ``near_m`` apart along the truth graph."""
+    xyz, t_edges, _ = truth_junctions(graph)
+    w = np.linalg.norm(xyz[t_edges[:, 0]] - xyz[t_edges[:, 1]], axis=1)
+    g = sp.csr_matrix((np.maximum(w, 1e-9), (t_edges[:, 0], t_edges[:, 1])), shape=(len(xyz), len(xyz)))
+    d, i = cKDTree(xyz).query(nodes)
+    a, b = i[edges[:, 0]], i[edges[:, 1]]
+    ok = (d[edges[:, 0]] < near_m) & (d[edges[:, 1]] < near_m) & (a != b)
+    if not ok.any():
+        return 0
+    src, inv = np.unique(a[ok], return_inverse=True)
+    along = dijkstra(g, directed=False, indices=src)[inv.ravel(), b[ok]]
+    length = np.linalg.norm(nodes[edges[ok, 0]] - nodes[edges[ok, 1]], axis=1)
+    return int((along > 3 * length + near_m).sum())
 
 
 def plot_junctions(path: Path, title: str, sk, offset: np.ndarray, groups_xyz: np.ndarray, graph: dict) -> None:
@@ -123,7 +143,8 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, le
     return {"n_points": len(xyz), "height_m": h.height_m, "deg3": sk.bifurcations.deg3, "sum": sk.bifurcations.sum,
             "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
             "n_contracted": len(sk.contraction.points), "iterations": sk.contraction.iterations, "cpu_s": cpu,
-            "wall_s": wall, **vars(match_junctions(groups_xyz + offset, truth_xyz[tj], MATCH_M))}
+            "wall_s": wall, **vars(match_junctions(groups_xyz + offset, truth_xyz[tj], MATCH_M)),
+            "bridges": bridges(sk.tree.nodes + offset, sk.tree.edges, graph)}
 
 
 def traits_leaf_config() -> dict:
@@ -240,7 +261,7 @@ def main() -> None:
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
-          f"{'ms/cpt':>6s} {'split':>5s} {'false':>5s} {'miss':>5s}")
+          f"{'ms/cpt':>6s} {'split':>5s} {'false':>5s} {'miss':>5s} {'bridge':>6s}")
     for world, sid, season, path, truth, sap in truth_clouds(args.worlds):
         plot = None if args.plots is None else args.plots / f"junctions-{world.name}-{sid}-{season}.png"
         r = measure(path, sap, cfg, plot, leaf_cfg)
@@ -258,7 +279,7 @@ def main() -> None:
               f"{100 * row['sum_err']:+5.0f}% {100 * row['height_err_m']:+8.1f}cm {r['n_points']:6d} "
               f"{r['n_contracted']:6d} "
               f"{r['cpu_s']:6.1f} {1e3 * r['cpu_s'] / r['n_points']:6.3f} {1e3 * r['cpu_s'] / r['n_contracted']:6.3f} "
-              f"{r['split']:5d} {r['false']:5d} {r['missed']:5d}", flush=True)
+              f"{r['split']:5d} {r['false']:5d} {r['missed']:5d} {r['bridges']:6d}", flush=True)
 
     def leafy(r):  # the broadleaf winter clouds are bare twigs; the conifer keeps its needles
         return not (r["season"] == "winter" and r["species"] == "broadleaf")
@@ -278,7 +299,7 @@ def main() -> None:
               f"(mean |err| {100 * np.abs(d3).mean():4.1f} %), sum within ±10 % {int((np.abs(su) <= 0.1).sum())}/"
               f"{len(sel)} (mean |err| {100 * np.abs(su).mean():4.1f} %); junctions split/false/missed "
               f"{sum(r['split'] for r in sel)}/{sum(r['false'] for r in sel)}/{sum(r['missed'] for r in sel)} of "
-              f"{sum(r['truth_deg3'] for r in sel)} true")
+              f"{sum(r['truth_deg3'] for r in sel)} true, {sum(r['bridges'] for r in sel)} bridges")
     h = np.array([abs(r["height_err_m"]) for r in rows])
     ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
     print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
