@@ -24,12 +24,13 @@ wall and CPU seconds of the whole traits measurement.
 TLS scans); every demo and plot sapling is held out:
 
     python benchmarks/traits.py fit [--out configs/traits/wood/mixed_flow_extent.yaml] [--flow] [--n-saplings 48]
+        [--seasons summer late_summer winter] [--threshold-rule expected] [--smooth-k 1 --smooth-rounds 0]
 
 ``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
 recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
 
     python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent.yaml] [--out DIR]
-        [--no-leaf-off]
+        [--no-leaf-off] [--subtree]
 
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
 height error (goal ≤ 2 cm), bifurcations vs truth (±10 %), wood F1 (≥ 0.8) and LWR (±25 %), the broken
