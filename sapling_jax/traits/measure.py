@@ -24,7 +24,12 @@ from sapling_jax.traits.bifurcations import Bifurcations, PruningCurve, count_bi
 from sapling_jax.traits.classifier import CONTEXT_K, cascade_probability, model_from_config, smooth
 from sapling_jax.traits.features import neighbours, point_features
 from sapling_jax.traits.height import Height, stem_height
-from sapling_jax.traits.leafwood import segment_from_config, voxel_model_from_config, voxel_wood_probability
+from sapling_jax.traits.leafwood import (
+    leaf_threshold,
+    segment_from_config,
+    voxel_model_from_config,
+    voxel_wood_probabilities,
+)
 from sapling_jax.traits.profile import Profile, vertical_profile
 from sapling_jax.traits.segmentation import (
     LeafWood,
@@ -176,15 +181,17 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
 
 
 def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height) -> np.ndarray | None:
-    """(N,) leaf mask by the ``features`` rule's voxel wood model (``P(wood) <=`` its threshold; ground is not
-    leaf), or None where ``leaf_cfg`` names no voxel model."""
+    """(N,) leaf mask by the ``features`` rule's voxel wood model (smoothed ``P(wood) <=`` the model's threshold,
+    :func:`leafwood.leaf_threshold`, or ``threshold``; ground is not leaf), or None where ``leaf_cfg`` names no
+    voxel model."""
     model_cfg = leaf_cfg.get("model") or {}
     if leaf_cfg.get("rule") != "features" or model_cfg.get("voxel_m") is None:
         return None
     model = voxel_model_from_config(model_cfg)
-    p, _ = voxel_wood_probability(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z)
+    p, raw, _ = voxel_wood_probabilities(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z)
     threshold = leaf_cfg.get("threshold", "model")
-    return np.nan_to_num(p, nan=np.inf) <= float(model.threshold if threshold == "model" else threshold)
+    t = leaf_threshold(model, p, raw) if threshold == "model" else float(threshold)
+    return np.nan_to_num(p, nan=np.inf) <= t
 
 
 def prune_length(value, voxels: float, voxel_m: float, height_m: float | None = None,

@@ -54,9 +54,10 @@ spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 
 # +42/+32/+12 %, its sum +2/+2/-14 -> -7/-4/-21 %: the sum was right by false spurs cancelling missed tips.
 # Uncapped: 10.3 %, 98/311/320, but the real AdTree trees 174 -> 130, 136 -> 120 (the model calls 27-42 % of
 # their crown points leaf; no truth): capped at 5 or 8 voxels they are unchanged, the synthetic gain stays.
-# Ungated (leafy broadleaf too) 3/22, 38 %: leafy twigs are leaf-only nodes. Figures with the wood model
-# mixed_flow_extent; with mixed_flow_extent_winter (at its fixed threshold) 14/22, 9.6 %, 97/308/322 (conifer
-# 11/24/14). Skeleton edges joining two truth branches (benchmark "bridge") 308 -> 307: not what this fixes.
+# Ungated (leafy broadleaf too) 3/22, 38 %: leafy twigs are leaf-only nodes. Figures above with the wood model
+# mixed_flow_extent; with the traits default mixed_flow_extent_winter and its expected-count threshold (d2de3a9):
+# 14/22, 9.1 %, 96/307/323 (conifer 10/23/15; deg3 +31/+21/+8 %, sum -12/-9/-30 %; sum within 10 % 12 -> 11/22).
+# Skeleton edges joining two truth branches (benchmark "bridge") 308 -> 304: the bridges are not what this fixes.
 # Measured and rejected on the same benchmark (mean |deg3 err|, split/false/missed):
 # Cao's connectivity surgery (edges only where the input points behind two nodes are kNN neighbours, 8 within
 # 2 voxels) 15.3 %, 110/332/306; 3 voxels 13.5 %, 110/324/310; edges needing input points within 1-2 voxels
