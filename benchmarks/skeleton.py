@@ -29,7 +29,8 @@ those clouds follow no truth branch within 3 cm). Connectivity surgery (Cao §5:
 input points are neighbours) 13.5–19.1 %, 110/324/310 at best: touching leaves and needles connect the input
 too; edges through empty space dropped 20–43 % (the axis lies a radius from any input point); twigs shorter
 than 0.75–2 envelope radii pruned 16.5–38 %; laterals re-hung where their axis meets the parent 10.9 %,
-96/307/324. Kept: short needle-only twigs pruned on clouds of curves (``spur_leaf_share``) 10.4 %, 98/312/320.
+96/307/324. Kept: short needle-only twigs pruned on clouds of curves (``spur_leaf_share``) 10.4 %, 98/312/320
+(wood model mixed_flow_extent), 9.1 %, 96/307/323 (the default mixed_flow_extent_winter).
 Conifer bridges (edges joining truth branches > 3 edge lengths + 3 cm apart along the truth graph): 20–29 per
 cloud with or without surgery; two prongs 1–2 cm apart contract onto one midline (``tests/test_topology.py``).
 
