@@ -4,7 +4,9 @@ Writes into ``out=``: ``traits.json`` and, with ``<name>`` the cloud's stem, the
 pipeline: ``skeleton-<name>.pcd`` (accurate skeleton nodes, with the tree as an int32 ``parent`` field, −1 at
 the root: what ``change before_traits=DIR`` reads back), ``topology-<name>.ply`` (vertex + edge
 ``vertex1/vertex2``), ``leaf-nodes-<name>.pcd`` (tips of the over-skeleton), ``leaf-region-<name>.pcd``,
-``rest-region-<name>.pcd``, ``leaf-density-kde-<name>.png`` and ``traits-<name>.png`` (skeleton, leaf, wood).
+``rest-region-<name>.pcd``, ``leaf-density-kde-<name>.png`` and ``traits-<name>.png`` (skeleton, leaf, wood); and
+``point-classes-<name>.npy`` (int8 per finite point of the cloud: 0 wood, 1 leaf, 2 ground), which ``change`` reads
+back to match skeletons against the other session's wood.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from sapling_jax.traits.plots import kde_figure, three_panel_figure
 from sapling_jax.traits.topology import TreeGraph
 
 log = logging.getLogger("sapling_jax.traits")
+WOOD, LEAF, OTHER = 0, 1, 2
 
 
 def measure_file(path: Path, cfg: dict, name: str, progress: bool = False) -> tuple[Cloud, Traits]:
@@ -52,6 +55,8 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     write_cloud(out / f"leaf-nodes-{name}.pcd", Cloud(lw.tips + off))
     write_cloud(out / f"leaf-region-{name}.pcd", cloud.select(lw.leaf))
     write_cloud(out / f"rest-region-{name}.pcd", cloud.select(~lw.leaf))
+    with atomic_path(out / f"point-classes-{name}.npy") as tmp:
+        np.save(tmp, point_classes(lw.leaf, lw.other), allow_pickle=False)
     xyz = cloud.xyz
     for fname, fig in ((f"leaf-density-kde-{name}.png", kde_figure(traits.profile, name)),
                        (f"traits-{name}.png", three_panel_figure(xyz, acc.topology.nodes + off,
@@ -62,10 +67,33 @@ def write_traits(out: Path, cloud: Cloud, traits: Traits, extra: dict | None = N
     return summary
 
 
+def point_classes(leaf: np.ndarray, other: np.ndarray | None) -> np.ndarray:
+    """Per finite point: ``WOOD`` (0), ``LEAF`` (1) or ``OTHER`` (2, ground), int8."""
+    classes = np.where(leaf, LEAF, WOOD).astype(np.int8)
+    if other is not None:
+        classes[other] = OTHER
+    return classes
+
+
+def read_wood(path: Path, n_points: int) -> np.ndarray | None:
+    """The wood mask from ``point-classes-<name>.npy``; None where the file is absent (traits written before it
+    existed: change then tests presence against all points)."""
+    if not path.exists():
+        log.warning("%s: no per-point classes; change matches against all points, not the wood", path)
+        return None
+    try:
+        classes = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as err:
+        raise InputError(path, f"cannot read the per-point classes: {err}") from None
+    if classes.shape != (n_points,) or not np.isin(classes, (WOOD, LEAF, OTHER)).all():
+        raise InputError(path, f"not {n_points} point classes in {{0, 1, 2}} (shape {classes.shape})")
+    return classes == WOOD
+
+
 def read_traits(folder: Path, n_points: int | None = None) -> SessionTraits:
-    """The traits stage's result in ``folder`` (``traits.json`` + ``skeleton-<name>.pcd`` with its ``parent``
-    field) as :class:`SessionTraits`; ``n_points``: the finite points of the cloud they must belong to.
-    InputError names the file and the problem."""
+    """The traits stage's result in ``folder`` (``traits.json``, ``skeleton-<name>.pcd`` with its ``parent``
+    field, ``point-classes-<name>.npy``) as :class:`SessionTraits`; ``n_points``: the finite points of the cloud
+    they must belong to. InputError names the file and the problem."""
     folder = Path(folder)
     path = folder / "traits.json"
     try:
@@ -88,8 +116,9 @@ def read_traits(folder: Path, n_points: int | None = None) -> SessionTraits:
     if len(roots) != 1 or parent.max() >= len(parent):
         raise InputError(skel_path, f"the parent field is not a rooted tree ({len(roots)} roots)")
     prof = record["profile"]
+    wood = read_wood(folder / f"point-classes-{record['name']}.npy", int(record["n_points"]))
     return SessionTraits(TreeGraph(skel.xyz, parent, int(roots[0])), float(record["ground_z"]),
-                         np.asarray(prof["z_m"], float), np.asarray(prof["density"], float), record)
+                         np.asarray(prof["z_m"], float), np.asarray(prof["density"], float), record, wood)
 
 
 @stage_app("traits")

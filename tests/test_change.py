@@ -84,6 +84,8 @@ def test_precomputed_traits_read_back_give_the_same_change(sessions, tmp_path):
     fresh = SessionTraits.from_traits(tb)
     np.testing.assert_array_equal(rb.tree.parent, fresh.tree.parent)
     np.testing.assert_allclose(rb.tree.nodes, fresh.tree.nodes, atol=1e-12)
+    np.testing.assert_array_equal(rb.wood, fresh.wood)
+    np.testing.assert_array_equal(ra.wood, SessionTraits.from_traits(ta).wood)
     ch = detect_change(before.xyz, rb, after.xyz, ra, ChangeParams(), before.labels, after.labels)
     assert len(ch.lost) == 1 and len(ch.new) == 0
     assert np.linalg.norm(ch.lost[0].base_xyz - np.asarray(lost[0], float)) < 0.05
@@ -91,6 +93,12 @@ def test_precomputed_traits_read_back_give_the_same_change(sessions, tmp_path):
     assert kde_distance(rb, ra) == pytest.approx(kde_distance(tb, ta), abs=1e-9)
     with pytest.raises(InputError, match="not the traits of this cloud"):
         read_traits(tmp_path / "b", len(before) + 1)
+    classes = next((tmp_path / "a").glob("point-classes-*.npy"))
+    np.save(classes, np.zeros(len(after) - 1, np.int8))
+    with pytest.raises(InputError, match=f"not {len(after)} point classes"):
+        read_traits(tmp_path / "a", len(after))
+    classes.unlink()
+    assert read_traits(tmp_path / "a", len(after)).wood is None  # traits written before the classes existed
     (tmp_path / "b" / "traits.json").write_text("{}")
     with pytest.raises(InputError, match="no height_m"):
         read_traits(tmp_path / "b")
