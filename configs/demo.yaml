@@ -2,9 +2,9 @@
 # level on it at a small resolution (2-core CPU budget: <= 15 min), then print where the report is.
 defaults:
   - config
-  # the terminal-subtree leaf rule: on the demo's own clouds it is closer to the truth clouds' LWR (6.7 / 5.3) than
-  # the default voxel feature model: TLS 3.3 / 4.7 vs 18.7 / 8.5; NeRF (4 clouds) -30...-54 % vs -39...-72 %
-  - override traits: subtree
+  # traits: the default (voxel feature wood model, configs/traits/default.yaml). The terminal-subtree rule
+  # (traits=subtree), used here until session 7, is no closer on the NeRF exports (LWR -48/-47/-26/-39 % vs
+  # -11/-31/-57/-68 %) and far off on the TLS clouds (LWR within 25 % on 2 / 8 vs 8 / 8; benchmarks/traits.py leafwood)
   - _self_
 
 out: demo_out
