@@ -45,6 +45,8 @@ import scipy.sparse.linalg as sla
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from sapling_jax.traits.laplacian import one_ring_laplacian
+
 
 @dataclass(frozen=True)
 class LbcParams:
@@ -59,6 +61,7 @@ class LbcParams:
     termination_ratio: float = 0.003
     max_iterations: int = 20
     n_neighbors: int = 30
+    laplacian: str = "robust"  # "robust": robust_laplacian (PC-Skeletor's); "one_ring": Cao et al.'s (laplacian.py)
     outlier_neighbors: int = 20
     outlier_std_ratio: float = 2.0
     normalised_diagonal: float = 1.6
@@ -192,6 +195,16 @@ def _laplacian(P: np.ndarray, k: int, tiles: int = 1, pool: Executor | None = No
     return (off - sp.diags(np.asarray(off.sum(axis=1)).ravel())).tocsr(), m
 
 
+def laplacian_of(P: np.ndarray, p: LbcParams, pool: Executor | None = None,
+                 tiles: int = 1) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``L^t, M^t`` of ``P`` by the configured build: ``robust`` (optionally tiled) or ``one_ring``."""
+    if p.laplacian == "one_ring":
+        return one_ring_laplacian(P, p.n_neighbors)
+    if p.laplacian != "robust":
+        raise ValueError(f"laplacian must be 'robust' or 'one_ring', not {p.laplacian!r}")
+    return _laplacian(P, p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
+
+
 def _tile_laplacian(P: np.ndarray, k: int, mollify: float = 1.0) -> tuple[sp.csr_matrix, np.ndarray]:
     L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5 * mollify, n_neighbors=min(k, len(P) - 1))
     return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
@@ -275,10 +288,10 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
-    tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points else 1
+    tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points and p.laplacian == "robust" else 1
     pool = _pool(tiles)
     try:
-        lap = partial(_laplacian, k=p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
+        lap = partial(laplacian_of, p=p, pool=pool, tiles=tiles)
         L, m = lap(P)
         m0 = m.copy()
         w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
@@ -294,7 +307,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
             bar.update(1)
             try:
                 L, m = lap(P)
-            except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
+            except (RuntimeError, np.linalg.LinAlgError):  # a fully collapsed cloud's Laplacian can fail to build
                 break
             ratio = float(m[free].mean() / m0[free].mean())
             ratios.append(ratio)

@@ -1,0 +1,145 @@
+"""One-ring point-cloud Laplacian of Cao et al. 2010 (the original LBC's), vectorised over (N, k) arrays.
+
+For each point ``p_i`` with k-NN ``q_j = p_j − p_i``: project the ``q_j`` onto the PCA tangent plane of the
+neighbourhood, take the point's Delaunay one-ring among the projected neighbours, and weight each ring edge
+with the cotangents of the 3D fan triangles,
+
+    L_ij = −(cot α_ij + cot β_ij) / 2,   L_ii = −Σ_j L_ij,   M_i = A_i / 3   (A_i: the one-ring area),
+
+symmetrised ``L ← (L + Lᵀ) / 2`` (the fans of neighbouring points need not agree). ``L`` is positive
+semi-definite with zero row sums, ``L x ≈ 2 H n M`` for the coordinate functions ``x`` (``H`` the mean
+curvature, ``n`` the outward normal), as ``robust_laplacian``'s.
+
+The one-ring without a Delaunay per point: ``j`` is a Delaunay neighbour of the origin iff its bisector
+half-plane ``{x : x·d_j ≤ 1}``, ``d_j = 2 q_j / |q_j|²`` (the polar dual), bounds the Voronoi cell of the
+origin, i.e. iff ``d_j`` is a vertex of ``conv({0} ∪ {d_j})``. The duals sorted by angle form a star-shaped
+polygon around the origin whose hull vertices are never reflex, so dropping all reflex vertices at once and
+repeating until none is left gives the hull in a few vectorised passes. An angular gap > π makes the origin
+a hull vertex: a boundary point, whose open ring keeps both ends and has no triangle across the gap.
+
+Why not ``robust_laplacian`` here: its build (tufted cover of the k-NN Delaunay fans, intrinsic Delaunay
+flips, single-threaded C++ holding the GIL) costs ~30 µs CPU per point at k = 30 and is rebuilt every
+contraction step, ~85 % of the accurate skeleton's time; this build is a handful of numpy passes over
+(N, k) arrays. It is selectable beside it (``laplacian: robust | one_ring`` in the skeleton configs).
+Edge lengths are mollified as Sharp & Crane 2020 do (a global ``ε`` added to every length so that each
+fan triangle satisfies the triangle inequality by ``δ = mollify × the mean edge length``): the contracting
+cloud is full of degenerate triangles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+
+def knn(P: np.ndarray, k: int) -> np.ndarray:
+    """(N, k) indices of the ``k`` nearest other points of each point (a coincident twin counts, itself not)."""
+    _, nn = cKDTree(P).query(P, k=k + 1)
+    own = nn == np.arange(len(P))[:, None]
+    own[~own.any(axis=1), -1] = True  # itself lost among coincident twins: drop the farthest instead
+    return np.take_along_axis(nn, np.argsort(own, axis=1, kind="stable")[:, :k], axis=1)
+
+
+def tangent_frames(Q: np.ndarray) -> np.ndarray:
+    """(N, 3, 2) orthonormal tangent bases: the two principal axes of each (k, 3) neighbourhood ``Q``."""
+    C = Q - Q.mean(axis=1, keepdims=True)
+    _, V = np.linalg.eigh(np.matmul(C.transpose(0, 2, 1), C))
+    return V[:, :, [2, 1]]
+
+
+def _prev_next(alive: np.ndarray, cyclic: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per position of each row the previous / next alive position (cyclic rows wrap; −1 where none)."""
+    k = alive.shape[1]
+    pos = np.arange(2 * k)
+    wrap = alive & cyclic[:, None]
+    before = np.maximum.accumulate(np.where(np.concatenate([wrap, alive], axis=1), pos, -1), axis=1)[:, k - 1:-1]
+    after = np.minimum.accumulate(np.where(np.concatenate([alive, wrap], axis=1), pos, 2 * k)[:, ::-1], axis=1)
+    after = after[:, ::-1][:, 1:k + 1]
+    return np.where(before >= 0, before % k, -1), np.where(after < 2 * k, after % k, -1)
+
+
+def one_ring(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Delaunay one-ring of the origin among the (N, k, 2) projected neighbours ``uv``.
+
+    Returns the angular order (N, k) of the neighbours, the mask (N, k) of ring members in that order, and
+    ``nxt`` (N, k): for each ring member the position of the next one counter-clockwise (−1 at the open end of
+    a boundary ring). The triangles of the fan are ``(i, order[m], order[nxt[m]])``."""
+    n, k = uv.shape[:2]
+    theta = np.arctan2(uv[..., 1], uv[..., 0])
+    order = np.argsort(theta, axis=1)
+    theta = np.take_along_axis(theta, order, axis=1)
+    uv = np.take_along_axis(uv, order[..., None], axis=1)
+    gaps = np.diff(np.concatenate([theta, theta[:, :1] + 2 * np.pi], axis=1), axis=1)
+    cyclic = gaps.max(axis=1) < np.pi
+    start = np.where(cyclic, 0, (np.argmax(gaps, axis=1) + 1) % k)  # a boundary ring starts after its gap
+    roll = (np.arange(k)[None, :] + start[:, None]) % k
+    order = np.take_along_axis(order, roll, axis=1)
+    uv = np.take_along_axis(uv, roll[..., None], axis=1)
+    r2 = np.maximum((uv * uv).sum(axis=2), 1e-300)
+    dx, dy = 2.0 * uv[..., 0] / r2, 2.0 * uv[..., 1] / r2
+    alive = np.ones((n, k), dtype=bool)
+    act = np.arange(n)  # rows that may still hold a reflex vertex
+    for _ in range(k):
+        al, cy, x, y = alive[act], cyclic[act], dx[act], dy[act]
+        prev, nxt = _prev_next(al, cy)
+        p, q = np.maximum(prev, 0), np.maximum(nxt, 0)
+        ax, ay = np.take_along_axis(x, p, axis=1), np.take_along_axis(y, p, axis=1)
+        cx, cy_ = np.take_along_axis(x, q, axis=1), np.take_along_axis(y, q, axis=1)
+        turn = (x - ax) * (cy_ - y) - (y - ay) * (cx - x)
+        reflex = al & (prev >= 0) & (nxt >= 0) & (turn <= 0)
+        # a cyclic ring keeps 3 members (a degenerate, all-collinear fan has no hull to find)
+        reflex &= ~(cy[:, None] & (al.sum(axis=1, keepdims=True) <= 3))
+        hit = reflex.any(axis=1)
+        if not hit.any():
+            break
+        alive[act] = al & ~reflex
+        act = act[hit]
+    _, nxt = _prev_next(alive, cyclic)
+    return order, alive, np.where(alive, nxt, -1)
+
+
+def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5,
+                       nonnegative: bool = False, soup: bool = False) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Cotangent Laplacian ``L`` (N × N, PSD, rows sum to 0) and lumped mass ``M`` (N,) of the points ``P``."""
+    P = np.asarray(P, dtype=np.float64)
+    n = len(P)
+    k = min(k, n - 1)
+    if k < 2:
+        raise ValueError(f"{n} points: a one-ring needs at least 3")
+    nn = knn(P, k)
+    Q = P[nn] - P[:, None, :]
+    uv = np.matmul(Q, tangent_frames(Q))
+    order, ring, nxt = one_ring(uv)
+    nn = np.take_along_axis(nn, order, axis=1)
+    tri = ring & (nxt >= 0)
+    i = np.broadcast_to(np.arange(n)[:, None], tri.shape)[tri]
+    j = nn[tri]
+    jn = np.take_along_axis(nn, np.maximum(nxt, 0), axis=1)[tri]
+    la = np.linalg.norm(P[j] - P[i], axis=1)  # edge i–j
+    lb = np.linalg.norm(P[jn] - P[i], axis=1)  # edge i–j'
+    lc = np.linalg.norm(P[jn] - P[j], axis=1)  # edge j–j'
+    delta = mollify * float(np.concatenate([la, lb, lc]).mean()) if len(la) else 0.0
+    slack = np.minimum(np.minimum(la + lb - lc, lb + lc - la), lc + la - lb)
+    eps = max(0.0, float(np.max(delta - slack, initial=0.0)))
+    la, lb, lc = la + eps, lb + eps, lc + eps
+    s = 0.5 * (la + lb + lc)
+    area = np.sqrt(np.maximum(s * (s - la) * (s - lb) * (s - lc), 0.0))
+    four_a = np.maximum(4.0 * area, 1e-300)
+    cot_jn = (lb * lb + lc * lc - la * la) / four_a  # at j', opposite edge i–j
+    cot_j = (la * la + lc * lc - lb * lb) / four_a  # at j, opposite edge i–j'
+    if soup:  # every fan triangle, all three edges and vertices; each triangle is in up to 3 fans
+        cot_i = (la * la + lb * lb - lc * lc) / four_a
+        a, b, w = np.concatenate([i, i, j]), np.concatenate([j, jn, jn]), np.concatenate([cot_jn, cot_j, cot_i]) / 6
+        W = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))),
+                          shape=(n, n)).tocsr()
+        m = np.bincount(np.concatenate([i, j, jn]), weights=np.tile(area, 3), minlength=n) / 9.0
+    else:
+        W = sp.coo_matrix((np.concatenate([cot_jn, cot_j]) * 0.5, (np.concatenate([i, i]), np.concatenate([j, jn]))),
+                          shape=(n, n)).tocsr()
+        W = (W + W.T) * 0.5
+        m = np.bincount(i, weights=area, minlength=n) / 3.0
+    if nonnegative:
+        W.data = np.maximum(W.data, 0.0)
+    L = sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
+    return L.tocsr(), m
