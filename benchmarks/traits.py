@@ -1,10 +1,12 @@
 """Traits benchmark: speed/memory per 10⁵ and 10⁶ points, and accuracy against synthetic ground truth.
 
     python benchmarks/traits.py speed [--sizes 100000 1000000] [--stages accurate over segmentation]
+                                      [--set laplacian=robust n_neighbors=30]
     python benchmarks/traits.py truth [--seeds 0 1] [--density 30000]
 
 ``speed``: a synthetic 1 m sapling (``sapling_jax.synth``) sampled to N points; each stage runs in a fresh
-process so its peak RSS is its own: the accurate skeleton (contraction at 8 mm, tree, pruning), the
+process so its peak RSS is its own: the accurate skeleton (``configs/traits/skeleton/accurate.yaml``, its
+options overridden by ``--set key=value``, pruning 3 cm: contraction at 8 mm, tree, pruning), the
 over-skeleton contraction (1 mm, capped at ``max_points``), and the segmentation step (tip distances and
 the radius sweep), the light over-skeleton of the default config, the raw-point feature leaf rule
 (features, two-stage P(wood), smoothing, leaf-off check) and the voxel rule ``leafwood``. Peers:
@@ -75,11 +77,11 @@ def _config(name: str) -> dict:
 
 
 def _stage(args) -> dict:
-    stage, n, wood_model = args
+    stage, n, wood_model, accurate = args
     _, _, xyz, _, _ = sapling_cloud(n)
     t0, c0 = time.perf_counter(), time.process_time()
     if stage == "accurate":
-        sk = skeletonize(xyz, {"down_sample": 0.008, "prune_length_m": 0.03})
+        sk = skeletonize(xyz, {**_config("traits/skeleton/accurate.yaml"), "prune_length_m": 0.03, **accurate})
         contracted = len(sk.contraction.points)
     elif stage == "over":
         sk = skeletonize(xyz, {"down_sample": 0.001})
@@ -126,14 +128,18 @@ def _stage(args) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent") -> None:
+def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent",
+          accurate: dict | None = None) -> None:
+    """Each stage in a fresh process; ``accurate``: options over ``accurate.yaml`` for the accurate skeleton."""
+    cfg = {**_config("traits/skeleton/accurate.yaml"), **(accurate or {})}
+    print(f"accurate skeleton: laplacian {cfg.get('laplacian', 'robust')}, n_neighbors {cfg['n_neighbors']}")
     print(f"{'stage':<18} {'points':>8} {'contracted':>10} {'wall s':>8} {'cpu s':>8} {'ms/pt in':>9} "
           f"{'ms/pt contr':>11} {'peak MB':>8}   peer / limit")
     ctx = mp.get_context("spawn")
     for n in sizes:
         for stage in stages:
             pool = ctx.Pool(1)
-            r = pool.map(_stage, [(stage, n, wood_model)])[0]
+            r = pool.map(_stage, [(stage, n, wood_model, accurate or {})])[0]
             pool.close()
             pool.join()
             per_in = 1e3 * r["cpu_s"] / r["n"]
@@ -580,9 +586,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--density", type=float, default=30_000.0)
     ap.add_argument("--fast", action="store_true", help="coarse over-skeleton (leaf/wood figures not valid)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="speed: accurate skeleton options over accurate.yaml (YAML values)")
     a = ap.parse_args()
     if a.what == "speed":
-        speed(a.sizes, a.stages, Path(a.model).stem)
+        import yaml
+
+        if any("=" not in kv for kv in a.set):
+            ap.error(f"--set takes KEY=VALUE, not {[kv for kv in a.set if '=' not in kv]}")
+        speed(a.sizes, a.stages, Path(a.model).stem,
+              {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)})
     elif a.what == "clouds":
         clouds(a.paths, a.configs, a.override)
     elif a.what == "fit":

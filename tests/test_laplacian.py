@@ -145,3 +145,4 @@ def test_degenerate_input_is_refused_or_finite():
     P = np.repeat(fibonacci_sphere(200, 1.0), 2, axis=0)  # every point twice: zero-length edges
     L, m = one_ring_laplacian(P, 12)
     assert np.all(np.isfinite(L.data)) and np.all(np.isfinite(m)) and np.all(m >= 0)
+

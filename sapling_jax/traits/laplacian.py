@@ -48,15 +48,13 @@ def tangent_frames(Q: np.ndarray) -> np.ndarray:
     return V[:, :, [2, 1]]
 
 
-def _prev_next(alive: np.ndarray, cyclic: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per position of each row the previous / next alive position (cyclic rows wrap; −1 where none)."""
-    k = alive.shape[1]
-    pos = np.arange(2 * k)
-    wrap = alive & cyclic[:, None]
-    before = np.maximum.accumulate(np.where(np.concatenate([wrap, alive], axis=1), pos, -1), axis=1)[:, k - 1:-1]
-    after = np.minimum.accumulate(np.where(np.concatenate([alive, wrap], axis=1), pos, 2 * k)[:, ::-1], axis=1)
-    after = after[:, ::-1][:, 1:k + 1]
-    return np.where(before >= 0, before % k, -1), np.where(after < 2 * k, after % k, -1)
+def _jump(ptr: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """Follow each pointer (N, k) past dead positions to the next alive one (pointer jumping; −1 stays)."""
+    while True:
+        dead = (ptr >= 0) & ~np.take_along_axis(alive, np.maximum(ptr, 0), axis=1)
+        if not dead.any():
+            return ptr
+        ptr = np.where(dead, np.take_along_axis(ptr, np.maximum(ptr, 0), axis=1), ptr)
 
 
 def one_ring(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -69,39 +67,43 @@ def one_ring(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     theta = np.arctan2(uv[..., 1], uv[..., 0])
     order = np.argsort(theta, axis=1)
     theta = np.take_along_axis(theta, order, axis=1)
-    uv = np.take_along_axis(uv, order[..., None], axis=1)
     gaps = np.diff(np.concatenate([theta, theta[:, :1] + 2 * np.pi], axis=1), axis=1)
     cyclic = gaps.max(axis=1) < np.pi
     start = np.where(cyclic, 0, (np.argmax(gaps, axis=1) + 1) % k)  # a boundary ring starts after its gap
-    roll = (np.arange(k)[None, :] + start[:, None]) % k
-    order = np.take_along_axis(order, roll, axis=1)
-    uv = np.take_along_axis(uv, roll[..., None], axis=1)
+    order = np.take_along_axis(order, (np.arange(k)[None, :] + start[:, None]) % k, axis=1)
     r2 = np.maximum((uv * uv).sum(axis=2), 1e-300)
-    dx, dy = 2.0 * uv[..., 0] / r2, 2.0 * uv[..., 1] / r2
+    dx = np.take_along_axis(2.0 * uv[..., 0] / r2, order, axis=1)
+    dy = np.take_along_axis(2.0 * uv[..., 1] / r2, order, axis=1)
+    pos = np.arange(k)[None, :]
+    prv = np.broadcast_to(pos - 1, (n, k)).copy()
+    nxt = np.broadcast_to(pos + 1, (n, k)).copy()
+    prv[:, 0] = np.where(cyclic, k - 1, -1)  # a boundary ring's ends are open (and hull vertices)
+    nxt[:, -1] = np.where(cyclic, 0, -1)
     alive = np.ones((n, k), dtype=bool)
     act = np.arange(n)  # rows that may still hold a reflex vertex
-    for _ in range(k):
-        al, cy, x, y = alive[act], cyclic[act], dx[act], dy[act]
-        prev, nxt = _prev_next(al, cy)
-        p, q = np.maximum(prev, 0), np.maximum(nxt, 0)
-        ax, ay = np.take_along_axis(x, p, axis=1), np.take_along_axis(y, p, axis=1)
-        cx, cy_ = np.take_along_axis(x, q, axis=1), np.take_along_axis(y, q, axis=1)
-        turn = (x - ax) * (cy_ - y) - (y - ay) * (cx - x)
-        reflex = al & (prev >= 0) & (nxt >= 0) & (turn <= 0)
-        # a cyclic ring keeps 3 members (a degenerate, all-collinear fan has no hull to find)
-        reflex &= ~(cy[:, None] & (al.sum(axis=1, keepdims=True) <= 3))
+    while len(act):
+        al, x, y, p, q = alive[act], dx[act], dy[act], prv[act], nxt[act]
+        pi, qi = np.maximum(p, 0), np.maximum(q, 0)
+        ax, ay = np.take_along_axis(x, pi, axis=1), np.take_along_axis(y, pi, axis=1)
+        cx, cy = np.take_along_axis(x, qi, axis=1), np.take_along_axis(y, qi, axis=1)
+        turn = (x - ax) * (cy - y) - (y - ay) * (cx - x)
+        reflex = al & (p >= 0) & (q >= 0) & (turn <= 0)
+        # a cyclic ring keeps 3 members (only degenerate fans, coincident or collinear points, would lose them)
+        reflex &= ~(cyclic[act] & (al.sum(axis=1) - reflex.sum(axis=1) < 3))[:, None]
         hit = reflex.any(axis=1)
-        if not hit.any():
-            break
-        alive[act] = al & ~reflex
-        act = act[hit]
-    _, nxt = _prev_next(alive, cyclic)
+        act, al, p, q = act[hit], al[hit] & ~reflex[hit], p[hit], q[hit]
+        alive[act], prv[act], nxt[act] = al, _jump(p, al), _jump(q, al)
     return order, alive, np.where(alive, nxt, -1)
 
 
-def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5,
-                       nonnegative: bool = False, soup: bool = False) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Cotangent Laplacian ``L`` (N × N, PSD, rows sum to 0) and lumped mass ``M`` (N,) of the points ``P``."""
+def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5, nonnegative: bool = True,
+                       soup: bool = True) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Cotangent Laplacian ``L`` (N × N, PSD, rows sum to 0) and lumped mass ``M`` (N,) of the points ``P``.
+
+    ``soup``: every fan triangle adds to all three of its edges and vertices, divided by 3 (each triangle lies
+    in up to 3 fans), as Sharp & Crane's tufted cover of the fans; else only the fan centre's edges and mass
+    (Cao et al.). ``nonnegative``: weights ``w_ij < 0`` are set to 0 (an intrinsic Delaunay triangulation, as
+    ``robust_laplacian`` builds, has none)."""
     P = np.asarray(P, dtype=np.float64)
     n = len(P)
     k = min(k, n - 1)
