@@ -133,3 +133,13 @@ def test_stall_rule_keeps_the_analytic_tube_tree_bifurcations():
     cloud = analytic_tree(spacing=0.005)
     sk = skeletonize(cloud.xyz, {**ACCURATE, "stall_ratio": STALL}, height_m=TREE_TOP)
     assert sk.bifurcations.deg3 == TREE_BIFURCATIONS and sk.bifurcations.sum == TREE_BIFURCATIONS
+
+
+def test_one_ring_laplacian_contracts_the_analytic_tree_to_its_bifurcations_and_a_bad_name_is_refused():
+    cloud = analytic_tree(spacing=0.005)
+    height = float(np.ptp(cloud.xyz[:, 2]))
+    sk = skeletonize(cloud.xyz, {**ACCURATE, "laplacian": "one_ring", "n_neighbors": 16}, height_m=height)
+    assert sk.contraction.mass_ratio <= ACCURATE["termination_ratio"]  # collapsed, not stopped by max_iterations
+    assert sk.bifurcations.deg3 == TREE_BIFURCATIONS
+    with pytest.raises(ValueError, match="one_ring"):
+        skeletonize(cloud.xyz, {**ACCURATE, "laplacian": "cotan"}, height_m=height)

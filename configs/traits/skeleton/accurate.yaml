@@ -7,13 +7,14 @@ max_attraction: 1024.0
 amplification: null        # null: PC-Skeletor's "auto" schedule by point count
 termination_ratio: 0.003
 max_iterations: 20
-n_neighbors: 16            # k-NN of each point's one-ring (robust: 30, PC-Skeletor's)
-laplacian: one_ring        # one_ring: Cao et al.'s fans, vectorised (traits/laplacian.py); robust: robust_laplacian
-# 22 truth clouds, one_ring vs robust (k 30): deg3 within 10 % 13/22 both, mean |err| 11.0 vs 11.3 %, sum 8 vs 12/22
-# (13.3 vs 12.8 %), split/false/missed 95/319/333 vs 99/316/320 of 877, heights equal (<= 1.7 cm); ms per contracted
-# point median see benchmarks/skeleton.py. Rejected one_ring variants (deg3 within 10 %, mean |err|): k 10 5/22
-# 30 %, k 12 7/22 22 %, k 16 3/22 28 % with signed weights and centre-only fans (Cao's own); k 10 / 12 with
-# non-negative weights and the tufted soup 2/22 44 % / 3/22 28 %: the k-NN fans must be wide enough.
+n_neighbors: 30            # k-NN of each point's fan (PC-Skeletor's 30 for robust; one_ring: 16)
+laplacian: robust          # robust: robust_laplacian; one_ring: Cao et al.'s fans, vectorised (traits/laplacian.py)
+# one_ring (n_neighbors 16, tufted soup of the fans, non-negative weights) vs robust on the 22 truth clouds: deg3
+# within 10 % 13/22 both, mean |err| 11.0 vs 11.3 %, sum within 10 % 8 vs 12/22 (13.3 vs 12.8 %), junctions
+# split/false/missed 95/319/333 vs 99/316/320 of 877, heights equal, ~2x less CPU; but on the analytic tube tree
+# (tests/test_skeleton.py) its junctions sit 11-12 cm up the stem from the true forks (robust: 2.7-3.4 cm): not the
+# default. Rejected one_ring variants (deg3 within 10 %, mean |err|): signed weights, centre-only fans (Cao's own)
+# k 10 5/22 30 %, k 12 7/22 22 %, k 16 3/22 28 %; soup + non-negative k 10 2/22 44 %, k 12 3/22 28 %.
 outlier_neighbors: 20
 outlier_std_ratio: 2.0
 normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal before contracting
