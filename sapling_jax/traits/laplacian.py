@@ -1,14 +1,16 @@
 """One-ring point-cloud Laplacian of Cao et al. 2010 (the original LBC's), vectorised over (N, k) arrays.
 
 For each point ``p_i`` with k-NN ``q_j = p_j − p_i``: project the ``q_j`` onto the PCA tangent plane of the
-neighbourhood, take the point's Delaunay one-ring among the projected neighbours, and weight each ring edge
-with the cotangents of the 3D fan triangles,
+neighbourhood, take the point's Delaunay one-ring (its fan of triangles) among the projected neighbours, and
+weight each edge with the cotangents of the 3D triangles,
 
-    L_ij = −(cot α_ij + cot β_ij) / 2,   L_ii = −Σ_j L_ij,   M_i = A_i / 3   (A_i: the one-ring area),
+    L_ij = −(cot α_ij + cot β_ij) / 2,   L_ii = −Σ_j L_ij,   M_i = A_i / 3   (A_i: the area around p_i).
 
-symmetrised ``L ← (L + Lᵀ) / 2`` (the fans of neighbouring points need not agree). ``L`` is positive
-semi-definite with zero row sums, ``L x ≈ 2 H n M`` for the coordinate functions ``x`` (``H`` the mean
-curvature, ``n`` the outward normal), as ``robust_laplacian``'s.
+Cao et al. take only each fan's edges at its centre and symmetrise, ``L ← (L + Lᵀ) / 2``; the default here,
+closer to ``robust_laplacian``, lets every fan triangle add to all three of its edges and vertices, divided by
+3 (a triangle lies in up to 3 fans; Sharp & Crane's tufted cover of the fans), and sets negative weights to 0
+(an intrinsic Delaunay triangulation has none). ``L`` is positive semi-definite with zero row sums, and
+``L x ≈ 2 H n M`` for the coordinate functions ``x`` (``H`` the mean curvature, ``n`` the outward normal).
 
 The one-ring without a Delaunay per point: ``j`` is a Delaunay neighbour of the origin iff its bisector
 half-plane ``{x : x·d_j ≤ 1}``, ``d_j = 2 q_j / |q_j|²`` (the polar dual), bounds the Voronoi cell of the
@@ -21,6 +23,9 @@ Why not ``robust_laplacian`` here: its build (tufted cover of the k-NN Delaunay 
 flips, single-threaded C++ holding the GIL) costs ~30 µs CPU per point at k = 30 and is rebuilt every
 contraction step, ~85 % of the accurate skeleton's time; this build is a handful of numpy passes over
 (N, k) arrays. It is selectable beside it (``laplacian: robust | one_ring`` in the skeleton configs).
+Measured in the contraction (``configs/traits/skeleton/accurate.yaml``, 22 truth clouds): only the variant
+closest to ``robust_laplacian`` keeps its accuracy, k 16 with the fans' triangles as a tufted soup and
+non-negative weights (the defaults here); Cao's own signed, centre-only weights or k 10–12 lose it.
 Edge lengths are mollified as Sharp & Crane 2020 do (a global ``ε`` added to every length so that each
 fan triangle satisfies the triangle inequality by ``δ = mollify × the mean edge length``): the contracting
 cloud is full of degenerate triangles.

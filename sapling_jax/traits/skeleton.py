@@ -19,14 +19,17 @@ Unlike PC-Skeletor the cloud is re-centred and scaled to a fixed bounding-box di
 original MATLAB code) before contracting, so the weights mean the same thing for a 0.5 m sapling and a
 13 m tree, and far-from-origin (UTM) coordinates lose no precision.
 
-Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-threaded; ~85 % of the time on a
-leafy 14k-point cloud) sets the ≈ 0.43 ms CPU per contracted point. The robust mass of the collapsing cloud
-is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t`` over-contracts,
-cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``). ``stall_ratio`` stops
-the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in parallel processes
-(the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed cloud; on a
-collapsing one the build is not even invariant to the order of the points, and the slabs differ from it less
-than a permuted one-piece build does.
+Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-threaded; ~85 % of the time on a leafy
+14k-point cloud) sets the ≈ 0.38–0.43 ms CPU per contracted point. ``laplacian: one_ring``
+(:mod:`sapling_jax.traits.laplacian`, ~10–15 µs per point at k 16) halves it (median 0.19 vs 0.38 ms on the 22
+truth clouds, same load) at the same bifurcation counts there, but misplaces the junctions of the analytic tube
+tree by 11–12 cm (``configs/traits/skeleton/accurate.yaml``), so robust stays the default. The robust mass of the
+collapsing cloud is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t``
+over-contracts, cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``).
+``stall_ratio`` stops the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in
+parallel processes (the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed
+cloud; on a collapsing one the build is not even invariant to the order of the points, and the slabs differ from
+it less than a permuted one-piece build does.
 """
 
 from __future__ import annotations
