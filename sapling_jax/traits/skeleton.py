@@ -19,14 +19,17 @@ Unlike PC-Skeletor the cloud is re-centred and scaled to a fixed bounding-box di
 original MATLAB code) before contracting, so the weights mean the same thing for a 0.5 m sapling and a
 13 m tree, and far-from-origin (UTM) coordinates lose no precision.
 
-Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-threaded; ~85 % of the time on a
-leafy 14k-point cloud) sets the ≈ 0.43 ms CPU per contracted point. The robust mass of the collapsing cloud
-is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t`` over-contracts,
-cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``). ``stall_ratio`` stops
-the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in parallel processes
-(the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed cloud; on a
-collapsing one the build is not even invariant to the order of the points, and the slabs differ from it less
-than a permuted one-piece build does.
+Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-threaded; ~85 % of the time on a leafy
+14k-point cloud) sets the ≈ 0.38–0.43 ms CPU per contracted point. ``laplacian: one_ring``
+(:mod:`sapling_jax.traits.laplacian`, ~10–15 µs per point at k 16) halves it (median 0.19 vs 0.38 ms on the 22
+truth clouds, same load) at the same bifurcation counts there, but misplaces the junctions of the analytic tube
+tree by 11–12 cm (``configs/traits/skeleton/accurate.yaml``), so robust stays the default. The robust mass of the
+collapsing cloud is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t``
+over-contracts, cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``).
+``stall_ratio`` stops the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in
+parallel processes (the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed
+cloud; on a collapsing one the build is not even invariant to the order of the points, and the slabs differ from
+it less than a permuted one-piece build does.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ import scipy.sparse.linalg as sla
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from sapling_jax.traits.laplacian import one_ring_laplacian
+
 
 @dataclass(frozen=True)
 class LbcParams:
@@ -59,6 +64,7 @@ class LbcParams:
     termination_ratio: float = 0.003
     max_iterations: int = 20
     n_neighbors: int = 30
+    laplacian: str = "robust"  # "robust": robust_laplacian (PC-Skeletor's); "one_ring": Cao et al.'s (laplacian.py)
     outlier_neighbors: int = 20
     outlier_std_ratio: float = 2.0
     normalised_diagonal: float = 1.6
@@ -192,6 +198,16 @@ def _laplacian(P: np.ndarray, k: int, tiles: int = 1, pool: Executor | None = No
     return (off - sp.diags(np.asarray(off.sum(axis=1)).ravel())).tocsr(), m
 
 
+def laplacian_of(P: np.ndarray, p: LbcParams, pool: Executor | None = None,
+                 tiles: int = 1) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``L^t, M^t`` of ``P`` by the configured build: ``robust`` (optionally tiled) or ``one_ring``."""
+    if p.laplacian == "one_ring":
+        return one_ring_laplacian(P, p.n_neighbors)
+    if p.laplacian != "robust":
+        raise ValueError(f"laplacian must be 'robust' or 'one_ring', not {p.laplacian!r}")
+    return _laplacian(P, p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
+
+
 def _tile_laplacian(P: np.ndarray, k: int, mollify: float = 1.0) -> tuple[sp.csr_matrix, np.ndarray]:
     L, M = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5 * mollify, n_neighbors=min(k, len(P) - 1))
     return L.tocsr(), np.asarray(M.diagonal(), dtype=np.float64)
@@ -227,15 +243,15 @@ def tile_sets(P: np.ndarray, tiles: int, k: int, rings: int = 3) -> list[tuple[n
 
 
 def _solve(L: sp.csr_matrix, w_l: float | np.ndarray, w_h: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Least-squares step: (L W_L² L + W_H²) P' = W_H² P (L symmetric), one LU for all three columns.
+    """Least-squares step: (L W_L² L + W_H²) P' = W_H² P (L symmetric), one factorisation for all three columns.
 
-    COLAMD keeps the fill-in of sheet-like parts (leaves) low: 8x faster than a symmetric minimum-degree
-    ordering on a leafy 1 m sapling (11.6k points)."""
+    The system is SPD: SuperLU in symmetric mode (minimum degree on A + Aᵀ, diagonal pivots) factors it as a
+    Cholesky would: 1.0–1.5× less CPU than the unsymmetric COLAMD LU on the plot clouds, same P to 10⁻⁶."""
     if np.ndim(w_l) == 0:
         A = (L @ L) * (w_l * w_l) + sp.diags(w_h * w_h)
     else:
         A = L @ sp.diags(w_l * w_l) @ L + sp.diags(w_h * w_h)
-    lu = sla.splu(A.tocsc(), permc_spec="COLAMD")
+    lu = sla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
     return lu.solve((w_h * w_h)[:, None] * P)
 
 
@@ -275,10 +291,10 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
-    tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points else 1
+    tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points and p.laplacian == "robust" else 1
     pool = _pool(tiles)
     try:
-        lap = partial(_laplacian, k=p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
+        lap = partial(laplacian_of, p=p, pool=pool, tiles=tiles)
         L, m = lap(P)
         m0 = m.copy()
         w_l = p.init_contraction * 1e3 * np.sqrt(m0.mean())
@@ -294,7 +310,7 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
             bar.update(1)
             try:
                 L, m = lap(P)
-            except RuntimeError:  # the Laplacian of a fully collapsed cloud can fail to build
+            except (RuntimeError, np.linalg.LinAlgError):  # a fully collapsed cloud's Laplacian can fail to build
                 break
             ratio = float(m[free].mean() / m0[free].mean())
             ratios.append(ratio)
