@@ -36,10 +36,16 @@ optim:
   schedule: exponential
   lr_final: 1.0e-3
 loss:
-  distortion: 0.01        # s01 true poses, 600 steps, export defaults: F@2cm vs true surface 0.83 vs 0.24 at 0 (fog)
-  # The distortion loss is in scene units (t along the ray): 0.01 is tuned for a sapling box in metres. On scenes in
-  # other units set it to 0: llff_fern ÷2, 60-75 s, held-out PSNR / SSIM / LPIPS 16.19 / 0.31 / 0.73 at 0.01 vs
-  # 23.08 / 0.71 / 0.31 at 0; fruit_nerf ÷8 26.38 / 0.82 / 0.135 vs 27.56 / 0.82 / 0.097.
+  distortion: 0.005       # on the normalised ray distance s in [0, 1] (default.yaml distortion_space: normalised)
+  # One weight for scenes in any unit (the old 0.01 was on t in scene units). True poses, 1000 steps, seed 0; held-out
+  # PSNR, F@1/2/5cm vs the true surface, height (true 0.844 / 1.362 m), thin-branch coverage at 0 / old metric 0.01 /
+  # 0.0025 / 0.005: s01-07 21.09 / 21.15 / 21.14 / 21.17 dB, F 0.58/0.84/0.93 / 0.67/0.90/0.98 / 0.68/0.91/0.97 /
+  # 0.69/0.91/0.98, 0.91 / 0.89 / 0.90 / 0.88 m, coverage 0.65 / 0.63 / 0.65 / 0.66; s02-08 21.69 / 21.59 / 21.62 /
+  # 21.59 dB, F 0.31/0.48/0.55 (fog: 58841 points, accuracy 24.8 cm) / 0 (sapling erased, 0.52 m) / 0.41/0.62/0.69 /
+  # 0.47/0.75/0.86 (accuracy 8.5 cm), 1.32 / 0.52 / 1.32 / 1.32 m, coverage 0.45 / 0 / 0.40 / 0.32.
+  # Real images, held-out PSNR / SSIM / LPIPS at 0 / 0.005 / 0.01 (the old metric 0.01: fern 16.19 / 0.31 / 0.73):
+  # llff_fern ÷2, 1066 steps: 23.08 / 0.71 / 0.31, 22.74 / 0.70 / 0.32, 21.76 / 0.64 / 0.35; fruit_nerf ÷8, 1023
+  # steps: 27.56 / 0.82 / 0.097, 27.39 / 0.82 / 0.075, 27.48 / 0.83 / 0.086.
   # LiDAR line-of-sight losses stay off (default.yaml: lidar_free = lidar_termination = 0). Demo, 1000 steps, seed 0,
   # nerf.lidar.batch 512 / budget 16384: free 0.001 took s01-07's fog out (height 1.03 -> 0.86 m, true 0.84; F@1/2/5cm
   # vs truth 0.41/0.58/0.63 -> 0.45/0.64/0.69) but erased the other saplings (s01-08 height 0.76 -> 0.14 m, s02-07
