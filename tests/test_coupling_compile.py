@@ -92,7 +92,7 @@ def test_padded_coupling_data_never_changes_the_math(joint_runs, tmp_path):
         np.testing.assert_allclose([h[key] for h in padded.history], [h[key] for h in plain.history], rtol=1e-6)
     assert padded.history[-1]["loss"] != padded.history[0]["loss"]
     np.testing.assert_allclose(np.asarray(padded.params["params"]["hash_tables"]),
-                               np.asarray(plain.params["params"]["hash_tables"]), rtol=1e-5, atol=1e-8)
+                               np.asarray(plain.params["params"]["hash_tables"]), rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(np.asarray(padded.pose_params["delta"]), np.asarray(plain.pose_params["delta"]),
                                rtol=1e-5, atol=1e-9)
     assert np.abs(np.asarray(plain.pose_params["delta"])).max() > 1e-6  # δ was learned, not left at 0

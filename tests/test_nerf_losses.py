@@ -190,3 +190,19 @@ def test_unknown_space_or_negative_weight_is_refused():
         distortion_space(OmegaConf.create({"distortion": 0.01, "distortion_space": "contracted"}))
     with pytest.raises(InputError, match="distortion must be >= 0"):
         distortion_space(OmegaConf.create({"distortion": -0.01}))
+
+
+def test_ray_interval_gets_no_gradient():
+    """``t_n, t_f`` are constants of the normalisation: the loss sends nothing back through the box intersection
+    (to learnable poses), and a shift of every ``t_i`` with ``t_n`` changes nothing."""
+    t = jnp.asarray([1.1, 1.3, 1.6, 1.9])
+    seg = jnp.zeros(4, jnp.int32)
+    first = jnp.arange(4) == 0
+    w = jnp.asarray([0.2, 0.1, 0.3, 0.2])
+
+    def loss(t, t_near, t_far):
+        return normalised_loss(w, t, t_near, t_far, seg, first, 0.1, jnp.ones(1, bool))
+
+    g_t, g_near, g_far = jax.jit(jax.grad(loss, argnums=(0, 1, 2)))(t, jnp.asarray([1.0]), jnp.asarray([2.0]))
+    assert float(jnp.abs(g_near).max()) == 0.0 and float(jnp.abs(g_far).max()) == 0.0
+    assert float(jnp.abs(g_t).max()) > 0 and float(jnp.sum(g_t)) == pytest.approx(0.0, abs=1e-6)  # shift-invariant

@@ -113,8 +113,12 @@ def packed_normalised_distance(t: jnp.ndarray, t_near: jnp.ndarray, t_far: jnp.n
     (``t_near``/``t_far (R,)``: its interval through the marching box; on padding, ``segment = R``, ``ℓ = δ``).
 
     ``ℓ ≥ δ`` because a ray that grazes the box (a chord shorter than one step) still gets a sample of length
-    ``δ``: its ``Δs`` would exceed the whole ray and its intra-interval term ``⅓ w² Δs`` dominate the batch."""
+    ``δ``: its ``Δs`` would exceed the whole ray and its intra-interval term ``⅓ w² Δs`` dominate the batch.
+    ``t_n, t_f`` are constants of the normalisation (Mip-NeRF 360's near and far planes): no gradient flows through
+    the box intersection, so the loss cannot move learnable poses to lengthen a ray's chord (a shift of all ``t_i``
+    leaves ``L_dist`` unchanged, so as in scene units it does not move them at all)."""
     pad = jnp.zeros((1,), t_near.dtype)
+    t_near, t_far = jax.lax.stop_gradient(t_near), jax.lax.stop_gradient(t_far)
     near = jnp.concatenate([t_near, pad])[segment]
     length = jnp.maximum(jnp.concatenate([t_far, pad])[segment] - near, delta)
     return (t - near) / length, delta / length
