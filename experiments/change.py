@@ -18,7 +18,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from experiments.traits import measure_file, read_traits
-from sapling_jax.io import Cloud, read_cloud, write_figure, write_json
+from sapling_jax.io import Cloud, InputError, read_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change
 from sapling_jax.traits.plots import change_figure
@@ -41,9 +41,13 @@ def main(cfg: DictConfig, out: Path) -> dict:
     before_path, after_path = Path(cfg.before), Path(cfg.after)
     name = cfg.name or f"{before_path.stem}-{after_path.stem}"
     tcfg = to_container(cfg.traits)
+    try:  # before any work
+        params = ChangeParams(**to_container(cfg.change))
+    except (TypeError, ValueError) as err:
+        raise InputError(None, f"bad change settings: {err}") from None
     cb, tb, src_b = session(before_path, cfg.before_traits, tcfg, "before", bool(cfg.progress))
     ca, ta, src_a = session(after_path, cfg.after_traits, tcfg, "after", bool(cfg.progress))
-    ch = detect_change(cb.xyz, tb, ca.xyz, ta, ChangeParams(**to_container(cfg.change)), cb.labels, ca.labels)
+    ch = detect_change(cb.xyz, tb, ca.xyz, ta, params, cb.labels, ca.labels)
     after_in_B = ca.transformed(ch.T_B_A).xyz
     fig = change_figure(cb.xyz, after_in_B, [b.base_xyz for b in ch.lost], [b.base_xyz for b in ch.new],
                         f"{name}: {len(ch.lost)} lost, {len(ch.new)} new branches")

@@ -177,3 +177,10 @@ def test_resampled_generated_sapling_loses_and_gains_nothing(broken):
         ch = detect_change(x.xyz, tx, y.xyz, ty, ChangeParams(), x.labels, y.labels)
         assert ch.lost == [] and ch.new == []
         np.testing.assert_allclose(ch.T_B_A, np.eye(4), atol=2e-3)  # one frame: the shared bole agrees
+
+
+@pytest.mark.parametrize("bad", [{"min_uncovered_fraction": 0.0}, {"min_uncovered_fraction": 1.5},
+                                 {"cover_radius_m": 0.0}, {"min_branch_m": -0.01}, {"min_wood_points": 0}])
+def test_change_settings_out_of_range_are_refused(bad):
+    with pytest.raises(ValueError, match=f"change.{next(iter(bad))}"):
+        ChangeParams(**bad)

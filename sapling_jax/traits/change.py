@@ -95,6 +95,17 @@ class ChangeParams:
     min_missing_nodes: int = 2
     min_branch_m: float = 0.08
 
+    def __post_init__(self) -> None:
+        bad = [f"{k} must be > 0, got {getattr(self, k)}" for k in
+               ("stem_radius_m", "icp_max_distance_m", "icp_iterations", "cover_spacings", "cover_radius_m",
+                "min_wood_points", "min_missing_nodes") if not getattr(self, k) > 0]
+        bad += [f"{k} must be >= 0, got {getattr(self, k)}" for k in
+                ("ground_band_m", "icp_min_gain", "icp_max_rotation_deg", "min_branch_m") if not getattr(self, k) >= 0]
+        if not 0.0 < self.min_uncovered_fraction <= 1.0:
+            bad.append(f"min_uncovered_fraction must be in (0, 1], got {self.min_uncovered_fraction}")
+        if bad:
+            raise ValueError("change." + "; change.".join(bad))
+
 
 @dataclass
 class BranchChange:
