@@ -31,7 +31,7 @@ TLS scans); every demo and plot sapling is held out:
 ``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
 recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
 
-    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent.yaml] [--out DIR]
+    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent_winter.yaml] [--out DIR]
         [--no-leaf-off] [--subtree]
 
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
@@ -129,7 +129,7 @@ def _stage(args) -> dict:
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent",
+def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent_winter",
           accurate: dict | None = None) -> None:
     """Each stage in a fresh process; ``accurate``: options over ``accurate.yaml`` for the accurate skeleton."""
     cfg = {**_config("traits/skeleton/accurate.yaml"), **(accurate or {})}
@@ -612,7 +612,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["speed", "truth", "clouds", "fit", "leafwood"])
     ap.add_argument("--out", default=None, help="fit: the model config to write; leafwood: folder of its JSON/PNG")
-    ap.add_argument("--model", default="configs/traits/wood/mixed_flow_extent.yaml",
+    ap.add_argument("--model", default="configs/traits/wood/mixed_flow_extent_winter.yaml",
                     help="leafwood: the voxel wood model; speed: its configs/traits/wood name")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")
