@@ -38,6 +38,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import jensenshannon
 
+from sapling_jax.traits.height import median_spacing
 from sapling_jax.traits.measure import Traits
 from sapling_jax.traits.topology import TreeGraph, branches
 
@@ -232,12 +233,6 @@ def translation_icp(source: np.ndarray, target: np.ndarray, max_distance: float,
         if np.linalg.norm(step) < 1e-7:
             break
     return t
-
-
-def median_spacing(xyz: np.ndarray) -> float:
-    """Median distance from a point to its nearest neighbour."""
-    d, _ = cKDTree(xyz).query(xyz, k=2, workers=-1)
-    return float(np.median(d[:, 1]))
 
 
 def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams
