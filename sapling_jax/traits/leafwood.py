@@ -211,11 +211,13 @@ def leaf_threshold(model: VoxelWoodModel, p_smoothed: np.ndarray, p_raw: np.ndar
 
 def segment_voxel_features(xyz: np.ndarray, model: VoxelWoodModel, base_z: float, top_z: float, tree: TreeGraph,
                            contraction: tuple[np.ndarray, np.ndarray], leaf_off_length_m: float = 0.2,
-                           min_bushiness: float = 1.4, threshold: float | None = None) -> LeafWood:
+                           min_bushiness: float = 1.4, threshold: float | None = None,
+                           probabilities: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> LeafWood:
     """Leaf = non-ground points whose voxel's smoothed ``P(wood)`` is at most the model's threshold
     (:func:`leaf_threshold`, or ``threshold``), with :func:`segmentation.segment_features`' leaf-off check on
-    ``tree``; ground points are ``other`` (neither leaf nor wood)."""
-    p, raw, ground = voxel_wood_probabilities(xyz, model, base_z, top_z)
+    ``tree``; ground points are ``other`` (neither leaf nor wood). ``probabilities``: this cloud's
+    :func:`voxel_wood_probabilities` under ``model`` where they were already computed."""
+    p, raw, ground = probabilities or voxel_wood_probabilities(xyz, model, base_z, top_z)
     t = leaf_threshold(model, p, raw) if threshold is None else float(threshold)
     how = "expected leaf count" if threshold is None and model.threshold_rule == "expected" else "fixed"
     return segment_features(xyz, np.where(ground, np.inf, p), t, tree, contraction, leaf_off_length_m,
@@ -224,7 +226,8 @@ def segment_voxel_features(xyz: np.ndarray, model: VoxelWoodModel, base_z: float
 
 
 def segment_from_config(xyz: np.ndarray, leaf_cfg: Mapping, base_z: float, top_z: float, tree: TreeGraph,
-                        contraction: tuple[np.ndarray, np.ndarray]) -> LeafWood:
+                        contraction: tuple[np.ndarray, np.ndarray],
+                        probabilities: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> LeafWood:
     """:func:`segment_voxel_features` with a traits config's ``leaf`` mapping (``rule: features``, ``model`` a
     voxel model from ``configs/traits/wood``, ``threshold``: ``model`` or a number, the leaf-off check's
     ``leaf_off_length_m`` and ``min_bushiness``)."""
@@ -232,4 +235,4 @@ def segment_from_config(xyz: np.ndarray, leaf_cfg: Mapping, base_z: float, top_z
     return segment_voxel_features(xyz, voxel_model_from_config(leaf_cfg["model"]), base_z, top_z, tree, contraction,
                                   float(leaf_cfg.get("leaf_off_length_m", 0.2)),
                                   float(leaf_cfg.get("min_bushiness", 1.4)),
-                                  None if threshold == "model" else float(threshold))
+                                  None if threshold == "model" else float(threshold), probabilities)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -180,15 +181,17 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
 
 
-def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height) -> np.ndarray | None:
+def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height,
+                probabilities: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray | None:
     """(N,) leaf mask by the ``features`` rule's voxel wood model (smoothed ``P(wood) <=`` the model's threshold,
     :func:`leafwood.leaf_threshold`, or ``threshold``; ground is not leaf), or None where ``leaf_cfg`` names no
-    voxel model."""
+    voxel model. ``probabilities``: the cloud's :func:`leafwood.voxel_wood_probabilities` if already computed."""
     model_cfg = leaf_cfg.get("model") or {}
     if leaf_cfg.get("rule") != "features" or model_cfg.get("voxel_m") is None:
         return None
     model = voxel_model_from_config(model_cfg)
-    p, raw, _ = voxel_wood_probabilities(xyz, model, float(xyz[height.inliers, 2].min()), height.top_z)
+    p, raw, _ = probabilities or voxel_wood_probabilities(xyz, model, float(xyz[height.inliers, 2].min()),
+                                                          height.top_z)
     threshold = leaf_cfg.get("threshold", "model")
     t = leaf_threshold(model, p, raw) if threshold == "model" else float(threshold)
     return np.nan_to_num(p, nan=np.inf) <= t
@@ -249,11 +252,19 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
     height = stem_height(xyz, None if ground is None else float(ground) - offset[2], **hcfg)
     seconds["height"] = time.perf_counter() - t
 
+    lcfg = dict(cfg.get("leaf", {}))
+    base_z = float(xyz[height.inliers, 2].min())
+    voxel_cfg = (lcfg.get("model") or {}) if lcfg.get("rule") == "features" else {}
+    # P(wood) of the voxel model, computed at most once: for the accurate skeleton's spur rule and the split
+    wood_probabilities = cache(lambda: voxel_wood_probabilities(xyz, voxel_model_from_config(voxel_cfg), base_z,
+                                                                height.top_z)
+                               if voxel_cfg.get("voxel_m") is not None else None)
+
     t = time.perf_counter()
     try:
         acfg = cfg.get("accurate", ACCURATE)
         accurate = skeletonize(xyz, acfg, cfg.get("pruning_curve_m", (0.0,)), progress, height.height_m,
-                               lambda: leaf_points(xyz, cfg.get("leaf", {}), height))
+                               lambda: leaf_points(xyz, lcfg, height, wood_probabilities()))
         seconds["skeleton_accurate"] = time.perf_counter() - t
         t = time.perf_counter()
         over = skeletonize(xyz, cfg.get("segmentation", SEGMENTATION), (0.0,), progress)
@@ -262,7 +273,6 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
     seconds["skeleton_segmentation"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    lcfg = dict(cfg.get("leaf", {}))
     contraction = (over.contraction.points, over.contraction.contracted)
     rule = lcfg.get("rule", "tip-radius")
     if rule == "subtree":
@@ -279,8 +289,8 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
         leaf_wood = segment_leaves(xyz, over.tree, None if radius in (None, "data") else float(radius),
                                    contraction, float(lcfg.get("extent_quantile", 0.9)))
     elif rule == "features" and lcfg["model"].get("voxel_m") is not None:  # the source-invariant voxel model
-        leaf_wood = segment_from_config(xyz, lcfg, float(xyz[height.inliers, 2].min()), height.top_z, over.tree,
-                                        contraction)
+        leaf_wood = segment_from_config(xyz, lcfg, base_z, height.top_z, over.tree, contraction,
+                                        wood_probabilities())
     elif rule == "features":
         stages = [model_from_config(m) for m in lcfg["model"]["stages"]]
         knn = neighbours(xyz, max(CONTEXT_K))  # one query serves the features, the context and the smoothing
