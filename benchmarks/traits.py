@@ -606,6 +606,16 @@ def positive_int(text: str) -> int:
     return value
 
 
+def non_negative(kind):
+    """An argparse type: a ``kind`` (int or float) ≥ 0 (a negative weight or round count would fit nonsense)."""
+    def parse(text: str):
+        value = kind(text)
+        if not value >= 0:
+            raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+        return value
+    return parse
+
+
 def main() -> None:
     from pathlib import Path
 
@@ -627,9 +637,10 @@ def main() -> None:
     ap.add_argument("--flow", action="store_true", help="fit: add the path-frequency and geodesic features")
     ap.add_argument("--seasons", nargs="+", default=["summer", "late_summer"],
                     choices=["summer", "late_summer", "winter"], help="fit: seasons of the generated truth clouds")
-    ap.add_argument("--winter-weight", type=float, default=1.0, help="fit: weight of a winter cloud (a leafy one: 1)")
+    ap.add_argument("--winter-weight", type=non_negative(float), default=1.0,
+                    help="fit: weight of a winter cloud (a leafy one: 1)")
     ap.add_argument("--smooth-k", type=positive_int, default=8, help="fit: P(wood) smoothing neighbours (1: none)")
-    ap.add_argument("--smooth-rounds", type=int, default=2, help="fit: P(wood) smoothing rounds")
+    ap.add_argument("--smooth-rounds", type=non_negative(int), default=2, help="fit: P(wood) smoothing rounds")
     ap.add_argument("--threshold-rule", default="fixed", choices=["fixed", "expected"],
                     help="fit: the model's leaf threshold: fixed, or per cloud from the expected leaf count")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")

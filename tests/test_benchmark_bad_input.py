@@ -29,3 +29,13 @@ def test_a_wood_fit_on_no_saplings_is_refused_before_any_work(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines()[-1].endswith("argument --n-saplings: must be >= 1, got 0")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flag,value", [("--winter-weight", "-1.5"), ("--smooth-rounds", "-2")])
+def test_a_wood_fit_with_a_negative_weight_or_round_count_is_refused(tmp_path, flag, value):
+    out = tmp_path / "model.yaml"
+    proc = subprocess.run([sys.executable, "benchmarks/traits.py", "fit", flag, value, "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].endswith(f"argument {flag}: must be >= 0, got {value}")
+    assert not out.exists()
