@@ -1,4 +1,5 @@
-# sapling-jax change before=CLOUD after=CLOUD out=DIR [before_traits=DIR after_traits=DIR]: register on stem + ground,
+# sapling-jax change before=CLOUD after=CLOUD out=DIR [before_traits=DIR after_traits=DIR] [before_views=JSON
+#   after_views=JSON]: register on stem + ground,
 #   distances, lost/new branches, trait deltas and the KDE Jensen-Shannon distance -> change.json, change-<name>.png
 #   (before red, after yellow). *_traits: the traits stage's out= folder of that cloud (reused, not re-measured).
 defaults:
@@ -10,6 +11,8 @@ before: ???
 after: ???
 before_traits: null   # traits stage folder of the before cloud (traits.json + skeleton-<name>.pcd); null: measure
 after_traits: null
+before_views: null    # the before session's cameras (transforms.json): new parts they did not see are "not observed"
+after_views: null     # the after session's cameras: lost parts they do not see are "not observed", not lost
 name: null            # file name tag (default: <before stem>-<after stem>)
 progress: false
 change:
@@ -26,4 +29,14 @@ change:
                             #   sparse twig tip of one half of a resampled cloud read as lost)
   min_uncovered_fraction: 0.5  # ... a node is missing when this share of them is uncovered
   min_missing_nodes: 2      # a lost subtree needs this many missing nodes ...
-  min_branch_m: 0.08        # ... and this length (shorter: noise)
+  min_branch_m: 0.08        # ... and this length (shorter: noise) ...
+  min_branch_noise: 4.0     # ... and at least this many cover distances (NeRF pairs: eps 4.6-6 cm -> 0.18-0.24 m)
+  noise_rmse_factor: 2.0    # cover distance eps = max(cover_spacings x spacing, this x the stable parts' ICP RMSE):
+                            #   two NeRF clouds of an unchanged stem disagree by 2-3 cm RMSE, truth clouds by mm
+  ground_clear_m: 0.1       # skeleton nodes lower than this above the ground are ground/litter, never a change ...
+  sapling_component: true   # ... and only the nodes joined to the bole above it are the sapling (not a neighbour
+                            #   or the box's edge, which the NeRF reconstructs differently every session)
+  drop_new_floaters: true   # a new part whose uncovered wood does not touch the tree's body within a link: floater
+  min_views: 2              # with after_views= / before_views=: a node is observed when this many of the other
+  view_max_range_m: 5.0     #   session's cameras have it in front, this close, inside the image (frustum) ...
+  min_observed_fraction: 0.5  # ... and a part with fewer of its nodes observed is "not observed", not lost / new

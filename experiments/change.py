@@ -6,7 +6,9 @@ locations, trait deltas, KDE Jensen–Shannon distance, where each session's tra
 ``change-<name>.png`` (before red, after yellow, lost branches circled) and the two ``traits-*.json`` records.
 A session whose traits stage ran already (``before_traits=`` / ``after_traits=``: its ``out=`` folder, with
 ``traits.json`` and ``skeleton-<name>.pcd``) is not measured again; its record must belong to that cloud
-(same finite point count).
+(same finite point count). ``after_views=`` / ``before_views=``: the session's cameras (nerfstudio
+``transforms.json``, e.g. its ``sfm/transforms.json``, in its cloud's frame): a branch the other session's cameras
+do not see is reported under ``lost_not_observed`` / ``new_not_observed``, not as lost / new.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from experiments.traits import measure_file, read_traits
-from sapling_jax.io import Cloud, InputError, read_cloud, write_figure, write_json
+from sapling_jax.io import Cloud, Frames, InputError, read_cloud, read_transforms_json, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.change import ChangeParams, SessionTraits, detect_change
 from sapling_jax.traits.plots import change_figure
@@ -36,6 +38,11 @@ def session(cloud_path: Path, traits_dir, tcfg: dict, tag: str, progress: bool) 
     return cloud, read_traits(Path(traits_dir), len(cloud)), str(traits_dir)
 
 
+def views(path) -> Frames | None:
+    """The cameras of a session (``transforms.json``; the images need not be there), or None."""
+    return None if path is None else read_transforms_json(Path(path), check_images=False)
+
+
 @stage_app("change")
 def main(cfg: DictConfig, out: Path) -> dict:
     before_path, after_path = Path(cfg.before), Path(cfg.after)
@@ -45,9 +52,10 @@ def main(cfg: DictConfig, out: Path) -> dict:
         params = ChangeParams(**to_container(cfg.change))
     except (TypeError, ValueError) as err:
         raise InputError(None, f"bad change settings: {err}") from None
+    before_views, after_views = views(cfg.get("before_views")), views(cfg.get("after_views"))
     cb, tb, src_b = session(before_path, cfg.before_traits, tcfg, "before", bool(cfg.progress))
     ca, ta, src_a = session(after_path, cfg.after_traits, tcfg, "after", bool(cfg.progress))
-    ch = detect_change(cb.xyz, tb, ca.xyz, ta, params, cb.labels, ca.labels)
+    ch = detect_change(cb.xyz, tb, ca.xyz, ta, params, cb.labels, ca.labels, before_views, after_views)
     after_in_B = ca.transformed(ch.T_B_A).xyz
     fig = change_figure(cb.xyz, after_in_B, [b.base_xyz for b in ch.lost], [b.base_xyz for b in ch.new],
                         f"{name}: {len(ch.lost)} lost, {len(ch.new)} new branches")
@@ -58,7 +66,8 @@ def main(cfg: DictConfig, out: Path) -> dict:
                "traits_source": {"before": src_b, "after": src_a},
                "config": {"change": to_container(cfg.change), "traits": tcfg}}
     write_json(out / "change.json", summary)
-    log.info("%s: %d lost, %d new branches, dLWR %.2f, KDE JS %.3f", name, len(ch.lost), len(ch.new),
+    log.info("%s: %d lost, %d new branches (not observed: %d, %d; %d new floaters), dLWR %.2f, KDE JS %.3f", name,
+             len(ch.lost), len(ch.new), len(ch.lost_not_observed), len(ch.new_not_observed), ch.n_new_floaters,
              ch.deltas["delta_lwr"], ch.kde_js)
     return summary
 

@@ -28,7 +28,7 @@ mask tests all its points (leaves then can hide a lost branch, as before).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -38,6 +38,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import jensenshannon
 
+from sapling_jax.io.frames import Frames
 from sapling_jax.traits.height import median_spacing
 from sapling_jax.traits.measure import Traits
 from sapling_jax.traits.topology import TreeGraph, branches
@@ -95,15 +96,25 @@ class ChangeParams:
     min_uncovered_fraction: float = 0.5
     min_missing_nodes: int = 2
     min_branch_m: float = 0.08
+    ground_clear_m: float = 0.1
+    sapling_component: bool = True
+    noise_rmse_factor: float = 2.0
+    min_branch_noise: float = 4.0
+    drop_new_floaters: bool = True
+    min_views: int = 2
+    view_max_range_m: float = 5.0
+    min_observed_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         bad = [f"{k} must be > 0, got {getattr(self, k)}" for k in
                ("stem_radius_m", "icp_max_distance_m", "icp_iterations", "cover_spacings", "cover_radius_m",
-                "min_wood_points", "min_missing_nodes") if not getattr(self, k) > 0]
+                "min_wood_points", "min_missing_nodes", "min_views", "view_max_range_m") if not getattr(self, k) > 0]
         bad += [f"{k} must be >= 0, got {getattr(self, k)}" for k in
-                ("ground_band_m", "icp_min_gain", "icp_max_rotation_deg", "min_branch_m") if not getattr(self, k) >= 0]
-        if not 0.0 < self.min_uncovered_fraction <= 1.0:
-            bad.append(f"min_uncovered_fraction must be in (0, 1], got {self.min_uncovered_fraction}")
+                ("ground_band_m", "icp_min_gain", "icp_max_rotation_deg", "min_branch_m", "ground_clear_m",
+                 "noise_rmse_factor", "min_branch_noise") if not getattr(self, k) >= 0]
+        for k in ("min_uncovered_fraction", "min_observed_fraction"):
+            if not 0.0 < getattr(self, k) <= 1.0:
+                bad.append(f"{k} must be in (0, 1], got {getattr(self, k)}")
         if bad:
             raise ValueError("change." + "; change.".join(bad))
 
@@ -131,6 +142,10 @@ class Change:
     new: list[BranchChange]
     deltas: dict[str, float]
     kde_js: float
+    lost_not_observed: list[BranchChange] = field(default_factory=list)  # the after cameras do not see them
+    new_not_observed: list[BranchChange] = field(default_factory=list)  # the before cameras did not see them
+    n_new_floaters: int = 0  # new parts dropped as floaters (apart from the after tree's body)
+    views: tuple[bool, bool] = (False, False)  # (after, before) cameras given
 
     def summary(self) -> dict:
         def rows(bs):
@@ -144,6 +159,10 @@ class Change:
                 "c2c_before_to_after_m": {"mean": d_b.mean(), "median": np.median(d_b), "p95": np.percentile(d_b, 95)},
                 "n_lost_branches": len(self.lost), "lost_branches": rows(self.lost),
                 "n_new_branches": len(self.new), "new_branches": rows(self.new),
+                "after_views": self.views[0], "before_views": self.views[1],
+                "n_lost_not_observed": len(self.lost_not_observed), "lost_not_observed": rows(self.lost_not_observed),
+                "n_new_not_observed": len(self.new_not_observed), "new_not_observed": rows(self.new_not_observed),
+                "n_new_floaters": self.n_new_floaters,
                 **self.deltas, "kde_jensen_shannon": self.kde_js}
 
 
@@ -235,15 +254,16 @@ def translation_icp(source: np.ndarray, target: np.ndarray, max_distance: float,
     return t
 
 
-def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams
+def missing_nodes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, p: ChangeParams, eps: float | None = None
                   ) -> tuple[np.ndarray, np.ndarray, list]:
     """(K,) per skeleton node: 1 missing, 0 present, −1 no evidence; (W,) uncovered wood; each node's wood indices.
 
     A wood point ``w`` of ``tree``'s session is uncovered when ``other`` has no point within
     ``ε = cover_spacings · h`` (``h``: ``other``'s median spacing, so resampling is not change). A node is missing
     when at least ``min_uncovered_fraction`` of the ≥ ``min_wood_points`` wood points within ``cover_radius_m``
-    are uncovered: the ball reaches the bark of a leafy branch, whose skeleton runs 1–4 cm off it."""
-    eps = p.cover_spacings * median_spacing(other)
+    are uncovered: the ball reaches the bark of a leafy branch, whose skeleton runs 1–4 cm off it. ``eps`` given:
+    the cover distance (:func:`cover_distance`)."""
+    eps = p.cover_spacings * median_spacing(other) if eps is None else eps
     d, _ = cKDTree(other).query(wood, k=1, workers=-1)
     uncovered = (d > eps).astype(np.float64)
     near = cKDTree(wood).query_ball_point(tree.nodes, p.cover_radius_m, workers=-1)
@@ -310,44 +330,128 @@ def break_point(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody, fallbac
     return wood[body.index[touch[np.argmin(body.geodesic_m[touch])]]]
 
 
+@dataclass
+class Parts:
+    """One direction's changed parts: ``found`` (lost, or new), ``not_observed`` (the other session's views do not
+    see them: undecidable, not lost) and how many ``floaters`` (apart from the tree's body) were dropped."""
+
+    found: list[BranchChange]
+    not_observed: list[BranchChange]
+    n_floaters: int = 0
+
+
 def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other: np.ndarray,
-                   p: ChangeParams) -> list[BranchChange]:
+                   p: ChangeParams, eps: float | None = None, observed: np.ndarray | None = None,
+                   on_sapling: np.ndarray | None = None, drop_floaters: bool = False) -> Parts:
     """Maximal subtrees of ``tree`` whose wood ``wood`` (its session's wood points) the cloud ``other`` does not
     cover (all in one frame; ``T_other`` maps the locations reported into the output frame).
 
     A missing node (:func:`missing_nodes`) whose parent is present roots a lost part, which grows through
     missing children and through children without evidence (leaf-only twigs of a lost branch); a node without
-    evidence never roots one. Parts shorter than ``min_branch_m`` or with fewer than ``min_missing_nodes``
-    missing nodes are noise. Branch ids are not used, so a lost leader (order 0) is found too.
+    evidence never roots one. Parts shorter than ``max(min_branch_m, min_branch_noise · eps)`` or with fewer than
+    ``min_missing_nodes`` missing nodes are noise. With ``drop_floaters`` a part whose uncovered wood does not touch
+    the present body (:class:`WoodBody`) within a link is a floater, not a branch (for new parts only: a lost
+    branch's wood may end a gap short of its stub, the synthetic plot's s01). ``observed`` (K,) bool: the
+    nodes the other session's cameras see; a part with fewer than ``min_observed_fraction`` of its nodes seen is
+    *not observed*. ``on_sapling`` (K,) bool (:func:`sapling_nodes`): only these nodes can be part of a change.
+    Branch ids are not used, so a lost leader (order 0) is found too.
     """
     nodes = tree.nodes
-    state, uncovered, near = missing_nodes(tree, wood, other, p)
+    eps = p.cover_spacings * median_spacing(other) if eps is None else eps
+    state, uncovered, near = missing_nodes(tree, wood, other, p, eps)
     body = wood_body(wood, uncovered)
     _, order = branches(tree)
     length = tree.edge_length
     part = np.full(len(nodes), -1, dtype=np.int64)
     roots = []
+    if on_sapling is not None:
+        state = np.where(on_sapling, state, -2)
     for u in tree.order():
         par = tree.parent[u]
         inside = par >= 0 and part[par] >= 0
+        if state[u] == -2:
+            continue
         if state[u] == 1 or (state[u] == -1 and inside):
             if inside:
                 part[u] = part[par]
             else:
                 part[u] = len(roots)
                 roots.append(int(u))
-    out = []
+    out = Parts([], [])
+    min_len = max(p.min_branch_m, p.min_branch_noise * eps)
     for k, r in enumerate(roots):
         members = np.flatnonzero(part == k)
         total = float(length[members].sum())
-        if total < p.min_branch_m or int((state[members] == 1).sum()) < p.min_missing_nodes:
+        if total < min_len or int((state[members] == 1).sum()) < p.min_missing_nodes:
             continue
         base = nodes[tree.parent[r]] if tree.parent[r] >= 0 else nodes[r]
         lost_wood = np.unique(np.concatenate([np.asarray(near[u], dtype=np.int64) for u in members]))
+        if drop_floaters and not touches_body(wood, lost_wood, body):
+            out.n_floaters += 1
+            continue
         brk = break_point(wood, lost_wood, body, base)
-        out.append(BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, brk),
-                                _apply(T_other, nodes[members].mean(axis=0)), total, len(members)))
+        change = BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, brk),
+                              _apply(T_other, nodes[members].mean(axis=0)), total, len(members))
+        seen = observed is None or observed[members].mean() >= p.min_observed_fraction
+        (out.found if seen else out.not_observed).append(change)
     return out
+
+
+def sapling_nodes(tree: TreeGraph, ground_z: float, bole: np.ndarray, clear_m: float, component: bool = True
+                  ) -> np.ndarray:
+    """(K,) bool: the skeleton nodes of the sapling itself — higher than ``ground_z + clear_m`` and joined by such
+    nodes' edges to the ``bole`` where it leaves the ground. A skeleton of a NeRF cloud also runs over the ground,
+    litter and neighbouring plants in the box, which are reconstructed differently in every session (the
+    demo's s02: 10 of 16 changed parts within 0.1 m of the ground or 0.5–0.9 m off a 0.46 m crown)."""
+    z = tree.nodes[:, 2]
+    up = z >= ground_z + clear_m
+    if not component or not up.any() or len(bole) == 0:
+        return up
+    child = np.flatnonzero(up & (tree.parent >= 0))
+    child = child[up[tree.parent[child]]]
+    k = len(z)
+    graph = sp.coo_matrix((np.ones(len(child)), (child, tree.parent[child])), shape=(k, k))
+    _, label = connected_components(graph, directed=False)
+    ref = bole[bole[:, 2] >= ground_z + clear_m]
+    ref = ref if len(ref) else bole[[np.argmax(bole[:, 2])]]
+    cand = np.flatnonzero(up)
+    seed = cand[np.argmin(cKDTree(ref).query(tree.nodes[cand], k=1)[0])]
+    return up & (label == label[seed])
+
+
+def touches_body(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody) -> bool:
+    """Whether the uncovered wood pieces of a part come within a link of the present body (a branch grows from,
+    and breaks off, the tree; a floater of the NeRF's density sits apart from it)."""
+    pieces = np.unique(body.lost_piece[lost_wood])
+    pieces = pieces[pieces >= 0]
+    if len(pieces) == 0 or len(body.index) == 0:
+        return False
+    d, _ = cKDTree(wood[body.index]).query(wood[np.isin(body.lost_piece, pieces)], k=1,
+                                           distance_upper_bound=body.link_m, workers=-1)
+    return bool(np.isfinite(d).any())
+
+
+def views_seeing(xyz: np.ndarray, views: Frames, max_range_m: float) -> np.ndarray:
+    """(N,) how many of the cameras ``views`` see each point ``xyz`` (the views' frame, offset included): in front,
+    within ``max_range_m`` and projecting inside the image (pinhole; the frustum, not occlusion)."""
+    seen = np.zeros(len(xyz), dtype=np.int64)
+    local = np.asarray(xyz, float) - views.offset
+    for T, cam in zip(views.T_frame_cam, views.cameras):
+        x = (local - T[:3, 3]) @ T[:3, :3]  # R_cam_frame (p - t) for each row
+        z = x[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, v = cam.fx * x[:, 0] / z + cam.cx, cam.fy * x[:, 1] / z + cam.cy
+        seen += ((z > 0) & (np.linalg.norm(x, axis=1) < max_range_m) & (u >= 0) & (u < cam.width)
+                 & (v >= 0) & (v < cam.height))
+    return seen
+
+
+def cover_distance(other: np.ndarray, p: ChangeParams, noise_m: float) -> float:
+    """``ε = max(cover_spacings · h, noise_rmse_factor · σ)``: ``h`` the median spacing of ``other``, ``σ`` the two
+    clouds' disagreement where nothing changed (the ICP inlier RMSE on the stable parts). Truth clouds agree to a
+    spacing; NeRF clouds of one sapling are each 1.5–2.5 cm off the surface (median), so their nearest points
+    across sessions lie further apart than three voxels where nothing changed."""
+    return max(p.cover_spacings * median_spacing(other), p.noise_rmse_factor * noise_m)
 
 
 def _apply(T: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -372,28 +476,47 @@ def kde_distance(before: Traits | SessionTraits, after: Traits | SessionTraits, 
 
 def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_xyz: np.ndarray,
                   after: Traits | SessionTraits, p: ChangeParams = ChangeParams(), before_labels=None,
-                  after_labels=None) -> Change:
+                  after_labels=None, before_views: Frames | None = None, after_views: Frames | None = None) -> Change:
     """Register ``after`` onto ``before`` on stable parts, then distances, lost/new branches, deltas.
 
     ``before``/``after``: the traits of the clouds ``before_xyz``/``after_xyz`` (the same finite points the
-    traits were measured on), measured now (:class:`Traits`) or read back (:class:`SessionTraits`)."""
+    traits were measured on), measured now (:class:`Traits`) or read back (:class:`SessionTraits`).
+    ``after_views``/``before_views``: the sessions' cameras (each in its own cloud's frame); a before branch the
+    after cameras do not see is *not observed*, not lost (and a new one the before cameras did not see)."""
     before, after = as_session(before), as_session(after)
     bole_b, bole_a, top_z = shared_bole(before, after, p)
     sb = stable_mask(before_xyz, bole_b, top_z, before.ground_z, p, before_labels)
     sa = stable_mask(after_xyz, bole_a, top_z, after.ground_z, p, after_labels)
     T_B_A, fitness, rmse = icp(after_xyz[sa], before_xyz[sb], p, before_xyz.mean(axis=0))
     after_in_B = after_xyz @ T_B_A[:3, :3].T + T_B_A[:3, 3]
+    before_in_A = _to_A(before_xyz, T_B_A)
     d_ab, _ = cKDTree(before_xyz).query(after_in_B, k=1, workers=-1)
     d_ba, _ = cKDTree(after_in_B).query(before_xyz, k=1, workers=-1)
-    lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p)
+    seen_b = seen_a = None
+    if after_views is not None:  # the before skeleton moved into A, where the after cameras are
+        seen_b = views_seeing(_to_A(before.tree.nodes, T_B_A), after_views, p.view_max_range_m) >= p.min_views
+    if before_views is not None:
+        seen_a = views_seeing(_apply_rows(T_B_A, after.tree.nodes), before_views, p.view_max_range_m) >= p.min_views
+    on_b = on_a = None
+    if p.ground_clear_m > 0:
+        on_b = sapling_nodes(before.tree, before.ground_z, bole_b, p.ground_clear_m, p.sapling_component)
+        on_a = sapling_nodes(after.tree, after.ground_z, bole_a, p.ground_clear_m, p.sapling_component)
+    lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p,
+                          cover_distance(after_in_B, p, rmse), seen_b, on_b)
     # new branches: the after skeleton and wood against the before cloud moved into A, located in B
-    new = branch_changes(after.tree, after.wood_points(after_xyz), _to_A(before_xyz, T_B_A), T_B_A, p)
+    new = branch_changes(after.tree, after.wood_points(after_xyz), before_in_A, T_B_A, p,
+                         cover_distance(before_in_A, p, rmse), seen_a, on_a, p.drop_new_floaters)
     rb, ra = before.record, after.record
     deltas = {f"delta_{k}": ra[k] - rb[k] for k in DELTA_KEYS}
     deltas.update({"lwr_before": rb["lwr"], "lwr_after": ra["lwr"],
                    "height_before_m": rb["height_m"], "height_after_m": ra["height_m"]})
-    return Change(T_B_A, fitness, rmse, (int(sb.sum()), int(sa.sum())), d_ab, d_ba, lost, new, deltas,
-                  kde_distance(before, after))
+    return Change(T_B_A, fitness, rmse, (int(sb.sum()), int(sa.sum())), d_ab, d_ba, lost.found, new.found, deltas,
+                  kde_distance(before, after), lost.not_observed, new.not_observed,
+                  new.n_floaters, (after_views is not None, before_views is not None))
+
+
+def _apply_rows(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    return xyz @ T[:3, :3].T + T[:3, 3]
 
 
 def _to_A(xyz_B: np.ndarray, T_B_A: np.ndarray) -> np.ndarray:
