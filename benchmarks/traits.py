@@ -358,11 +358,12 @@ def lwr_of(labels: np.ndarray) -> float:
 
 def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: dict, extent: bool = False,
                        flow: bool = False):
-    """(features, is_wood, centroids, weight) of one cloud's voxels, the labels of its non-ground points and
-    their voxel index: a voxel's label is the majority of its wood/leaf points; voxels with none (ground,
-    unlabelled) weigh 0; each cloud's labelled voxels weigh 1 in all."""
+    """(features, is_wood, centroids, weight) of one cloud's voxels, the labels of its non-ground points,
+    their voxel index and the voxels' path forest (``features.path_forest``): a voxel's label is the majority of
+    its wood/leaf points; voxels with none (ground, unlabelled) weigh 0; each cloud's labelled voxels weigh 1
+    in all."""
     from sapling_jax.traits.classifier import CONTEXT_K
-    from sapling_jax.traits.features import neighbours
+    from sapling_jax.traits.features import neighbours, path_forest
     from sapling_jax.traits.height import stem_height
     from sapling_jax.traits.leafwood import ground_mask, voxel_centroids, voxel_features
 
@@ -375,19 +376,24 @@ def voxel_training_set(xyz: np.ndarray, labels: np.ndarray, levels_m, ground: di
     h = stem_height(xyz)
     base = float(xyz[h.inliers, 2].min())
     weight = (wood + leaf > 0).astype(np.float64)
-    f = voxel_features(c, neighbours(c, max(CONTEXT_K)), base, h.top_z, levels_m, extent=extent, flow=flow)
-    return f, wood > leaf, c, weight / max(weight.sum(), 1.0), lab, inverse
+    knn = neighbours(c, max(CONTEXT_K))
+    forest = path_forest(c, *knn, 4.0 * levels_m[0])
+    f = voxel_features(c, knn, base, h.top_z, levels_m, extent=extent, flow=flow, forest=forest)
+    return f, wood > leaf, c, weight / max(weight.sum(), 1.0), lab, inverse, forest
 
 
 def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages: int = 2, seed: int = 0,
         hidden=(64, 64), l2: float = 1e-4, n_saplings: int = FIT_N, fit_seed: int = FIT_SEED,
         steps: int = 6000, extent: bool = False, flow: bool = False, seasons=("summer", "late_summer"),
-        threshold_rule: str = "fixed", winter_weight: float = 1.0) -> None:
+        threshold_rule: str = "fixed", winter_weight: float = 1.0, sources=("truth", "tls"), tls_every: int = 2,
+        gap_closing: tuple[float, float] | None = None, path_context: bool = False) -> None:
     """Fit the voxel wood model on ``n_saplings`` generated saplings (:func:`generated_clouds`: truth of each of
     ``seasons``, each cloud with one of ``AUGMENT`` in turn, a winter one weighing ``winter_weight``; TLS scans
-    of every other one) and write its
-    config; every world sapling stays held out. Threshold: the median over the fit clouds with leaves of the
-    smoothed P(wood) at which the cloud's LWR equals its truth (a calibration, not a search for the best F1);
+    of every ``tls_every``-th one; only the clouds of ``sources``: ``("tls",)`` gives a TLS model) and write
+    its config, with ``gap_closing`` (p_wood, length_m) where given, with ``path_context`` the later stages
+    reading the previous one's P along the path forest; every world sapling stays held out.
+    Threshold: the median over the fit clouds with leaves of the smoothed P(wood) at which the cloud's LWR
+    equals its truth (a calibration, not a search for the best F1);
     with ``threshold_rule`` "expected" the model sets it per cloud (``leafwood.expected_leaf_threshold``) and
     the fixed one is kept as the fallback of ``threshold_rule: fixed``. Printed: the LWR errors of the rule
     on the fit clouds themselves (a calibration check, not a held-out figure)."""
@@ -401,7 +407,8 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
     ground = {"cell_m": 0.1, "band_m": 0.02, "min_cover": 0.7}
     rng = np.random.default_rng(seed)
     clouds = []
-    for k, c in enumerate(generated_clouds(n_saplings, fit_seed, tuple(seasons))):
+    generated = [c for c in generated_clouds(n_saplings, fit_seed, tuple(seasons), tls_every) if c["source"] in sources]
+    for k, c in enumerate(generated):
         share, sigma = AUGMENT[k % len(AUGMENT)] if c["source"] == "truth" else (1.0, 0.0)
         keep = rng.random(len(c["xyz"])) < share
         clouds.append((c["xyz"][keep] + rng.normal(0, sigma, (keep.sum(), 3)), c["labels"][keep], c["source"],
@@ -409,21 +416,22 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
     data, points = [], []
     tls_weight = 2.0  # 2 truth clouds per sapling, a TLS scan every other one: TLS is 1/3 of the weight
     for xyz, labels, source, weight in tqdm(clouds, desc="voxel features", unit="cloud"):
-        f, y, c, w, lab, inverse = voxel_training_set(xyz, labels, levels_m, ground, extent, flow)
-        data.append((f, y, c, w * weight * (tls_weight if source == "tls" else 1.0)))
+        f, y, c, w, lab, inverse, forest = voxel_training_set(xyz, labels, levels_m, ground, extent, flow)
+        data.append((f, y, c, w * weight * (tls_weight if source == "tls" else 1.0), forest))
         points.append((lab, inverse, source))
     stages = fit_mlp_cascade(data, feature_names(levels_m, extent=extent, flow=flow), n_stages, seed=seed,
-                             hidden=tuple(hidden), l2=l2, steps=steps)
+                             hidden=tuple(hidden), l2=l2, steps=steps, path=path_context)
     thresholds, probabilities = {"truth": [], "tls": []}, []
-    for (f, _, c, _), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probabilities on the non-ground
+    for (f, _, c, _, forest), (lab, inverse, source) in zip(data, points):  # = voxel_wood_probabilities, non-ground
         known = lab < 2
-        raw = cascade_probability(stages, f, c)
+        raw = cascade_probability(stages, f, c, forest=forest)
         p = smooth(raw, c, smooth_k, smooth_rounds)[inverse]
         probabilities.append((p[known], raw[inverse][known], lab[known]))
         if (lab == 1).any() and (lab == 0).any():
             thresholds[source].append(float(np.quantile(p[known], np.mean(lab[known] == 1))))
     model = VoxelWoodModel(levels_m[0], stages, 0.5, smooth_k, smooth_rounds, ground, "", tuple(levels_m),
                            extent=extent, flow=flow, threshold_rule=threshold_rule)
+    thresholds = {k: t for k, t in thresholds.items() if t}
     model.threshold = float(np.mean([np.median(t) for t in thresholds.values()]))  # sources weigh alike
     errors, bare = [], []
     for p, raw, lab in probabilities:
@@ -442,22 +450,48 @@ def fit(out: str, levels_m, smooth_k: int = 8, smooth_rounds: int = 2, n_stages:
     tag = f"generated {n_saplings} saplings (FIT_SEED {fit_seed}; {'/'.join(seasons)})"
     header = (f"# Voxel wood model (sapling_jax.traits.leafwood): fitted by `python benchmarks/traits.py fit` on\n"
               f"# {tag}: benchmarks/traits.py generated_clouds, every third a conifer, 0.4-2.5 m,\n"
-              f"# {' + '.join(seasons)} truth (as sampled / noised 3 mm / 35 % + 5 mm in turn) and TLS scans of every\n"
-              f"# other one;\n"
+              f"# {fit_sources(sources, seasons, tls_every)};\n"
               f"# {n_stages}-stage MLP {tuple(hidden)}, {steps} Adam steps{', extent features' if extent else ''}"
-              f"{', flow features' if flow else ''}; winter clouds weigh {winter_weight:g}; P(wood) smoothed over "
+              f"{', flow features' if flow else ''}{', path context' if path_context else ''}; winter clouds weigh "
+              f"{winter_weight:g}; P(wood) smoothed over "
               f"{smooth_k} neighbours x {smooth_rounds};\n"
-              f"# TLS weighs 1/3; threshold: mean over the 2 sources of the median over their clouds of the\n"
+              f"# {tls_share(sources, seasons, tls_every)}threshold: mean over the {len(thresholds)} sources "
+              f"of the median over their clouds of the\n"
               f"# P(wood) that gives each cloud its true LWR; threshold_rule {threshold_rule}; {calibration}.\n")
     cfg = {"fitted_on": tag, "voxel_m": levels_m[0], "levels_m": list(levels_m), "radius_factor": 4.0,
            "extent_features": extent, "flow_features": flow, "threshold": model.threshold,
            "threshold_rule": threshold_rule,
            "smooth_k": smooth_k,
            "smooth_rounds": smooth_rounds, "ground": ground, "stages": [rounded(m.as_dict()) for m in stages]}
+    if gap_closing:
+        cfg = {**{k: v for k, v in cfg.items() if k != "stages"},
+               "gap_closing": {"p_wood": float(gap_closing[0]), "length_m": float(gap_closing[1])},
+               "stages": cfg["stages"]}
     write_text(out, header + yaml.safe_dump(cfg, default_flow_style=None, sort_keys=False, width=100_000))
     n_weights = sum(w.size + b.size for m in stages for w, b in m.layers)
     print(f"wrote {out}: {len(data)} clouds, {sum(len(d[1]) for d in data)} voxels, threshold {model.threshold:.3f} "
           f"(per cloud: {per_source}), {n_weights} weights; {calibration}", flush=True)
+
+
+def fit_sources(sources, seasons, tls_every: int) -> str:
+    """The fit clouds in words, for a model's header."""
+    parts = []
+    if "truth" in sources:
+        parts.append(f"{' + '.join(seasons)} truth (as sampled / noised 3 mm / 35 % + 5 mm in turn)")
+    if "tls" in sources:
+        parts.append(f"TLS scans of every {'other one' if tls_every == 2 else f'{tls_every}-th one'}"
+                     if tls_every > 1 else "TLS scans of every one")
+    return " and ".join(parts)
+
+
+def tls_share(sources, seasons, tls_every: int) -> str:
+    """The TLS scans' share of the fit weight in words (a scan weighs 2 truth clouds), for a model's header."""
+    if "truth" not in sources:
+        return ""
+    if "tls" not in sources:
+        return "no TLS; "
+    share = 2 / tls_every / (2 / tls_every + len(seasons))
+    return f"TLS weighs {share:.2f}; " if (tls_every, len(seasons)) != (2, 2) else "TLS weighs 1/3; "
 
 
 def rounded(obj):
@@ -641,6 +675,13 @@ def main() -> None:
                     help="fit: weight of a winter cloud (a leafy one: 1)")
     ap.add_argument("--smooth-k", type=positive_int, default=8, help="fit: P(wood) smoothing neighbours (1: none)")
     ap.add_argument("--smooth-rounds", type=non_negative(int), default=2, help="fit: P(wood) smoothing rounds")
+    ap.add_argument("--sources", nargs="+", default=["truth", "tls"], choices=["truth", "tls"],
+                    help="fit: the generated clouds fitted on (tls: a TLS model)")
+    ap.add_argument("--tls-every", type=positive_int, default=2, help="fit: a TLS scan of every n-th sapling")
+    ap.add_argument("--path-context", action="store_true",
+                    help="fit: the later stages read the previous P along the path forest (features.path_context)")
+    ap.add_argument("--gap-closing", type=float, nargs=2, default=None, metavar=("P_WOOD", "LENGTH_M"),
+                    help="fit: the model's gap closing along the path forest (leafwood.gap_closing)")
     ap.add_argument("--threshold-rule", default="fixed", choices=["fixed", "expected"],
                     help="fit: the model's leaf threshold: fixed, or per cloud from the expected leaf count")
     ap.add_argument("paths", nargs="*", help="clouds: labelled clouds to measure")
@@ -667,7 +708,8 @@ def main() -> None:
         fit(a.out or "configs/traits/wood/mixed_flow_extent.yaml", a.levels, n_stages=a.stages_n, hidden=a.hidden,
             l2=a.l2, n_saplings=a.n_saplings, steps=a.steps, extent=a.extent, flow=a.flow, seasons=a.seasons,
             threshold_rule=a.threshold_rule, winter_weight=a.winter_weight, smooth_k=a.smooth_k,
-            smooth_rounds=a.smooth_rounds)
+            smooth_rounds=a.smooth_rounds, sources=a.sources, tls_every=a.tls_every,
+            gap_closing=a.gap_closing, path_context=a.path_context)
     elif a.what == "leafwood":
         leafwood({w: WORLDS[w] for w in a.worlds}, a.model, a.out, not a.no_leaf_off, a.subtree)
     else:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sapling_jax.traits.features import path_context, path_context_feature_names
+
 
 @dataclass
 class WoodModel:
@@ -99,13 +101,38 @@ def context_features(p: np.ndarray, xyz: np.ndarray, nbr: np.ndarray | None = No
     return np.stack(cols, axis=1)
 
 
+PATH_CONTEXT_M = (0.02, 0.08)  # path lengths ℓ of features.path_context
+
+
+def path_context_names() -> list[str]:
+    return path_context_feature_names(PATH_CONTEXT_M)
+
+
+def uses_path_context(model) -> bool:
+    """Whether a stage reads the previous stage's P along the path forest (its names end with those features)."""
+    return list(model.names[-len(path_context_names()):]) == path_context_names()
+
+
+def stage_context(p: np.ndarray, xyz: np.ndarray, nbr: np.ndarray | None, forest, path: bool) -> list[np.ndarray]:
+    """The context columns of a stage after one that gave ``p``: :func:`context_features`, and with ``path``
+    :func:`features.path_context` on ``forest`` (:func:`features.path_forest`'s (parent, root))."""
+    cols = [context_features(p, xyz, nbr)]
+    if path:
+        if forest is None:
+            raise ValueError("this wood model's stage reads P along the path forest: pass forest")
+        cols.append(path_context(p, forest[0], xyz, PATH_CONTEXT_M))
+    return cols
+
+
 def cascade_probability(stages: list, features: np.ndarray, xyz: np.ndarray,
-                        nbr: np.ndarray | None = None) -> np.ndarray:
+                        nbr: np.ndarray | None = None, forest=None) -> np.ndarray:
     """(N,) P(wood) of the last stage (:class:`WoodModel` or :class:`MlpWoodModel`); stage ``s > 0`` sees
-    ``[features, context_features(P_{s−1})]``."""
+    ``[features, context_features(P_{s−1})]`` and, where it was fitted so, the path context of ``P_{s−1}``
+    on ``forest``."""
     p = stage_probability(stages[0], features)
     for model in stages[1:]:
-        p = stage_probability(model, np.hstack([features, context_features(p, xyz, nbr)]))
+        p = stage_probability(model, np.hstack([features, *stage_context(p, xyz, nbr, forest,
+                                                                         uses_path_context(model))]))
     return p
 
 
@@ -224,12 +251,19 @@ def stage_probability(model: WoodModel | MlpWoodModel, features: np.ndarray) -> 
     return mlp_probability(model, features) if isinstance(model, MlpWoodModel) else wood_probability(model, features)
 
 
-def fit_mlp_cascade(clouds: list[tuple], names: list[str], n_stages: int = 2, **mlp) -> list[MlpWoodModel]:
-    """:func:`fit_cascade` with :func:`fit_mlp` stages."""
+def fit_mlp_cascade(clouds: list[tuple], names: list[str], n_stages: int = 2, path: bool = False,
+                    **mlp) -> list[MlpWoodModel]:
+    """:func:`fit_cascade` with :func:`fit_mlp` stages; with ``path`` the stages after the first see the path
+    context too (``clouds`` then carry each cloud's path forest fifth)."""
     y = np.concatenate([c[1] for c in clouds])
     a = np.concatenate([c[3] if len(c) > 3 else np.ones(len(c[1])) for c in clouds])
     stages = [fit_mlp(np.vstack([c[0] for c in clouds]), y, names, a, **mlp)]
+    later = names + context_names() + (path_context_names() if path else [])
     for _ in range(1, n_stages):
-        X = [np.hstack([c[0], context_features(cascade_probability(stages, c[0], c[2]), c[2])]) for c in clouds]
-        stages.append(fit_mlp(np.vstack(X), y, names + context_names(), a, **mlp))
+        X = []
+        for c in clouds:
+            forest = c[4] if len(c) > 4 else None
+            p = cascade_probability(stages, c[0], c[2], forest=forest)
+            X.append(np.hstack([c[0], *stage_context(p, c[2], None, forest, path)]))
+        stages.append(fit_mlp(np.vstack(X), y, later, a, **mlp))
     return stages

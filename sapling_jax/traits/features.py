@@ -151,15 +151,10 @@ def flow_feature_names() -> list[str]:
     return ["flow_max@8", "flow_max@32", "flow_mean@16", "geodesic_ratio"]
 
 
-def flow_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float) -> np.ndarray:
-    """(N, 4) connectivity of ``xyz`` (its ``nbr`` nearest, distances ``d``) along the graph of neighbours
-    within ``radius``: in the shortest-path forest from the lowest point of every connected component (edge
-    cost ``d²``, so a path steps from neighbour to neighbour along a tube rather than jumping), the subtree
-    size ``S_v`` counts the points whose path to the base runs through ``v`` (wood carries every leaf beyond
-    it, a leaf only its own blade: the path-frequency cue of Vicari et al. 2019). Features: ``max log2 S``
-    over the 8 and 32 nearest, ``mean log2 S`` over 16 (a path is one point wide, its neighbours read it)
-    and the path length over the Euclidean distance to the component's root (a branch is a straight path,
-    a leaf hangs off one; 1 within ``radius`` of the root)."""
+def path_forest(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(V,) parent of each point in the shortest-path forest from the lowest point of every connected component
+    of the graph of neighbours within ``radius`` (edge cost ``d²``, so a path steps from neighbour to neighbour
+    along a tube rather than jumping; < 0 at a root) and (V,) each point's root."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components, dijkstra
 
@@ -171,10 +166,79 @@ def flow_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float
     order = np.lexsort((xyz[:, 2], comp))
     roots = order[np.r_[0, np.flatnonzero(np.diff(comp[order])) + 1]]
     _, pred, _ = dijkstra(graph, directed=False, indices=roots, min_only=True, return_predecessors=True)
-    length = np.zeros(n)
+    return pred, roots[comp]
+
+
+def flow_features(xyz: np.ndarray, d: np.ndarray, nbr: np.ndarray, radius: float,
+                  forest: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(N, 4) connectivity of ``xyz`` (its ``nbr`` nearest, distances ``d``) along the graph of neighbours
+    within ``radius``: in the shortest-path forest :func:`path_forest` (given as ``forest`` or computed), the
+    subtree size ``S_v`` counts the points whose path to the base runs through ``v`` (wood carries every leaf
+    beyond it, a leaf only its own blade: the path-frequency cue of Vicari et al. 2019). Features: ``max log2 S``
+    over the 8 and 32 nearest, ``mean log2 S`` over 16 (a path is one point wide, its neighbours read it)
+    and the path length over the Euclidean distance to the component's root (a branch is a straight path,
+    a leaf hangs off one; 1 within ``radius`` of the root)."""
+    pred, root = path_forest(xyz, d, nbr, radius) if forest is None else forest
+    length = np.zeros(len(xyz))
     for level in depth_levels(forest_depths(pred))[1:]:
         length[level] = length[pred[level]] + np.linalg.norm(xyz[level] - xyz[pred[level]], axis=1)
     s = np.log2(subtree_sizes(pred))
-    euclid = np.linalg.norm(xyz - xyz[roots][comp], axis=1)
+    euclid = np.linalg.norm(xyz - xyz[root], axis=1)
     return np.stack([s[nbr[:, :8]].max(axis=1), s[nbr[:, :32]].max(axis=1), s[nbr[:, :16]].mean(axis=1),
                      np.where(euclid > radius, length / np.maximum(euclid, 1e-12), 1.0)], axis=1)
+
+
+def close_wood_gaps(wood: np.ndarray, pred: np.ndarray, xyz: np.ndarray, gap_m: float) -> np.ndarray:
+    """(V,) ``wood`` with every gap of at most ``gap_m`` along the forest ``pred`` closed: node ``v`` joins when
+    ``d↓(v) + d↑(v) ≤ gap_m``, with ``d↓`` the path length down to its nearest ``wood`` descendant and ``d↑``
+    up to its nearest ``wood`` ancestor (0 on ``wood``). A twig between the stem and a wood voxel further out
+    is wood whatever its own score (a leaf's path to the stem runs through the twig it hangs on, not the
+    other way round)."""
+    levels = depth_levels(forest_depths(pred))
+    edge = np.zeros(len(pred))
+    child = pred >= 0
+    edge[child] = np.linalg.norm(xyz[child] - xyz[pred[child]], axis=1)
+    down = np.where(wood, 0.0, np.inf)
+    for level in levels[:0:-1]:  # deepest first: a parent is at most its children's distance plus the edge
+        np.minimum.at(down, pred[level], down[level] + edge[level])
+    up = np.where(wood, 0.0, np.inf)
+    for level in levels[1:]:
+        up[level] = np.where(wood[level], 0.0, up[pred[level]] + edge[level])
+    return wood | (down + up <= gap_m)
+
+
+def path_context_feature_names(lengths_m) -> list[str]:
+    return [f"{name}@{100 * length:g}cm" for length in lengths_m for name in ("p_up_mean", "p_down_max", "p_bridge")]
+
+
+def path_context(p: np.ndarray, pred: np.ndarray, xyz: np.ndarray, lengths_m) -> np.ndarray:
+    """(V, 3 L) a previous stage's ``P`` seen along the path forest ``pred``, each node's neighbours on it weighed
+    ``γ = exp(−s / ℓ)`` at path length ``s`` (per ``ℓ`` of ``lengths_m``): the weighted mean of ``P`` over its
+    ancestors (towards the stem base), the weighted max ``D↓`` over its descendants and ``min(U↑, D↓)`` with
+    ``U↑`` the weighted max over its ancestors: a twig has wood on both sides along the path, a leaf at most
+    on the stem side (roots: their own ``P`` stands for the missing side)."""
+    levels = depth_levels(forest_depths(pred))
+    child = pred >= 0
+    parent = np.where(child, pred, np.arange(len(pred)))
+    edge = np.zeros(len(pred))
+    edge[child] = np.linalg.norm(xyz[child] - xyz[pred[child]], axis=1)
+    has_child = np.zeros(len(pred), dtype=bool)
+    has_child[pred[child]] = True
+    cols = []
+    for length in lengths_m:
+        g = np.exp(-edge / length)
+        s, w, u = p.astype(np.float64), np.ones(len(p)), p.astype(np.float64)
+        for level in levels[1:]:  # shallowest first: the ancestors are done
+            up = parent[level]
+            s[level] = p[level] + g[level] * s[up]
+            w[level] = 1.0 + g[level] * w[up]
+            u[level] = np.maximum(p[level], g[level] * u[up])
+        below = np.zeros(len(p))
+        d = p.astype(np.float64)
+        for level in levels[:0:-1]:  # deepest first: the descendants are done
+            d[level] = np.maximum(p[level], below[level])
+            np.maximum.at(below, pred[level], g[level] * d[level])
+        down = np.where(has_child, below, p)  # a tip: its own P
+        up_max = np.where(child, g * u[parent], p)
+        cols += [np.where(child, s[parent] / w[parent], p), down, np.minimum(up_max, down)]
+    return np.stack(cols, axis=1)

@@ -8,6 +8,10 @@ cloud is therefore reduced first to the centroids ``c_v`` of its occupied voxels
 smoothing are computed on the ``c_v``, and every point takes the ``P(wood)`` of its voxel. With ``flow`` the
 features include the connectivity of the ``c_v`` graph (``features.flow_features``: how many voxels' shortest
 paths to the stem base run next to ``c_v``), which tells a twig inside the crown from the leaves around it.
+With ``gap_closing`` the wood is then closed along that path forest (``features.close_wood_gaps``): a voxel on
+the path between two voxels of ``P̄ ≥ p_wood`` at most ``length_m`` apart is given ``P̄ ≥ p_wood`` (the thin
+twig between the stem and a wood voxel further out reads as leaf on its own). A model whose later stages were
+fitted with the path context (``classifier.path_context_names``) reads the previous stage's P along that forest.
 The ground of a TLS column or a NeRF export (a plane under the sapling) is neither leaf nor wood:
 ``ground_mask`` sets it aside before the voxels are built. The leaf threshold is either the model's fixed
 ``threshold`` or (``threshold_rule: expected``) set per cloud from the expected leaf count: with ``P_n`` the
@@ -32,18 +36,21 @@ from sapling_jax.traits.classifier import (
     cascade_probability,
     smooth,
     stage_from_config,
+    uses_path_context,
 )
 from sapling_jax.traits.features import (
     axis_consistency,
     ball_feature_names,
     ball_features,
     ball_moments,
+    close_wood_gaps,
     extent_feature_names,
     extent_features,
     flow_feature_names,
     flow_features,
     line_support,
     neighbours,
+    path_forest,
 )
 from sapling_jax.traits.segmentation import LeafWood, segment_features
 from sapling_jax.traits.topology import TreeGraph
@@ -63,6 +70,8 @@ class VoxelWoodModel:
     extent: bool = False  # features.extent_features and axis_consistency after the base features
     flow: bool = False  # features.flow_features (path frequency, geodesic ratio) last
     threshold_rule: str = "fixed"  # "fixed": ``threshold``; "expected": expected_leaf_threshold per cloud
+    gap_p_wood: float = 1.0  # gap closing: P̄ of the wood voxels it joins (and gives the gap)
+    gap_m: float = 0.0  # gap closing: longest gap closed along the path forest (0: none)
 
 
 def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
@@ -74,7 +83,18 @@ def voxel_model_from_config(cfg: Mapping) -> VoxelWoodModel:
                           dict(cfg.get("ground") or {}), str(cfg.get("fitted_on", "")),
                           tuple(float(v) for v in cfg.get("levels_m", (cfg["voxel_m"],))),
                           float(cfg.get("radius_factor", 4.0)), bool(cfg.get("extent_features", False)),
-                          bool(cfg.get("flow_features", False)), threshold_rule(cfg.get("threshold_rule", "fixed")))
+                          bool(cfg.get("flow_features", False)), threshold_rule(cfg.get("threshold_rule", "fixed")),
+                          *gap_closing(cfg.get("gap_closing")))
+
+
+def gap_closing(cfg: Mapping | None) -> tuple[float, float]:
+    """(p_wood, length_m) of a model's ``gap_closing`` mapping ((1, 0): none)."""
+    if not cfg:
+        return 1.0, 0.0
+    p, gap = float(cfg["p_wood"]), float(cfg["length_m"])
+    if not 0.0 < p <= 1.0 or gap < 0.0:
+        raise ValueError(f"gap_closing needs 0 < p_wood <= 1 and length_m >= 0, got {p}, {gap}")
+    return p, gap
 
 
 def threshold_rule(rule: str) -> str:
@@ -137,14 +157,14 @@ def feature_names(levels_m, radius_factor: float = 4.0, extent: bool = False, fl
 
 def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], base_z: float, top_z: float,
                    levels_m=(0.005, 0.01, 0.02), radius_factor: float = 4.0, extent: bool = False,
-                   flow: bool = False) -> np.ndarray:
+                   flow: bool = False, forest: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(V, F) features (:func:`feature_names`) of the finest voxel centroids ``c_v`` (``knn`` their
     neighbours): :func:`features.ball_features` in a ball of ``radius_factor × v_l`` on the centroids of
     each coarser level ``v_l`` (taken by the fine centroid's coarse voxel), the line support of ``c_v`` within
     ``v/2`` and the relative height ``(z − base_z) / (top_z − base_z)``; with ``extent`` then
     :func:`features.extent_features` of every level and the :func:`features.axis_consistency` of each
     level with the next; with ``flow`` last :func:`features.flow_features` on the ``c_v`` graph of edges up to
-    ``radius_factor × v``."""
+    ``radius_factor × v`` (``forest``: its :func:`features.path_forest`, computed when None)."""
     d, j = knn
     cols, extra, axes = [], [], []
     for level, v in enumerate(levels_m):
@@ -163,14 +183,14 @@ def voxel_features(centroids: np.ndarray, knn: tuple[np.ndarray, np.ndarray], ba
     if extent:
         cols += extra + [axis_consistency(a, b)[:, None] for a, b in zip(axes[:-1], axes[1:])]
     if flow:
-        cols.append(flow_features(centroids, d, j, radius_factor * levels_m[0]))
+        cols.append(flow_features(centroids, d, j, radius_factor * levels_m[0], forest))
     return np.concatenate(cols, axis=1)
 
 
 def voxel_wood_probabilities(xyz: np.ndarray, model: VoxelWoodModel, base_z: float,
                              top_z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N,) smoothed ``P̄(wood)`` and (N,) unsmoothed last-stage ``P(wood)`` of each point's voxel (both NaN on
-    the ground) and (N,) the ground mask."""
+    """(N,) smoothed ``P̄(wood)`` (after the model's gap closing) and (N,) unsmoothed last-stage ``P(wood)`` of
+    each point's voxel (both NaN on the ground) and (N,) the ground mask."""
     options = {k: v for k, v in model.ground.items() if k != "enabled"}
     ground = ground_mask(xyz, **options) if model.ground.get("enabled", True) else np.zeros(len(xyz), dtype=bool)
     p, raw = np.full(len(xyz), np.nan), np.full(len(xyz), np.nan)
@@ -179,9 +199,15 @@ def voxel_wood_probabilities(xyz: np.ndarray, model: VoxelWoodModel, base_z: flo
         return p, raw, ground
     c, inverse = voxel_centroids(xyz[keep], model.voxel_m)
     knn = neighbours(c, max(CONTEXT_K))
-    f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor, model.extent, model.flow)
-    pv = cascade_probability(model.stages, f, c, knn[1])
-    p[keep] = smooth(pv, c, model.smooth_k, model.smooth_rounds, knn[1])[inverse]
+    needs_forest = model.flow or model.gap_m > 0 or any(uses_path_context(m) for m in model.stages[1:])
+    forest = path_forest(c, *knn, model.radius_factor * model.levels_m[0]) if needs_forest else None
+    f = voxel_features(c, knn, base_z, top_z, model.levels_m, model.radius_factor, model.extent, model.flow, forest)
+    pv = cascade_probability(model.stages, f, c, knn[1], forest)
+    ps = smooth(pv, c, model.smooth_k, model.smooth_rounds, knn[1])
+    if model.gap_m > 0:
+        ps = np.where(close_wood_gaps(ps >= model.gap_p_wood, forest[0], c, model.gap_m),
+                      np.maximum(ps, model.gap_p_wood), ps)
+    p[keep] = ps[inverse]
     raw[keep] = pv[inverse]
     return p, raw, ground
 
