@@ -36,6 +36,15 @@ floaters_above_eps: 0.05  # drop eps-graph components wholly above the largest o
                           #   (F@2cm vs truth 0.14 at 0.03, 0.27 at 0.05)
 floaters_gap: 0.0         # ... starting more than this (m) above its top (the leader's tip is often a piece of its own)
 floaters_box_top: false   # ... and every other component that reaches the box's top face (the background's fog)
+sapling_component:        # above the ground (+ ground_band_m), keep only the eps-graph components coming within
+  eps: 0.05               #   axis_radius_m of the box's vertical centre line (the stem: the dome is walked around it);
+  axis_radius_m: 0.1      #   eps 0 = off. Ground: the LiDAR map's (ground=) or the cloud's own lower envelope.
+  ground_band_m: 0.08     # Demo exports (/tmp/f18 at 7a1bd09) s01-07/s01-08/s02-07/s02-08, benchmarks/nerf_export.py:
+                          #   F@2cm vs truth 0.73/0.68/0.60/0.44 -> 0.83/0.82/0.75/0.61, precision@5cm 0.68/0.63/0.58/
+                          #   0.39 -> 0.87/0.88/0.85/0.68, recall unchanged, s01-08 height 0.822 -> 0.783 (true 0.800).
+                          #   band 0.03: 0.83/0.82/0.79/0.44 — the LiDAR ground lies 2.5-3.7 cm under the NeRF's, whose
+                          #   rough surface then joins the blobs to the stem (s02-08); 0.06-0.10 keep the same points
+                          #   above 10 cm on all four.
 earth: false              # also write cloud_earth.ply via T_E_frame (EPSG recorded)
 normals: true
 seed: 0

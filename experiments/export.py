@@ -3,7 +3,8 @@
 Writes ``cloud.ply`` in the run's map frame (re-centring offset added back; ``method`` = density
 sampling in the sapling box, depth back-projection from the training views — kept where ``multiview.min_views``
 other views see a surface at the same depth — or both; then statistical outliers and the pieces floating wholly
-above the crown, ``floaters_above_eps``, are removed), optionally
+above the crown, ``floaters_above_eps``, and above the ground every piece not joined to the sapling at the box
+centre, ``sapling_component``, are removed), optionally
 ``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …). With
 ``ground=MAP`` (a LiDAR map in the run's frame) the points under its ground are dropped first and
 ``ground_z`` under the sapling is recorded (the pipeline measures the height above it).
@@ -24,6 +25,7 @@ from sapling_jax.nerf.export import (
     depth_cloud,
     drop_below_ground,
     drop_floaters_above,
+    keep_sapling,
     remove_outliers,
     to_frame,
 )
@@ -32,7 +34,8 @@ from sapling_jax.nerf.trained import TrainedField, load_trained
 
 def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: GroundGrid | None = None) -> Cloud:
     """The cloud in local coordinates by ``cfg.method``, outliers, the points under the ``ground`` (local
-    coordinates too; ``ground_tol``) and the pieces floating above the crown (``floaters_above_eps``) removed."""
+    coordinates too; ``ground_tol``), the pieces floating above the crown (``floaters_above_eps``) and the
+    above-ground pieces not joined to the sapling (``sapling_component``) removed."""
     parts = []
     if cfg.method in ("density", "both"):
         parts.append(density_cloud(tf.model, tf.params, tf.grid, tf.scene, float(cfg.voxel),
@@ -60,9 +63,14 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
         cloud = drop_below_ground(cloud, ground, float(cfg.get("ground_tol", 0.05)))
     if float(cfg.outliers.std_ratio) > 0:
         cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
-    box_top = float(np.asarray(tf.scene.aabb)[1, 2]) if bool(cfg.get("floaters_box_top", False)) else None
-    return drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)), float(cfg.get("floaters_gap", 0.0)),
-                               box_top)
+    aabb = np.asarray(tf.scene.aabb, np.float64)
+    box_top = float(aabb[1, 2]) if bool(cfg.get("floaters_box_top", False)) else None
+    cloud = drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)), float(cfg.get("floaters_gap", 0.0)),
+                                box_top)
+    sc = cfg.get("sapling_component") or {}
+    return keep_sapling(cloud, 0.5 * (aabb[0, :2] + aabb[1, :2]), float(sc.get("eps", 0.0)),
+                        float(sc.get("axis_radius_m", 0.1)), ground, float(sc.get("ground_band_m", 0.08)),
+                        float(cfg.get("ground_cell_m", 0.25)))
 
 
 def check_settings(cfg: DictConfig) -> None:
@@ -70,6 +78,11 @@ def check_settings(cfg: DictConfig) -> None:
     for key in ("background_exit_gap", "floaters_above_eps", "floaters_gap", "ground_tol"):
         if float(cfg.get(key) or 0.0) < 0.0:
             raise InputError(None, f"export: {key} must be >= 0 (0 = off), got {cfg.get(key)}")
+    for key, value in (cfg.get("sapling_component") or {}).items():
+        if key not in ("eps", "axis_radius_m", "ground_band_m"):
+            raise InputError(None, f"export: unknown sapling_component.{key} (eps, axis_radius_m, ground_band_m)")
+        if float(value) < 0.0:
+            raise InputError(None, f"export: sapling_component.{key} must be >= 0, got {value}")
     see = float(cfg.get("multiview", {}).get("max_see_through", 1.0))
     if not 0.0 < see <= 1.0:
         raise InputError(None, f"export: multiview.max_see_through must be in (0, 1] (1 = off), got {see}")

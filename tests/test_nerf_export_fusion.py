@@ -148,3 +148,31 @@ def test_the_leaders_tip_above_a_gap_is_kept_and_fog_reaching_the_box_top_is_not
     assert len(kept) == len(stem) + len(tip)
     assert kept[:, 2].max() == pytest.approx(0.84)
     assert len(drop_floaters_above(cloud, eps=0.03, gap=0.05).xyz) == len(cloud)  # no box: the fog stays
+
+
+def test_blobs_beside_the_sapling_are_dropped_its_crown_pieces_and_ground_kept():
+    """A stem at the box centre with its crown in pieces 4 cm apart, on a ground plane, with a blob of density
+    0.5 m beside it and a ground-level blob 0.3 m away (the demo's background blobs): ``keep_sapling`` keeps
+    stem, crown pieces and ground, drops both blobs; with its own ground (no LiDAR) as with a flat grid."""
+    from sapling_jax.geometry.ground import GroundGrid
+    from sapling_jax.io import Cloud
+    from sapling_jax.nerf.export import keep_sapling
+
+    rng = np.random.default_rng(2)
+    ground = np.column_stack([rng.uniform(-0.8, 0.8, (4000, 2)), rng.normal(0.0, 0.002, 4000)])
+    stem = np.column_stack([rng.normal(0.02, 0.003, 600), rng.normal(-0.01, 0.003, 600), rng.uniform(0.0, 0.6, 600)])
+    pieces = [c + rng.normal(0, 0.004, (80, 3)) for c in ([0.02, -0.01, 0.64], [0.02, 0.03, 0.66], [0.02, 0.07, 0.68])]
+    blob = rng.normal([0.5, 0.3, 0.4], 0.05, (500, 3))
+    low_blob = np.column_stack([rng.normal(-0.3, 0.03, (300, 2)), rng.uniform(0.0, 0.15, 300)])
+    sapling = np.concatenate([ground, stem, *pieces])
+    cloud = Cloud(np.concatenate([sapling, blob, low_blob]))
+    flat = GroundGrid(np.array([-1.0, -1.0]), 0.25, np.zeros((8, 8)))
+    for grid in (flat, None):
+        kept = keep_sapling(cloud, np.zeros(2), eps=0.05, axis_radius=0.1, ground=grid, band=0.03).xyz
+        z_kept = kept[kept[:, 2] > 0.03]
+        assert len(z_kept) == np.sum(sapling[:, 2] > 0.03)  # stem and every crown piece
+        assert np.linalg.norm(z_kept[:, :2] - [0.02, 0.02], axis=1).max() < 0.12  # no blob point above the band
+        assert np.sum(kept[:, 2] <= 0.03) >= len(ground)  # the ground band is kept whole
+    assert len(keep_sapling(cloud, np.zeros(2), eps=0.0)) == len(cloud)
+    far = keep_sapling(cloud, np.array([5.0, 5.0]), eps=0.05, ground=flat).xyz  # no component near the axis:
+    assert len(far) < len(cloud) and len(far[far[:, 2] > 0.03]) > 0  # the nearest one is kept

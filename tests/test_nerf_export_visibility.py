@@ -94,6 +94,7 @@ def test_a_floater_most_views_look_past_is_removed(views):
 
 
 @pytest.mark.parametrize("override", [{"background_exit_gap": -1.0}, {"floaters_above_eps": -0.05},
+                                      {"sapling_component": {"eps": -0.05}}, {"sapling_component": {"radius": 0.1}},
                                       {"multiview": {"max_see_through": 0.0}}, {"multiview": {"max_see_through": 1.5}}])
 def test_bad_filter_settings_are_refused_before_any_work(override):
     from omegaconf import OmegaConf
