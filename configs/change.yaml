@@ -31,8 +31,10 @@ change:
   min_missing_nodes: 2      # a lost subtree needs this many missing nodes ...
   min_branch_m: 0.08        # ... and this length (shorter: noise) ...
   min_branch_noise: 4.0     # ... and at least this many cover distances (NeRF pairs: eps 4.6-6 cm -> 0.18-0.24 m)
-  noise_rmse_factor: 2.0    # cover distance eps = max(cover_spacings x spacing, this x the stable parts' ICP RMSE):
-                            #   two NeRF clouds of an unchanged stem disagree by 2-3 cm RMSE, truth clouds by mm
+  noise_factor: 2.0         # cover distance eps = max(cover_spacings x spacing, this x the pair's noise sigma: the
+                            #   smaller median cloud-to-cloud distance; truth pairs 3.3-4.0 mm, NeRF pairs 17-31 mm)
+  anchor_m: 0.05            # a part's base must lie this close to the other session's sapling skeleton (0: off;
+                            #   NeRF clutter beyond the crown has none: the demo s02 "new" parts 0.5-0.9 m out)
   ground_clear_m: 0.1       # skeleton nodes lower than this above the ground are ground/litter, never a change ...
   sapling_component: true   # ... and only the nodes joined to the bole above it are the sapling (not a neighbour
                             #   or the box's edge, which the NeRF reconstructs differently every session)

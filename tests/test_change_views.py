@@ -75,8 +75,19 @@ def test_ground_skeleton_is_not_the_sapling():
     np.testing.assert_array_equal(sapling_nodes(tree, 0.0, stem[:3], 0.09, component=False), nodes[:, 2] >= 0.09)
 
 
-@pytest.mark.parametrize("bad", [{"min_views": 0}, {"min_observed_fraction": 0.0}, {"noise_rmse_factor": -1.0},
+@pytest.mark.parametrize("bad", [{"min_views": 0}, {"min_observed_fraction": 0.0}, {"noise_factor": -1.0},
                                  {"ground_clear_m": -0.1}])
 def test_bad_view_and_noise_settings_raise(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         ChangeParams(**bad)
+
+
+def test_noisy_resample_is_not_change(sessions):  # noqa: F811
+    """A NeRF-like copy of the before cloud (Gaussian, 1.5 cm a coordinate) is the same sapling: no lost or new
+    part at the pair's noise level; three spacings (the truth-cloud cover distance) call much of it lost."""
+    before, _, _, _, tb, _ = sessions
+    noisy = before.xyz + np.random.default_rng(3).normal(0.0, 0.015, before.xyz.shape)
+    ch = detect_change(before.xyz, tb, noisy, tb, ChangeParams(), before.labels, before.labels)
+    assert ch.lost == [] and ch.new == []
+    tight = detect_change(before.xyz, tb, noisy, tb, ChangeParams(noise_factor=0.0), before.labels, before.labels)
+    assert len(tight.lost) + len(tight.new) > 0

@@ -98,7 +98,8 @@ class ChangeParams:
     min_branch_m: float = 0.08
     ground_clear_m: float = 0.1
     sapling_component: bool = True
-    noise_rmse_factor: float = 2.0
+    noise_factor: float = 2.0
+    anchor_m: float = 0.05
     min_branch_noise: float = 4.0
     drop_new_floaters: bool = True
     min_views: int = 2
@@ -111,7 +112,7 @@ class ChangeParams:
                 "min_wood_points", "min_missing_nodes", "min_views", "view_max_range_m") if not getattr(self, k) > 0]
         bad += [f"{k} must be >= 0, got {getattr(self, k)}" for k in
                 ("ground_band_m", "icp_min_gain", "icp_max_rotation_deg", "min_branch_m", "ground_clear_m",
-                 "noise_rmse_factor", "min_branch_noise") if not getattr(self, k) >= 0]
+                 "noise_factor", "anchor_m", "min_branch_noise") if not getattr(self, k) >= 0]
         for k in ("min_uncovered_fraction", "min_observed_fraction"):
             if not 0.0 < getattr(self, k) <= 1.0:
                 bad.append(f"{k} must be in (0, 1], got {getattr(self, k)}")
@@ -338,11 +339,13 @@ class Parts:
     found: list[BranchChange]
     not_observed: list[BranchChange]
     n_floaters: int = 0
+    n_unanchored: int = 0
 
 
 def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other: np.ndarray,
                    p: ChangeParams, eps: float | None = None, observed: np.ndarray | None = None,
-                   on_sapling: np.ndarray | None = None, drop_floaters: bool = False) -> Parts:
+                   on_sapling: np.ndarray | None = None, drop_floaters: bool = False,
+                   anchor: np.ndarray | None = None) -> Parts:
     """Maximal subtrees of ``tree`` whose wood ``wood`` (its session's wood points) the cloud ``other`` does not
     cover (all in one frame; ``T_other`` maps the locations reported into the output frame).
 
@@ -353,7 +356,9 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
     the present body (:class:`WoodBody`) within a link is a floater, not a branch (for new parts only: a lost
     branch's wood may end a gap short of its stub, the synthetic plot's s01). ``observed`` (K,) bool: the
     nodes the other session's cameras see; a part with fewer than ``min_observed_fraction`` of its nodes seen is
-    *not observed*. ``on_sapling`` (K,) bool (:func:`sapling_nodes`): only these nodes can be part of a change.
+    *not observed*. ``anchor`` (M, 3): the other session's sapling skeleton; with ``anchor_m`` a part whose base
+    lies further from it is not a branch of the tree both sessions hold. ``on_sapling`` (K,) bool
+    (:func:`sapling_nodes`): only these nodes can be part of a change.
     Branch ids are not used, so a lost leader (order 0) is found too.
     """
     nodes = tree.nodes
@@ -378,6 +383,7 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
                 part[u] = len(roots)
                 roots.append(int(u))
     out = Parts([], [])
+    anchor_tree = cKDTree(anchor) if anchor is not None and len(anchor) and p.anchor_m > 0 else None
     min_len = max(p.min_branch_m, p.min_branch_noise * eps)
     for k, r in enumerate(roots):
         members = np.flatnonzero(part == k)
@@ -385,6 +391,9 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
         if total < min_len or int((state[members] == 1).sum()) < p.min_missing_nodes:
             continue
         base = nodes[tree.parent[r]] if tree.parent[r] >= 0 else nodes[r]
+        if anchor_tree is not None and anchor_tree.query(base, k=1)[0] > p.anchor_m:
+            out.n_unanchored += 1
+            continue
         lost_wood = np.unique(np.concatenate([np.asarray(near[u], dtype=np.int64) for u in members]))
         if drop_floaters and not touches_body(wood, lost_wood, body):
             out.n_floaters += 1
@@ -447,11 +456,17 @@ def views_seeing(xyz: np.ndarray, views: Frames, max_range_m: float) -> np.ndarr
 
 
 def cover_distance(other: np.ndarray, p: ChangeParams, noise_m: float) -> float:
-    """``ε = max(cover_spacings · h, noise_rmse_factor · σ)``: ``h`` the median spacing of ``other``, ``σ`` the two
-    clouds' disagreement where nothing changed (the ICP inlier RMSE on the stable parts). Truth clouds agree to a
-    spacing; NeRF clouds of one sapling are each 1.5–2.5 cm off the surface (median), so their nearest points
-    across sessions lie further apart than three voxels where nothing changed."""
-    return max(p.cover_spacings * median_spacing(other), p.noise_rmse_factor * noise_m)
+    """``ε = max(cover_spacings · h, noise_factor · σ)``: ``h`` the median spacing of ``other``, ``σ`` the two
+    clouds' self-consistency (:func:`pair_noise`)."""
+    return max(p.cover_spacings * median_spacing(other), p.noise_factor * noise_m)
+
+
+def pair_noise(d_ab: np.ndarray, d_ba: np.ndarray) -> float:
+    """``σ``: the smaller of the two median cloud-to-cloud distances after registration — where most of a sapling is
+    unchanged, what two reconstructions of one surface disagree by. Truth clouds 3.3–4.0 mm (their spacing); the
+    demo's NeRF pairs 17–31 mm (each 1.5–2.5 cm off the surface), so three voxels (1.5–3 cm) read noise as loss.
+    (The ICP inlier RMSE measures the same on the stem but is 0 where the stable sets miss each other.)"""
+    return float(min(np.median(d_ab), np.median(d_ba))) if len(d_ab) and len(d_ba) else 0.0
 
 
 def _apply(T: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -501,11 +516,14 @@ def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_
     if p.ground_clear_m > 0:
         on_b = sapling_nodes(before.tree, before.ground_z, bole_b, p.ground_clear_m, p.sapling_component)
         on_a = sapling_nodes(after.tree, after.ground_z, bole_a, p.ground_clear_m, p.sapling_component)
+    sigma = pair_noise(d_ab, d_ba)
     lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p,
-                          cover_distance(after_in_B, p, rmse), seen_b, on_b)
+                          cover_distance(after_in_B, p, sigma), seen_b, on_b,
+                          anchor=_apply_rows(T_B_A, after.tree.nodes[_or_all(on_a, after.tree)]))
     # new branches: the after skeleton and wood against the before cloud moved into A, located in B
     new = branch_changes(after.tree, after.wood_points(after_xyz), before_in_A, T_B_A, p,
-                         cover_distance(before_in_A, p, rmse), seen_a, on_a, p.drop_new_floaters)
+                         cover_distance(before_in_A, p, sigma), seen_a, on_a, p.drop_new_floaters,
+                         anchor=_to_A(before.tree.nodes[_or_all(on_b, before.tree)], T_B_A))
     rb, ra = before.record, after.record
     deltas = {f"delta_{k}": ra[k] - rb[k] for k in DELTA_KEYS}
     deltas.update({"lwr_before": rb["lwr"], "lwr_after": ra["lwr"],
@@ -513,6 +531,10 @@ def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_
     return Change(T_B_A, fitness, rmse, (int(sb.sum()), int(sa.sum())), d_ab, d_ba, lost.found, new.found, deltas,
                   kde_distance(before, after), lost.not_observed, new.not_observed,
                   new.n_floaters, (after_views is not None, before_views is not None))
+
+
+def _or_all(mask: np.ndarray | None, tree: TreeGraph) -> np.ndarray:
+    return np.ones(len(tree.nodes), bool) if mask is None else mask
 
 
 def _apply_rows(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
