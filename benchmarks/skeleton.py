@@ -131,9 +131,16 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, le
     offset = cloud.xyz.mean(axis=0)
     xyz = cloud.xyz - offset
     h = stem_height(xyz, float(sap["position_W"][2]) - offset[2])
+    leaf_cpu = [0.0]
+
+    def leaf():
+        t = time.process_time()
+        mask = leaf_points(xyz, leaf_cfg, h)
+        leaf_cpu[0] += time.process_time() - t
+        return mask
+
     t_cpu, t_wall = time.process_time(), time.perf_counter()
-    sk = skeletonize(xyz, cfg, height_m=h.height_m,
-                     leaf=None if leaf_cfg is None else lambda: leaf_points(xyz, leaf_cfg, h))
+    sk = skeletonize(xyz, cfg, height_m=h.height_m, leaf=None if leaf_cfg is None else leaf)
     cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
     groups_xyz = bifurcation_points(sk.tree, sk.join_m)
     graph = json.loads((cloud_path.parent / "graph.json").read_text())
@@ -144,6 +151,7 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, le
     return {"n_points": len(xyz), "height_m": h.height_m, "deg3": sk.bifurcations.deg3, "sum": sk.bifurcations.sum,
             "prune_length_m": sk.prune_length_m, "n_nodes": len(sk.tree.nodes), "n_frozen": sk.contraction.n_frozen,
             "n_contracted": len(sk.contraction.points), "iterations": sk.contraction.iterations, "cpu_s": cpu,
+            "leaf_cpu_s": leaf_cpu[0],
             "wall_s": wall, **vars(match_junctions(groups_xyz + offset, truth_xyz[tj], MATCH_M)),
             "bridges": bridges(sk.tree.nodes + offset, sk.tree.edges, graph)}
 
@@ -258,7 +266,7 @@ def main() -> None:
         k, v = kv.split("=", 1)
         cfg[k] = yaml.safe_load(v)
     fit = {tuple(f.split(":")) for f in args.fit}
-    leaf_cfg = traits_leaf_config() if cfg.get("spur_leaf_share") is not None else None
+    leaf_cfg = traits_leaf_config() if cfg.get("spur_leaf_share") is not None or cfg.get("wood_contraction") else None
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
@@ -309,6 +317,11 @@ def main() -> None:
         print(f"accurate skeleton CPU {v.min():.3f}-{v.max():.3f} ms per {basis} point (median {np.median(v):.3f}); "
               f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
               f"{PC_SKELETOR_MS[0] / np.median(v):.1f}-{PC_SKELETOR_MS[1] / np.median(v):.1f}x faster (goal >= 10x)")
+    own = np.array([r["cpu_s"] - r["leaf_cpu_s"] for r in rows])  # the traits stage computes P(wood) anyway
+    n_in, n_c = (np.array([r[k] for r in rows]) for k in ("n_points", "n_contracted"))
+    print(f"  of which the wood model's leaf mask {sum(r['leaf_cpu_s'] for r in rows):.1f} of "
+          f"{sum(r['cpu_s'] for r in rows):.1f} s CPU; without it median {np.median(1e3 * own / n_in):.3f} ms per "
+          f"input point, {np.median(1e3 * own / n_c):.3f} ms per contracted point")
     write_json(args.out, {"config": cfg, "rows": rows})
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in rows:

@@ -138,7 +138,8 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     names = {f.name for f in fields(LbcParams)}
     unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
                                     "prune_height_fraction", "node_voxels", "join_voxels", "spur_leaf_share",
-                                    "spur_max_voxels"}
+                                    "spur_max_voxels", "wood_contraction", "wood_leaf_share",
+                                    "wood_prune_height_fraction", "prune_max_m"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
@@ -159,7 +160,15 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     than ``spur_max_voxels`` × the voxel whose every node stands for more than this share of leaf points are
     removed too (:func:`prune_spurs`)."""
     cfg = dict(cfg or {})
-    c = contract(xyz, lbc_params(cfg), progress=progress)
+    resolved: list = []
+
+    def leaf_mask() -> np.ndarray | None:  # the caller's mask, its function called at most once
+        if not resolved:
+            resolved.append(None if leaf is None else np.asarray(leaf() if callable(leaf) else leaf, dtype=bool))
+        return resolved[0]
+
+    points, wood_only = contraction_points(xyz, cfg, leaf_mask)
+    c = contract(points, lbc_params(cfg), progress=progress)
     if cfg.get("node_voxels") is not None:
         nodes = voxel_down_sample(c.contracted, float(cfg["node_voxels"]) * c.voxel_m)
     else:
@@ -167,18 +176,38 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     tree = build_tree(nodes, cfg.get("knn", 15))
     join_m = float(cfg.get("join_voxels") or 0.0) * c.voxel_m
     curve = pruning_curve(tree, pruning_lengths, join_m)
+    fraction = float(cfg.get("prune_height_fraction", 0.031))
+    if wood_only:  # twigs without their leaves' envelope are shorter
+        fraction = float(cfg.get("wood_prune_height_fraction") or fraction)
     length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m,
-                                  height_m, float(cfg.get("prune_height_fraction", 0.031)))
+                                  height_m, fraction, cfg.get("prune_max_m"))
     pruned = prune(tree, length)
     curves = c.n_frozen > 0 and c.n_frozen >= float(cfg.get("min_curves", 0.0)) * len(c.points)
     if cfg.get("spur_leaf_share") is not None and curves:
-        leaf = leaf() if callable(leaf) else leaf
-        if leaf is not None:
-            point_leaf = np.asarray(leaf, dtype=bool)[cKDTree(xyz).query(c.points)[1]]  # voxel means: nearest
+        mask = leaf_mask()
+        if mask is not None:
+            point_leaf = mask[cKDTree(xyz).query(c.points)[1]]  # voxel means: nearest
             share = node_share(pruned.nodes, c.contracted, point_leaf)
             spur_m = float(cfg.get("spur_max_voxels") or np.inf) * c.voxel_m
             pruned = prune_spurs(pruned, share, float(cfg["spur_leaf_share"]), spur_m)
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
+
+
+def contraction_points(xyz: np.ndarray, cfg: Mapping,
+                       leaf_mask: Callable[[], np.ndarray | None]) -> tuple[np.ndarray, bool]:
+    """The points to contract and whether they are the wood alone: with ``wood_contraction`` only the wood
+    points (``~leaf``) of a leafy cloud (at least ``wood_leaf_share`` of its points leaf), else all of ``xyz``.
+
+    In the Laplacian a wood point's neighbours include the leaves around it, so a leafy crown contracts to its
+    envelope's axis, not the wood's; without the leaves the contraction sees the branches alone (a leaf-only
+    twig has no wood to contract and makes no skeleton twig). A needled conifer (~30 % of its points leaf) loses
+    whole needled twigs with its needles, a bare cloud has no leaves to drop: both contract every point."""
+    if not cfg.get("wood_contraction"):
+        return xyz, False
+    mask = leaf_mask()
+    if mask is None or np.mean(mask) < float(cfg.get("wood_leaf_share", 0.0)) or np.all(mask):
+        return xyz, False
+    return xyz[~mask], True
 
 
 def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height,
@@ -198,17 +227,21 @@ def leaf_points(xyz: np.ndarray, leaf_cfg: Mapping, height: Height,
 
 
 def prune_length(value, voxels: float, voxel_m: float, height_m: float | None = None,
-                 height_fraction: float = 0.031) -> tuple[float, str]:
+                 height_fraction: float = 0.031, max_m: float | None = None) -> tuple[float, str]:
     """The twig pruning length: ``value`` m; for ``"auto"`` ``voxels`` × the contraction's voxel (a twig
     of a few voxels cannot be told from contraction noise; the voxel grows when ``max_points`` caps it);
     for ``"height"`` ``height_fraction`` × the sapling's height (scale-normalised: a sapling twice as tall
-    has twigs twice as long, so the same share of its twigs is kept)."""
+    has twigs twice as long, so the same share of its twigs is kept) but at most ``max_m`` (the last twigs of a
+    tall sapling are no longer than a small one's: 4-7 cm on the synthetic 2.6 m one, under its 5.2 cm)."""
     if value == "auto":
         return voxels * voxel_m, f"auto: {voxels:g} x the {voxel_m * 1e3:.1f} mm contraction voxel"
     if value == "height":
         if height_m is None:
             raise ValueError("prune_length_m: height needs the sapling's height")
-        return height_fraction * height_m, f"height: {height_fraction:g} x the {height_m:.3f} m height"
+        length = height_fraction * height_m
+        if max_m is not None and length > max_m:
+            return float(max_m), f"height: {height_fraction:g} x the {height_m:.3f} m height, capped at {max_m:g} m"
+        return length, f"height: {height_fraction:g} x the {height_m:.3f} m height"
     return float(value or 0.0), "given"
 
 

@@ -302,8 +302,11 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
         ratio, it, ratios = 1.0, 0, [1.0]
         bar = tqdm(total=p.max_iterations, desc="contraction", disable=not progress, leave=False)
         while it < p.max_iterations and ratio > p.termination_ratio and free.any() and not stalled(ratios, p):
-            P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
-                           np.where(frozen, p.max_attraction, w_h), P)
+            try:
+                P_new = _solve(L, np.where(frozen, 0.0, w_l) if frozen.any() else w_l,
+                               np.where(frozen, p.max_attraction, w_h), P)
+            except RuntimeError:  # SuperLU: "Factor is exactly singular" (a degenerate L^t of a collapsed cloud)
+                break
             if not np.all(np.isfinite(P_new)):
                 break  # singular system: keep the last good positions (as PC-Skeletor)
             P, it = P_new, it + 1

@@ -71,6 +71,28 @@ spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 
 # of their midpoints 20-43 %, more false (stem axes lie a radius from any point); twigs shorter than 0.75-2 x
 # the junction's envelope radius 16.5-38 %; laterals re-hung where their fitted axis meets the parent
 # 10.9 %, 96/307/324 (noise); node grid 1.0 / 2.0 voxels 14.6 / 13.6 %; knn 6 / 30 12.0 / 11.3 %.
+wood_contraction: false    # contract the wood points only (the traits' wood model's ~leaf mask) ...
+wood_leaf_share: 0.5       # ... of a cloud whose points are >= 50 % leaf (leafy broadleaf 77-88 %, conifer ~30 %,
+wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree trees 20-28 %), then prune at 0.0125 x the height
+# Why: the leaves around a branch are in its Laplacian, so the leafy crown contracted to the leaf envelope (nodes a
+# median 2.1 cm off the truth axes). Wood only (benchmarks/skeleton.py, 22 truth clouds, model mask; before 14/22,
+# 9.1 %, split/false/missed 96/307/323): wood fraction 0.02 (unchanged) 4/22, 23.5 %, 74/75/258 (every junction
+# error down, but twigs without their leaf envelope are shorter: undercount); 0.015 8/22, 15.7 %, 85/117/211; 0.0125
+# 14/22, 11.1 %, 96/143/196 (sum within 10 % 11 -> 12/22, mean |sum err| 14.3 -> 11.6 %); 0.01 12/22, 11.4 %,
+# 118/176/173. Fit clouds (8) deg3 within 10 % / mean |err| / split+false+missed: 0.01 5/8 9.5 % 165, 0.0125 4/8
+# 11.1 % 154, 0.015 1/8 18.8 % 150 (before 5/8 9.7 % 265): 0.0125 the fewest errors that keeps the count. Held-out
+# leafy 7/11 -> 8/11. With the truth leaf labels (upper bound; fraction 0.02 / 0.01 on every cloud): 4/22 / 13/22,
+# leafy split/false/missed 28/37/161 / 45/83/123: the model's mask (wood recall 77-93 %) costs the rest.
+# Conifers are gated out: their needles are ~30 % "leaf", dropping them lost whole needled twigs (14-17/26 of 26).
+# Rejected: the wood mask grown by 8 / 16 mm into the leaves (closing the model's gaps) 12/22, 120/192/169 /
+# 10/22, 123/162/207; join_voxels 3 with it 10/22, 75/136/198 (close true forks merged). Speed: 5-14x fewer
+# contracted points on leafy clouds (plotw s06 summer 31768 -> 5734).
+prune_max_m: null          # cap on the height-scaled pruning length (null: none)
+# Bare plotw s06 winter (2.5 m, 5 cm pruning) misses 21 of 95 junctions: 11 of them are 4-7 cm twigs (r 2 mm) pruned,
+# the rest thick-limb forks displaced 4-11 cm. Capped at 4 cm: s06 winter 84 -> 90/95 (missed 21 -> 16, nothing
+# else moves: 15/22, 10.8 %, 97/143/191); 3 cm 15/22, 10.4 %, 101/154/186. Not the default: the real AdTree trees
+# (5.2-5.5 m, 10-11 cm pruning, no truth) go 174 -> 556 and 137 -> 385 at 3 cm, and the value was read off a
+# held-out cloud (the fit clouds' heights stay under it).
 prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
 # freeze on/off, node grid (12/16 mm vs FPS), join (0/16 mm) and this fraction were chosen together on the synthetic
 # plot's 6 summer clouds (0.54-2.55 m, one conifer) only; tau 0.9 a priori (0.8 also freezes leaf points: +106..+161 %
