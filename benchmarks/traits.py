@@ -27,11 +27,12 @@ TLS scans); every demo and plot sapling is held out:
 
     python benchmarks/traits.py fit [--out configs/traits/wood/mixed_flow_extent.yaml] [--flow] [--n-saplings 48]
         [--seasons summer late_summer winter] [--threshold-rule expected] [--smooth-k 1 --smooth-rounds 0]
+        [--path-context] [--gap-closing 0.8 0.16] [--sources truth tls] [--tls-every 2]
 
 ``leafwood``: that model per sapling × season × source (truth, TLS column, NeRF export): wood precision /
 recall / F1, LWR vs truth, seconds; JSON and PNG into ``--out``:
 
-    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent_winter.yaml] [--out DIR]
+    python benchmarks/traits.py leafwood [--model configs/traits/wood/mixed_flow_extent_winter_path.yaml] [--out DIR]
         [--no-leaf-off] [--subtree]
 
 ``truth``: synthetic saplings with known traits (summer, late summer with a broken branch, winter):
@@ -656,7 +657,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["speed", "truth", "clouds", "fit", "leafwood"])
     ap.add_argument("--out", default=None, help="fit: the model config to write; leafwood: folder of its JSON/PNG")
-    ap.add_argument("--model", default="configs/traits/wood/mixed_flow_extent_winter.yaml",
+    ap.add_argument("--model", default="configs/traits/wood/mixed_flow_extent_winter_path.yaml",
                     help="leafwood: the voxel wood model; speed: its configs/traits/wood name")
     ap.add_argument("--worlds", nargs="+", default=list(WORLDS), choices=list(WORLDS), help="fit/leafwood worlds")
     ap.add_argument("--no-leaf-off", action="store_true", help="leafwood: skip the over-skeleton (faster)")

@@ -1,7 +1,8 @@
 """Source-invariant leaf/wood rule (``traits.leafwood``): voxels, ground plane, metric-ball features and the MLP
-against analytic answers; the expected-leaf-count threshold against drawn labels; the default fitted model
+against analytic answers; the expected-leaf-count threshold against drawn labels; the previous default model
 (``configs/traits/wood/mixed_flow_extent_winter.yaml``: ball, extent and flow features, fitted on leafy and bare
-clouds, the threshold per cloud from the expected leaf count) against the truth labels of synthetic saplings
+clouds, the threshold per cloud from the expected leaf count; the default ``mixed_flow_extent_winter_path.yaml`` adds
+the path context and gap closing, tests/test_leafwood_gaps.py) against the truth labels of synthetic saplings
 outside its fit set: sampled at two densities, standing on a ground plane, taller, smaller and leafier, a conifer,
 leaf-off in winter."""
 

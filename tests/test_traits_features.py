@@ -96,7 +96,8 @@ def default_cfg():
 
 def test_default_feature_rule_on_the_tiny_truth(tiny_world, default_cfg):
     """The tiny world's sapling (0.9 m, sparse: ~2k points, voxel centroids ~8 mm apart) is unseen. Measured
-    with the default mixed_flow_extent_winter model: summer F1 0.63, LWR +4 % (its expected leaf count; with the
+    with the default mixed_flow_extent_winter_path model: summer F1 0.64, LWR +5 % (mixed_flow_extent_winter:
+    0.63, +4 %, its expected leaf count; with the
     fixed threshold of mixed_flow_extent.yaml 0.57, +107 %: so sparse a cloud breaks the flow graph into ~200
     pieces and P(wood) of its twigs drops under the fixed threshold; subtree rule F1 0.37); winter: leaf-off.
     The F1 floor sits below so a regression to the subtree or tip-radius rule's wood F1 fails."""

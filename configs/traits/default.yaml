@@ -1,17 +1,20 @@
 # Trait extraction (sapling_jax.traits.measure.measure_traits). Leaf/wood: the project's feature rule
 # (sapling_jax.traits.leafwood: ground plane set aside, P(wood) from geometric features in metric balls on a 5-40 mm
 # voxel pyramid, so that truth, TLS and NeRF clouds look alike, with their extent and the path frequency along the voxel
-# graph; a 2-stage MLP fitted once by `python benchmarks/traits.py fit --flow --extent --seasons summer late_summer
-# winter --threshold-rule expected` on 48 generated saplings' truth clouds (leafy and bare) and TLS scans,
-# configs/traits/wood/mixed_flow_extent_winter.yaml, whose leaf threshold is set per cloud from the expected leaf count
-# Σ(1 − P); the same features without winter clouds and with one fixed threshold:
+# graph; a 2-stage MLP fitted once by `python benchmarks/traits.py fit --flow --extent --path-context --seasons summer
+# late_summer winter --threshold-rule expected --gap-closing 0.8 0.16` on 48 generated saplings' truth clouds (leafy
+# and bare) and TLS scans, configs/traits/wood/mixed_flow_extent_winter_path.yaml: its second stage reads the first
+# one's P along the voxels' shortest paths to the stem base, gaps of up to 16 cm between wood voxels along them are
+# closed, the leaf threshold is set per cloud from the expected leaf count Σ(1 − P); the previous default without the
+# path context and gap closing: traits/wood@traits.leaf.model=mixed_flow_extent_winter (with gap closing only:
+# =mixed_flow_extent_winter_gaps); the same features without winter clouds and with one fixed threshold:
 # traits/wood@traits.leaf.model=mixed_flow_extent; without the extent features =mixed_flow, without either =mixed);
 # the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
 # terminal subtrees: traits=subtree.
 defaults:
   - skeleton@accurate: accurate
   - skeleton@segmentation: subtree   # light over-skeleton: only the leaf-off (bare twigs) check uses it
-  - wood@leaf.model: mixed_flow_extent_winter
+  - wood@leaf.model: mixed_flow_extent_winter_path
   - _self_
 
 ground_z: null               # ground height in the cloud's frame (plot map); null: the cloud's base

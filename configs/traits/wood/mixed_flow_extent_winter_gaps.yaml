@@ -6,8 +6,12 @@
 # p_wood and length_m were chosen on the 16 further generated saplings (96-111, 37 leafy truth clouds + 8 TLS;
 # benchmarks/traits.py generated_clouds(112, first=96)), none of the fit's and no world's, over p_wood
 # {0.7, 0.8, 0.9} x length {2, 4, 8, 16 cm, unbounded}: wood F1 >= 0.8 on 33/37 (29/37 without), F1 and LWR
-# +-25 % both 30/37 (26/37), mean F1 0.876 (0.865); TLS 1/8 either way; the unbounded rule (every ancestor of a
-# wood voxel) ties on them but lost 4 points of F1 on the held-out plot/s01 summer, 16 cm does not.
+# +-25 % both 30/37 (26/37), mean F1 0.876 (0.865); TLS F1 >= 0.8 1/8 either way, TLS LWR +-25 % 6/8 (7/8); the
+# unbounded rule (every ancestor of a wood voxel) ties on them but lost 4 points of F1 on the held-out plot/s01
+# summer, 16 cm does not (so the choice between those two saw a held-out cloud). Held out (benchmarks/traits.py
+# leafwood): 17 leafy truth clouds F1 0.76-0.95, >= 0.8 on 16/17 (15/17), LWR +-25 % 17/17; TLS F1 0.46-0.82,
+# 1/8, LWR 8/8; NeRF and winter as before. The default, mixed_flow_extent_winter_path.yaml, adds a refit with the
+# path context to this rule.
 fitted_on: generated 48 saplings (FIT_SEED 2026; summer/late_summer/winter)
 voxel_m: 0.005
 levels_m: [0.005, 0.01, 0.02, 0.04]
