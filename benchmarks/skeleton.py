@@ -31,6 +31,10 @@ too; edges through empty space dropped 20–43 % (the axis lies a radius from an
 than 0.75–2 envelope radii pruned 16.5–38 %; laterals re-hung where their axis meets the parent 10.9 %,
 96/307/324. Kept: short needle-only twigs pruned on clouds of curves (``spur_leaf_share``) 10.4 %, 98/312/320
 (wood model mixed_flow_extent), 9.1 %, 96/307/323 (the default mixed_flow_extent_winter).
+Wood-aware contraction (``--set wood_contraction=true``: the leafy clouds' wood points alone; figures in
+``configs/traits/skeleton/accurate.yaml``): 14/22, 11.1 %, 96/143/196 with the model's leaf mask, 16/22, 9.3 %,
+54/99/141 with the truth labels; on a second plot (seed 7) 3/18 vs 8/18 with the model's mask: off by default.
+``--leaf-model NAME``: the mask from ``configs/traits/wood/NAME.yaml``. The leaf mask's CPU is printed apart.
 Conifer bridges (edges joining truth branches > 3 edge lengths + 3 cm apart along the truth graph): 20–29 per
 cloud with or without surgery; two prongs 1–2 cm apart contract onto one midline (``tests/test_topology.py``).
 
@@ -156,13 +160,15 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, le
             "bridges": bridges(sk.tree.nodes + offset, sk.tree.edges, graph)}
 
 
-def traits_leaf_config() -> dict:
-    """``configs/traits.yaml``'s ``traits.leaf`` (the wood model the traits stage uses)."""
+def traits_leaf_config(model: str | None = None) -> dict:
+    """``configs/traits.yaml``'s ``traits.leaf`` (the wood model the traits stage uses, or ``configs/traits/wood/
+    <model>.yaml``)."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    overrides = ["cloud=none"] + ([f"traits/wood@traits.leaf.model={model}"] if model else [])
     with initialize_config_dir(str(REPO / "configs"), version_base=None):
-        return OmegaConf.to_container(compose("traits", overrides=["cloud=none"]).traits.leaf, resolve=True)
+        return OmegaConf.to_container(compose("traits", overrides=overrides).traits.leaf, resolve=True)
 
 
 def change(worlds: list[Path], overrides: list[str]) -> None:
@@ -257,6 +263,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
     ap.add_argument("--change", action="store_true", help="the summer -> late-summer broken-branch check")
     ap.add_argument("--plots", type=Path, default=None, help="folder for per-cloud skeleton vs truth junction PNGs")
+    ap.add_argument("--leaf-model", default=None, help="configs/traits/wood/<NAME>.yaml for the leaf mask "
+                    "(default: the traits stage's)")
     args = ap.parse_args()
     if args.change:
         change(args.worlds, [f"change.{kv}" for kv in args.set])
@@ -266,7 +274,8 @@ def main() -> None:
         k, v = kv.split("=", 1)
         cfg[k] = yaml.safe_load(v)
     fit = {tuple(f.split(":")) for f in args.fit}
-    leaf_cfg = traits_leaf_config() if cfg.get("spur_leaf_share") is not None or cfg.get("wood_contraction") else None
+    leaf_cfg = (traits_leaf_config(args.leaf_model) if cfg.get("spur_leaf_share") is not None
+                or cfg.get("wood_contraction") else None)
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "

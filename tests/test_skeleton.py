@@ -143,3 +143,12 @@ def test_one_ring_laplacian_contracts_the_analytic_tree_to_its_bifurcations_and_
     assert sk.bifurcations.deg3 == TREE_BIFURCATIONS
     with pytest.raises(ValueError, match="one_ring"):
         skeletonize(cloud.xyz, {**ACCURATE, "laplacian": "cotan"}, height_m=height)
+
+
+def test_height_pruning_length_is_capped_at_prune_max_m():
+    from sapling_jax.traits.measure import prune_length
+
+    assert prune_length("height", 4.0, 0.008, 2.5, 0.02)[0] == pytest.approx(0.05)
+    length, method = prune_length("height", 4.0, 0.008, 2.5, 0.02, max_m=0.04)
+    assert length == 0.04 and "capped at 0.04 m" in method
+    assert prune_length("height", 4.0, 0.008, 0.9, 0.02, max_m=0.04)[0] == pytest.approx(0.018)  # under the cap

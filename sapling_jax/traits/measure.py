@@ -149,7 +149,10 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
                 height_m: float | None = None, leaf: np.ndarray | Callable[[], np.ndarray] | None = None) -> Skeleton:
     """Contraction → nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
     sapling's height, for ``prune_length_m: height``; ``leaf``: (N,) leaf mask of ``xyz``, or a function giving
-    it, called only where ``spur_leaf_share`` applies).
+    it, called at most once and only where ``wood_contraction`` or ``spur_leaf_share`` applies).
+
+    With ``wood_contraction`` a leafy cloud's wood points alone are contracted (:func:`contraction_points`) and
+    twigs are pruned at ``wood_prune_height_fraction`` × the height instead of ``prune_height_fraction``.
 
     Nodes: with ``node_voxels`` the means of the contracted points on a grid of ``node_voxels`` × the
     contraction voxel (the node spacing follows the sampling, so a sparse winter cloud keeps as many nodes per

@@ -71,22 +71,27 @@ spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 
 # of their midpoints 20-43 %, more false (stem axes lie a radius from any point); twigs shorter than 0.75-2 x
 # the junction's envelope radius 16.5-38 %; laterals re-hung where their fitted axis meets the parent
 # 10.9 %, 96/307/324 (noise); node grid 1.0 / 2.0 voxels 14.6 / 13.6 %; knn 6 / 30 12.0 / 11.3 %.
-wood_contraction: false    # contract the wood points only (the traits' wood model's ~leaf mask) ...
+wood_contraction: false    # true: contract the wood points only (the traits' wood model's ~leaf mask) ...
 wood_leaf_share: 0.5       # ... of a cloud whose points are >= 50 % leaf (leafy broadleaf 77-88 %, conifer ~30 %,
-wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree trees 20-28 %), then prune at 0.0125 x the height
-# Why: the leaves around a branch are in its Laplacian, so the leafy crown contracted to the leaf envelope (nodes a
-# median 2.1 cm off the truth axes). Wood only (benchmarks/skeleton.py, 22 truth clouds, model mask; before 14/22,
-# 9.1 %, split/false/missed 96/307/323): wood fraction 0.02 (unchanged) 4/22, 23.5 %, 74/75/258 (every junction
-# error down, but twigs without their leaf envelope are shorter: undercount); 0.015 8/22, 15.7 %, 85/117/211; 0.0125
-# 14/22, 11.1 %, 96/143/196 (sum within 10 % 11 -> 12/22, mean |sum err| 14.3 -> 11.6 %); 0.01 12/22, 11.4 %,
-# 118/176/173. Fit clouds (8) deg3 within 10 % / mean |err| / split+false+missed: 0.01 5/8 9.5 % 165, 0.0125 4/8
-# 11.1 % 154, 0.015 1/8 18.8 % 150 (before 5/8 9.7 % 265): 0.0125 the fewest errors that keeps the count. Held-out
-# leafy 7/11 -> 8/11. With the truth leaf labels (upper bound; fraction 0.02 / 0.01 on every cloud): 4/22 / 13/22,
-# leafy split/false/missed 28/37/161 / 45/83/123: the model's mask (wood recall 77-93 %) costs the rest.
-# Conifers are gated out: their needles are ~30 % "leaf", dropping them lost whole needled twigs (14-17/26 of 26).
-# Rejected: the wood mask grown by 8 / 16 mm into the leaves (closing the model's gaps) 12/22, 120/192/169 /
-# 10/22, 123/162/207; join_voxels 3 with it 10/22, 75/136/198 (close true forks merged). Speed: 5-14x fewer
-# contracted points on leafy clouds (plotw s06 summer 31768 -> 5734).
+wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-28 %), then prune at 0.0125 x the height
+# Why: the leaves around a branch are in its Laplacian, so the leafy crown contracts to the leaf envelope (nodes a
+# median 2.1 cm off the truth axes). Wood only, benchmarks/skeleton.py on the 22 truth clouds with the model's mask
+# (before: 14/22 within 10 %, mean |err| 9.1 %, split/false/missed 96/307/323): wood pruning fraction 0.02 (as
+# now) 4/22, 23.5 %, 74/75/258 (every junction error down, but twigs without their leaf envelope are shorter: an
+# undercount); 0.015 8/22, 15.7 %, 85/117/211; 0.0125 14/22, 11.1 %, 96/143/196 (sum within 10 % 11 -> 12/22);
+# 0.01 12/22, 11.4 %, 118/176/173. Fit clouds (8) within 10 % / mean |err| / split+false+missed: 0.01 5/8 9.5 %
+# 165, 0.0125 4/8 11.1 % 154, 0.015 1/8 18.8 % 150 (before 5/8 9.7 % 265): 0.0125, the fewest errors that keeps the
+# count. Held out, a new plot (sapling-jax synth preset=plot seed=7, 18 clouds): before 8/18, 15.3 %, 94/210/256;
+# wood only 3/18, 18.7 %, 96/74/200: false junctions -65 % but the leafy clouds undercount by 15-27 % (junctions
+# displaced 4-10 cm where the mask leaves a gap at a fork). With the truth leaf labels instead of the model's
+# (upper bound, same 0.0125): 22 clouds 16/22, 9.3 %, 54/99/141; seed 7 8/18, 12.0 %, 77/58/148 (sum within 10 %
+# 5 -> 11/18): every column better on both plots. So the contraction change is right, the model's mask (wood
+# recall 77-93 %, precision 75-86 % on the leafy truth clouds) is not good enough yet: off by default. The gap-closing
+# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185.
+# Conifers are gated out: their needles are ~30 % "leaf"; dropping them lost needled twigs (deg3 17, 30, 13 of 26,
+# 28, 26; before 34, 34, 28). Rejected: the wood mask grown 8 / 16 mm into the leaves (closing short gaps) 12/22,
+# 120/192/169 / 10/22, 123/162/207; join_voxels 3 with it 10/22, 75/136/198 (close true forks merged).
+# Speed: 5-14x fewer contracted points on leafy clouds (plotw s06 summer 31768 -> 5734).
 prune_max_m: null          # cap on the height-scaled pruning length (null: none)
 # Bare plotw s06 winter (2.5 m, 5 cm pruning) misses 21 of 95 junctions: 11 of them are 4-7 cm twigs (r 2 mm) pruned,
 # the rest thick-limb forks displaced 4-11 cm. Capped at 4 cm: s06 winter 84 -> 90/95 (missed 21 -> 16, nothing
