@@ -3,6 +3,7 @@
     python benchmarks/skeleton.py [WORLD ...] [--config configs/traits/skeleton/accurate.yaml] [--set key=value]
                                   [--fit plotw:summer plotw:winter:s01] [--out /tmp/skeleton_bench.json]
     python benchmarks/skeleton.py [WORLD ...] --change [--set cover_spacings=2.5]
+    python benchmarks/skeleton.py --change-nerf RUN [RUN ...] [--views] [--set noise_factor=1.5]
 
 ``--change``: each sapling's summer → late-summer pair of truth clouds (one first-order branch broken off
 between them) through the traits (``configs/traits.yaml``) and ``detect_change`` (``configs/change.yaml``);
@@ -231,7 +232,8 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
             f"truth {truth_len:.2f} m; the late-summer cloud comes within median "
             f"{100 * np.median(cKDTree(clouds[1].xyz).query(gone)[0]):.1f} cm of its {len(gone)} nodes")
         print(f"{world.name:10s} {sid}: {len(ch.lost)} lost ({len(ch.lost) - len(hit)} off the broken branch), "
-              f"{len(ch.new)} new parts; broken branch {'DETECTED' if hit else 'MISSED'}: {where}; late summer covers "
+              f"{len(ch.new)} new parts (off the sapling: {len(ch.lost_off_sapling)} lost, {len(ch.new_off_sapling)} "
+              f"new); broken branch {'DETECTED' if hit else 'MISSED'}: {where}; late summer covers "
               f"{100 * covered[on_lost].mean():.0f} % of its summer wood, {100 * covered[~on_lost].mean():.0f} % of "
               f"the rest; change {t:.1f} s CPU", flush=True)
         half = np.random.default_rng(0).random(len(clouds[0])) < 0.5
@@ -252,6 +254,74 @@ def change(worlds: list[Path], overrides: list[str]) -> None:
           f"branch, {false_new} new parts (none grew); no lost part in {control}/{n_pairs} no-change controls")
 
 
+def change_nerf(runs: list[Path], overrides: list[str], views: bool) -> None:
+    """``--change-nerf RUN``: each sapling's consecutive NeRF exports of a demo/plot run (``RUN/saplings/<id>/<session>/
+    export/cloud.ply`` with the traits stage's ``traits/``) through ``detect_change`` as the pipeline runs it; the truth
+    break of ``RUN/world/ground_truth`` moved into M1 with the true ``T_M1_W`` (the first session's ``T_M_W``).
+    A lost part is on the break when its centroid lies within 10 cm of the truth break's nodes (NeRF skeletons
+    wander). Decidability: how much of the broken branch the before cloud (and its wood) holds, and how much of it
+    the after cloud still covers within the cover distance ``eps``."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from experiments.change import session
+    from sapling_jax.io import read_transforms_json
+    from sapling_jax.traits.change import ChangeParams, cover_distance, detect_change, pair_noise
+
+    with initialize_config_dir(str(REPO / "configs"), version_base=None):
+        ccfg = OmegaConf.to_container(compose("change", overrides=["before=none", "after=none", *overrides]).change)
+    params = ChangeParams(**ccfg)
+    total = {"pairs": 0, "found": 0, "false_lost": 0, "new": 0, "not_observed": 0, "off_sapling": 0,
+             "break_off_sapling": 0}
+    for run in runs:
+        gt = run / "world" / "ground_truth"
+        world = json.loads((gt / "world.json").read_text())
+        T = np.asarray(world["sessions"][sorted(world["sessions"])[0]]["T_M_W"], float)
+        for sap in sorted((run / "saplings").iterdir()):
+            sessions = sorted(d.name for d in sap.iterdir() if (d / "export" / "cloud.ply").exists())
+            graphs = [gt / "saplings" / sap.name / s / "graph.json" for s in ("summer", "late_summer")]
+            if len(sessions) < 2 or not all(g.exists() for g in graphs):
+                continue
+            summer, late = (np.asarray(json.loads(g.read_text())["nodes_xyz"], float) for g in graphs)
+            gone = summer[cKDTree(late).query(summer)[0] > 1e-6] @ T[:3, :3].T + T[:3, 3]
+            for a, b in zip(sessions, sessions[1:]):
+                (cb, tb, _), (ca, ta, _) = (session(sap / s / "export" / "cloud.ply", sap / s / "traits", {}, s, False)
+                                            for s in (a, b))
+                cams = [read_transforms_json(sap / s / "sfm" / "transforms.json", check_images=False) if views
+                        else None for s in (a, b)]
+                t = time.process_time()
+                ch = detect_change(cb.xyz, tb, ca.xyz, ta, params, cb.labels, ca.labels, *cams)
+                t = time.process_time() - t
+                near = [float(np.min(np.linalg.norm(gone - x.centroid_xyz, axis=1))) for x in ch.lost]
+                hit = sum(n < 0.10 for n in near)
+                after_in_B = ca.transformed(ch.T_B_A).xyz
+                eps = cover_distance(after_in_B, params, pair_noise(ch.d_after_to_before, ch.d_before_to_after))
+                held = np.mean(cKDTree(cb.xyz).query(gone)[0] < 0.03)
+                held_wood = np.mean(cKDTree(tb.wood_points(cb.xyz)).query(gone)[0] < 0.03)
+                still = np.mean(cKDTree(after_in_B).query(gone)[0] <= eps)
+                total["pairs"] += 1
+                total["found"] += hit > 0
+                total["false_lost"] += len(ch.lost) - hit
+                total["new"] += len(ch.new)
+                total["not_observed"] += len(ch.lost_not_observed) + len(ch.new_not_observed)
+                off = [float(np.min(np.linalg.norm(gone - x.centroid_xyz, axis=1))) for x in ch.lost_off_sapling]
+                total["off_sapling"] += len(off) + len(ch.new_off_sapling)
+                total["break_off_sapling"] += any(n < 0.10 for n in off)
+                shown = ", ".join(f"{x.length_m:.2f} m at {100 * n:.0f} cm" for x, n in zip(ch.lost, near)) or "-"
+                shown_off = ", ".join(f"{x.length_m:.2f} m at {100 * n:.0f} cm"
+                                      for x, n in zip(ch.lost_off_sapling, off))
+                print(f"{run.parent.name}/{sap.name} {a}->{b}: {len(ch.lost)} lost ({hit} on the broken branch; "
+                      f"{shown}), {len(ch.new)} new, not observed {len(ch.lost_not_observed)} lost / "
+                      f"{len(ch.new_not_observed)} new, off the sapling {len(off)} lost ({shown_off or '-'}) / "
+                      f"{len(ch.new_off_sapling)} new, {ch.n_new_floaters} new floaters; eps {100 * eps:.1f} cm; "
+                      f"broken branch: before cloud within 3 cm of {100 * held:.0f} % of its nodes (wood "
+                      f"{100 * held_wood:.0f} %), after cloud within eps of {100 * still:.0f} %; change {t:.1f} s CPU",
+                      flush=True)
+    print(f"NeRF pairs: broken branch found in {total['found']}/{total['pairs']}; {total['false_lost']} lost parts off "
+          f"it, {total['new']} new parts (none grew), {total['not_observed']} not observed, {total['off_sapling']} off "
+          f"the sapling (the broken branch among them in {total['break_off_sapling']})", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("worlds", nargs="*", type=Path, default=[Path("/tmp/demo_run/world"), Path("/tmp/plotw")])
@@ -262,12 +332,18 @@ def main() -> None:
                     help="WORLD-DIR-NAME:SEASON[:SAPLING] of the fit clouds")
     ap.add_argument("--out", type=Path, default=Path("/tmp/skeleton_bench.json"))
     ap.add_argument("--change", action="store_true", help="the summer -> late-summer broken-branch check")
+    ap.add_argument("--change-nerf", nargs="*", type=Path, default=None, metavar="RUN",
+                    help="the same check on a demo/plot run's NeRF exports (its out= folders)")
+    ap.add_argument("--views", action="store_true", help="with --change-nerf: pass the sessions' cameras")
     ap.add_argument("--plots", type=Path, default=None, help="folder for per-cloud skeleton vs truth junction PNGs")
     ap.add_argument("--leaf-model", default=None, help="configs/traits/wood/<NAME>.yaml for the leaf mask "
                     "(default: the traits stage's)")
     args = ap.parse_args()
     if args.change:
         change(args.worlds, [f"change.{kv}" for kv in args.set])
+        return
+    if args.change_nerf is not None:
+        change_nerf(args.change_nerf or [Path("/tmp/f18/demo_out")], [f"change.{kv}" for kv in args.set], args.views)
         return
     cfg = yaml.safe_load(args.config.read_text())
     for kv in args.set:

@@ -30,10 +30,10 @@ change:
   min_uncovered_fraction: 0.5  # ... a node is missing when this share of them is uncovered
   min_missing_nodes: 2      # a lost subtree needs this many missing nodes ...
   min_branch_m: 0.08        # ... and this length (shorter: noise) ...
-  min_branch_noise: 4.0     # ... and at least this many cover distances (NeRF pairs: eps 4.6-6 cm -> 0.18-0.24 m)
+  min_branch_noise: 4.0     # ... and at least this many cover distances (NeRF pairs: eps 3.3-6.3 cm -> 0.13-0.25 m)
   noise_factor: 2.0         # cover distance eps = max(cover_spacings x spacing, this x the pair's noise sigma: the
                             #   smaller median cloud-to-cloud distance; truth pairs 3.3-4.0 mm, NeRF pairs 17-31 mm)
-  anchor_m: 0.05            # a part's base must lie this close to the other session's sapling skeleton (0: off;
+  anchor_m: 0.1             # a new part's base must lie this close to the before session's sapling skeleton (0: off;
                             #   NeRF clutter beyond the crown has none: the demo s02 "new" parts 0.5-0.9 m out)
   ground_clear_m: 0.1       # skeleton nodes lower than this above the ground are ground/litter, never a change ...
   sapling_component: true   # ... and only the nodes joined to the bole above it are the sapling (not a neighbour

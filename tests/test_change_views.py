@@ -9,7 +9,16 @@ import pytest
 from test_change import sessions  # noqa: F401  (the module-scoped pair of analytic sessions)
 
 from sapling_jax.io import CameraModel, Frames
-from sapling_jax.traits.change import ChangeParams, detect_change, sapling_nodes, views_seeing
+from sapling_jax.traits.change import (
+    GROUND,
+    SAPLING,
+    ChangeParams,
+    SessionTraits,
+    branch_changes,
+    detect_change,
+    sapling_nodes,
+    views_seeing,
+)
 from sapling_jax.traits.topology import TreeGraph
 
 
@@ -69,10 +78,11 @@ def test_ground_skeleton_is_not_the_sapling():
     nodes = np.vstack([stem, ground, lateral])
     parent = np.r_[-1, np.arange(6), 0, np.arange(7, 14), 3, 15, 16]
     tree = TreeGraph(nodes, parent, 0)
-    on = sapling_nodes(tree, 0.0, stem[:3], 0.09)
+    on = sapling_nodes(tree, 0.0, stem[:3], 0.09) == SAPLING
     np.testing.assert_array_equal(on, np.r_[False, True, True, True, True, True, True, np.zeros(8, bool),
                                             True, True, True])
-    np.testing.assert_array_equal(sapling_nodes(tree, 0.0, stem[:3], 0.09, component=False), nodes[:, 2] >= 0.09)
+    flat = sapling_nodes(tree, 0.0, stem[:3], 0.09, component=False)
+    np.testing.assert_array_equal(flat, np.where(nodes[:, 2] >= 0.09, SAPLING, GROUND))
 
 
 @pytest.mark.parametrize("bad", [{"min_views": 0}, {"min_observed_fraction": 0.0}, {"noise_factor": -1.0},
@@ -91,3 +101,18 @@ def test_noisy_resample_is_not_change(sessions):  # noqa: F811
     assert ch.lost == [] and ch.new == []
     tight = detect_change(before.xyz, tb, noisy, tb, ChangeParams(noise_factor=0.0), before.labels, before.labels)
     assert len(tight.lost) + len(tight.new) > 0
+
+
+def test_part_off_the_other_skeleton_is_unanchored(sessions):  # noqa: F811
+    """A lost part must leave the tree both sessions hold: with the after skeleton as anchor the lost lateral is
+    found; with an anchor 0.5 m away from every node (clutter beyond the crown) it is dropped and counted."""
+    before, after, lost, shift, tb, ta = sessions
+    tb, ta, p = SessionTraits.from_traits(tb), SessionTraits.from_traits(ta), ChangeParams()
+    after_in_B = after.xyz - shift  # the fixture's known registration
+    wood = tb.wood_points(before.xyz)
+    kept = branch_changes(tb.tree, wood, after_in_B, np.eye(4), p, anchor=ta.tree.nodes - shift)
+    assert len(kept.found) == 1 and kept.n_unanchored == 0
+    a, b = np.asarray(lost[0], float), np.asarray(lost[1], float)
+    assert np.linalg.norm(kept.found[0].centroid_xyz - (a + b) / 2) < 0.06
+    far = branch_changes(tb.tree, wood, after_in_B, np.eye(4), p, anchor=np.array([[2.0, 2.0, 0.5]]))
+    assert far.found == [] and far.n_unanchored == 1

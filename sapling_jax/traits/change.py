@@ -17,7 +17,16 @@
    base (``break_xyz``, :func:`break_point`). New branches: the same from ``A`` to ``B``. Leaves of neighbouring
    branches that fill the space of a lost branch do not cover its bark: on the synthetic plot's s01 the late-summer
    cloud stays within 1.5 cm of the lost skeleton nodes, but covers ≤ 7 % of the lost wood (≥ 96 % of the kept wood).
-4. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
+4. NeRF clouds (holes, floaters, 1.5–2.5 cm off the surface, the box's ground and neighbours reconstructed anew
+   each session) need more before a part is lost or new (each rule measured on the demo's NeRF pairs and on the
+   truth benchmark, ``benchmarks/skeleton.py --change`` / ``--change-nerf``): the cover distance grows to
+   ``noise_factor · σ`` (σ: the pair's self-consistency, :func:`pair_noise`) and a part must be at least
+   ``min_branch_noise · ε`` long; only skeleton nodes ``ground_clear_m`` above the ground and joined to the bole
+   there are the sapling (:func:`sapling_nodes`); a new part's base must lie within ``anchor_m`` of the before
+   session's sapling skeleton (it grows from the tree both hold) and its wood must touch the after tree's body (else
+   a floater). With the sessions' cameras (``after_views`` / ``before_views``) a part the other session's
+   views do not see is *not observed* (:func:`views_seeing`, the frustum; occlusion is not modelled).
+5. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
 
 Each session enters as :class:`SessionTraits` — what change needs of the traits stage's result (the accurate
 tree, the ground height, the leaf profile, the ``traits.json`` record, the wood mask when known) — so traits
@@ -99,7 +108,7 @@ class ChangeParams:
     ground_clear_m: float = 0.1
     sapling_component: bool = True
     noise_factor: float = 2.0
-    anchor_m: float = 0.05
+    anchor_m: float = 0.1
     min_branch_noise: float = 4.0
     drop_new_floaters: bool = True
     min_views: int = 2
@@ -145,8 +154,13 @@ class Change:
     kde_js: float
     lost_not_observed: list[BranchChange] = field(default_factory=list)  # the after cameras do not see them
     new_not_observed: list[BranchChange] = field(default_factory=list)  # the before cameras did not see them
+    lost_off_sapling: list[BranchChange] = field(default_factory=list)  # not on the bole-joined skeleton
+    new_off_sapling: list[BranchChange] = field(default_factory=list)
     n_new_floaters: int = 0  # new parts dropped as floaters (apart from the after tree's body)
+    n_new_unanchored: int = 0  # new parts dropped: base off the before session's sapling skeleton
     views: tuple[bool, bool] = (False, False)  # (after, before) cameras given
+    noise_m: float = 0.0  # σ of :func:`pair_noise`
+    cover_m: tuple[float, float] = (0.0, 0.0)  # the cover distance ε of the lost and the new direction
 
     def summary(self) -> dict:
         def rows(bs):
@@ -160,10 +174,13 @@ class Change:
                 "c2c_before_to_after_m": {"mean": d_b.mean(), "median": np.median(d_b), "p95": np.percentile(d_b, 95)},
                 "n_lost_branches": len(self.lost), "lost_branches": rows(self.lost),
                 "n_new_branches": len(self.new), "new_branches": rows(self.new),
-                "after_views": self.views[0], "before_views": self.views[1],
+                "after_views": self.views[0], "before_views": self.views[1], "pair_noise_m": self.noise_m,
+                "cover_distance_m": {"lost": self.cover_m[0], "new": self.cover_m[1]},
                 "n_lost_not_observed": len(self.lost_not_observed), "lost_not_observed": rows(self.lost_not_observed),
                 "n_new_not_observed": len(self.new_not_observed), "new_not_observed": rows(self.new_not_observed),
-                "n_new_floaters": self.n_new_floaters,
+                "n_lost_off_sapling": len(self.lost_off_sapling), "lost_off_sapling": rows(self.lost_off_sapling),
+                "n_new_off_sapling": len(self.new_off_sapling), "new_off_sapling": rows(self.new_off_sapling),
+                "n_new_floaters": self.n_new_floaters, "n_new_unanchored": self.n_new_unanchored,
                 **self.deltas, "kde_jensen_shannon": self.kde_js}
 
 
@@ -334,17 +351,20 @@ def break_point(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody, fallbac
 @dataclass
 class Parts:
     """One direction's changed parts: ``found`` (lost, or new), ``not_observed`` (the other session's views do not
-    see them: undecidable, not lost) and how many ``floaters`` (apart from the tree's body) were dropped."""
+    see them: undecidable, not lost), ``off_sapling`` (mostly on skeleton nodes not joined to the bole: a
+    neighbour, clutter, or a branch the NeRF skeleton did not join — undecidable) and how many were dropped as
+    ``floaters`` (apart from the tree's body) or ``unanchored`` (base off the other session's sapling skeleton)."""
 
     found: list[BranchChange]
     not_observed: list[BranchChange]
+    off_sapling: list[BranchChange] = field(default_factory=list)
     n_floaters: int = 0
     n_unanchored: int = 0
 
 
 def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other: np.ndarray,
                    p: ChangeParams, eps: float | None = None, observed: np.ndarray | None = None,
-                   on_sapling: np.ndarray | None = None, drop_floaters: bool = False,
+                   node_class: np.ndarray | None = None, drop_floaters: bool = False,
                    anchor: np.ndarray | None = None) -> Parts:
     """Maximal subtrees of ``tree`` whose wood ``wood`` (its session's wood points) the cloud ``other`` does not
     cover (all in one frame; ``T_other`` maps the locations reported into the output frame).
@@ -357,8 +377,8 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
     branch's wood may end a gap short of its stub, the synthetic plot's s01). ``observed`` (K,) bool: the
     nodes the other session's cameras see; a part with fewer than ``min_observed_fraction`` of its nodes seen is
     *not observed*. ``anchor`` (M, 3): the other session's sapling skeleton; with ``anchor_m`` a part whose base
-    lies further from it is not a branch of the tree both sessions hold. ``on_sapling`` (K,) bool
-    (:func:`sapling_nodes`): only these nodes can be part of a change.
+    lies further from it is not a branch of the tree both sessions hold. ``node_class`` (K,) (:func:`sapling_nodes`):
+    ground nodes are never part of a change; a part mostly off the sapling is reported apart (``off_sapling``).
     Branch ids are not used, so a lost leader (order 0) is found too.
     """
     nodes = tree.nodes
@@ -369,8 +389,8 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
     length = tree.edge_length
     part = np.full(len(nodes), -1, dtype=np.int64)
     roots = []
-    if on_sapling is not None:
-        state = np.where(on_sapling, state, -2)
+    if node_class is not None:
+        state = np.where(node_class == GROUND, -2, state)
     for u in tree.order():
         par = tree.parent[u]
         inside = par >= 0 and part[par] >= 0
@@ -401,21 +421,29 @@ def branch_changes(tree: TreeGraph, wood: np.ndarray, other: np.ndarray, T_other
         brk = break_point(wood, lost_wood, body, base)
         change = BranchChange(k, int(order[r]), _apply(T_other, base), _apply(T_other, brk),
                               _apply(T_other, nodes[members].mean(axis=0)), total, len(members))
-        seen = observed is None or observed[members].mean() >= p.min_observed_fraction
-        (out.found if seen else out.not_observed).append(change)
+        if node_class is not None and (node_class[members] == OFF_SAPLING).mean() >= 0.5:
+            out.off_sapling.append(change)
+        elif observed is None or observed[members].mean() >= p.min_observed_fraction:
+            out.found.append(change)
+        else:
+            out.not_observed.append(change)
     return out
+
+
+GROUND, OFF_SAPLING, SAPLING = 0, 1, 2
 
 
 def sapling_nodes(tree: TreeGraph, ground_z: float, bole: np.ndarray, clear_m: float, component: bool = True
                   ) -> np.ndarray:
-    """(K,) bool: the skeleton nodes of the sapling itself — higher than ``ground_z + clear_m`` and joined by such
-    nodes' edges to the ``bole`` where it leaves the ground. A skeleton of a NeRF cloud also runs over the ground,
+    """(K,) class of each skeleton node: ``GROUND`` (lower than ``ground_z + clear_m``), ``SAPLING`` (higher and,
+    with ``component``, joined by such nodes' edges to the ``bole`` where it leaves the ground), else
+    ``OFF_SAPLING``. A skeleton of a NeRF cloud also runs over the ground,
     litter and neighbouring plants in the box, which are reconstructed differently in every session (the
     demo's s02: 10 of 16 changed parts within 0.1 m of the ground or 0.5–0.9 m off a 0.46 m crown)."""
     z = tree.nodes[:, 2]
     up = z >= ground_z + clear_m
     if not component or not up.any() or len(bole) == 0:
-        return up
+        return np.where(up, SAPLING, GROUND)
     child = np.flatnonzero(up & (tree.parent >= 0))
     child = child[up[tree.parent[child]]]
     k = len(z)
@@ -425,7 +453,7 @@ def sapling_nodes(tree: TreeGraph, ground_z: float, bole: np.ndarray, clear_m: f
     ref = ref if len(ref) else bole[[np.argmax(bole[:, 2])]]
     cand = np.flatnonzero(up)
     seed = cand[np.argmin(cKDTree(ref).query(tree.nodes[cand], k=1)[0])]
-    return up & (label == label[seed])
+    return np.where(up, np.where(label == label[seed], SAPLING, OFF_SAPLING), GROUND)
 
 
 def touches_body(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody) -> bool:
@@ -503,7 +531,7 @@ def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_
     sb = stable_mask(before_xyz, bole_b, top_z, before.ground_z, p, before_labels)
     sa = stable_mask(after_xyz, bole_a, top_z, after.ground_z, p, after_labels)
     T_B_A, fitness, rmse = icp(after_xyz[sa], before_xyz[sb], p, before_xyz.mean(axis=0))
-    after_in_B = after_xyz @ T_B_A[:3, :3].T + T_B_A[:3, 3]
+    after_in_B = _apply_rows(T_B_A, after_xyz)
     before_in_A = _to_A(before_xyz, T_B_A)
     d_ab, _ = cKDTree(before_xyz).query(after_in_B, k=1, workers=-1)
     d_ba, _ = cKDTree(after_in_B).query(before_xyz, k=1, workers=-1)
@@ -517,24 +545,28 @@ def detect_change(before_xyz: np.ndarray, before: Traits | SessionTraits, after_
         on_b = sapling_nodes(before.tree, before.ground_z, bole_b, p.ground_clear_m, p.sapling_component)
         on_a = sapling_nodes(after.tree, after.ground_z, bole_a, p.ground_clear_m, p.sapling_component)
     sigma = pair_noise(d_ab, d_ba)
-    lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p,
-                          cover_distance(after_in_B, p, sigma), seen_b, on_b,
-                          anchor=_apply_rows(T_B_A, after.tree.nodes[_or_all(on_a, after.tree)]))
-    # new branches: the after skeleton and wood against the before cloud moved into A, located in B
-    new = branch_changes(after.tree, after.wood_points(after_xyz), before_in_A, T_B_A, p,
-                         cover_distance(before_in_A, p, sigma), seen_a, on_a, p.drop_new_floaters,
+    eps = cover_distance(after_in_B, p, sigma), cover_distance(before_in_A, p, sigma)
+    # no anchor for lost parts: a lost branch's base is a before node, which the after skeleton may pass 10+ cm off
+    # (demo world s02, late summer: 0 % of the branch's wood covered, dropped at 5 and 10 cm)
+    lost = branch_changes(before.tree, before.wood_points(before_xyz), after_in_B, np.eye(4), p, eps[0], seen_b, on_b)
+    # new branches: the after skeleton and wood against the before cloud moved into A, located in B; a new branch
+    # grows from the tree the before session holds
+    new = branch_changes(after.tree, after.wood_points(after_xyz), before_in_A, T_B_A, p, eps[1], seen_a, on_a,
+                         p.drop_new_floaters,
                          anchor=_to_A(before.tree.nodes[_or_all(on_b, before.tree)], T_B_A))
     rb, ra = before.record, after.record
     deltas = {f"delta_{k}": ra[k] - rb[k] for k in DELTA_KEYS}
     deltas.update({"lwr_before": rb["lwr"], "lwr_after": ra["lwr"],
                    "height_before_m": rb["height_m"], "height_after_m": ra["height_m"]})
     return Change(T_B_A, fitness, rmse, (int(sb.sum()), int(sa.sum())), d_ab, d_ba, lost.found, new.found, deltas,
-                  kde_distance(before, after), lost.not_observed, new.not_observed,
-                  new.n_floaters, (after_views is not None, before_views is not None))
+                  kde_distance(before, after), lost_not_observed=lost.not_observed, new_not_observed=new.not_observed,
+                  lost_off_sapling=lost.off_sapling, new_off_sapling=new.off_sapling,
+                  n_new_floaters=new.n_floaters, n_new_unanchored=new.n_unanchored,
+                  views=(after_views is not None, before_views is not None), noise_m=sigma, cover_m=eps)
 
 
-def _or_all(mask: np.ndarray | None, tree: TreeGraph) -> np.ndarray:
-    return np.ones(len(tree.nodes), bool) if mask is None else mask
+def _or_all(node_class: np.ndarray | None, tree: TreeGraph) -> np.ndarray:
+    return np.ones(len(tree.nodes), bool) if node_class is None else node_class == SAPLING
 
 
 def _apply_rows(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
