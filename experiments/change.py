@@ -8,7 +8,8 @@ A session whose traits stage ran already (``before_traits=`` / ``after_traits=``
 ``traits.json`` and ``skeleton-<name>.pcd``) is not measured again; its record must belong to that cloud
 (same finite point count). ``after_views=`` / ``before_views=``: the session's cameras (nerfstudio
 ``transforms.json``, e.g. its ``sfm/transforms.json``, in its cloud's frame): a branch the other session's cameras
-do not see is reported under ``lost_not_observed`` / ``new_not_observed``, not as lost / new.
+do not see is reported under ``lost_not_observed`` / ``new_not_observed``, not as lost / new (and a part off the
+bole-joined skeleton under ``lost_off_sapling`` / ``new_off_sapling``).
 """
 
 from __future__ import annotations
@@ -66,8 +67,9 @@ def main(cfg: DictConfig, out: Path) -> dict:
                "traits_source": {"before": src_b, "after": src_a},
                "config": {"change": to_container(cfg.change), "traits": tcfg}}
     write_json(out / "change.json", summary)
-    log.info("%s: %d lost, %d new branches (not observed: %d, %d; %d new floaters), dLWR %.2f, KDE JS %.3f", name,
-             len(ch.lost), len(ch.new), len(ch.lost_not_observed), len(ch.new_not_observed), ch.n_new_floaters,
+    log.info("%s: %d lost, %d new branches (undecidable — not observed: %d, %d; off the sapling: %d, %d), "
+             "dLWR %.2f, KDE JS %.3f", name, len(ch.lost), len(ch.new), len(ch.lost_not_observed),
+             len(ch.new_not_observed), len(ch.lost_off_sapling), len(ch.new_off_sapling),
              ch.deltas["delta_lwr"], ch.kde_js)
     return summary
 

@@ -21,11 +21,13 @@
    each session) need more before a part is lost or new (each rule measured on the demo's NeRF pairs and on the
    truth benchmark, ``benchmarks/skeleton.py --change`` / ``--change-nerf``): the cover distance grows to
    ``noise_factor · σ`` (σ: the pair's self-consistency, :func:`pair_noise`) and a part must be at least
-   ``min_branch_noise · ε`` long; only skeleton nodes ``ground_clear_m`` above the ground and joined to the bole
-   there are the sapling (:func:`sapling_nodes`); a new part's base must lie within ``anchor_m`` of the before
-   session's sapling skeleton (it grows from the tree both hold) and its wood must touch the after tree's body (else
-   a floater). With the sessions' cameras (``after_views`` / ``before_views``) a part the other session's
-   views do not see is *not observed* (:func:`views_seeing`, the frustum; occlusion is not modelled).
+   ``min_branch_noise · ε`` long; skeleton nodes lower than ``ground_clear_m`` above the ground are never a
+   change, and a part mostly on nodes not joined to the bole above it (:func:`sapling_nodes`: clutter, a
+   neighbour, or a branch the NeRF skeleton did not join) is reported apart as *off the sapling*, undecidable; a
+   new part's base must lie within ``anchor_m`` of the before session's sapling skeleton (it grows from the tree
+   both hold) and its wood must touch the after tree's body (else a floater). With the sessions' cameras
+   (``after_views`` / ``before_views``) a part the other session's views do not see is *not observed*
+   (:func:`views_seeing`, the frustum; occlusion is not modelled).
 5. Trait deltas (after − before) and the Jensen–Shannon distance (base 2, in [0, 1]) of the leaf KDEs.
 
 Each session enters as :class:`SessionTraits` — what change needs of the traits stage's result (the accurate
