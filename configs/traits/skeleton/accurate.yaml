@@ -73,7 +73,7 @@ spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 
 # 10.9 %, 96/307/324 (noise); node grid 1.0 / 2.0 voxels 14.6 / 13.6 %; knn 6 / 30 12.0 / 11.3 %.
 wood_contraction: false    # true: contract the wood points only (the traits' wood model's ~leaf mask) ...
 wood_leaf_share: 0.5       # ... of a cloud whose points are >= 50 % leaf (leafy broadleaf 77-88 %, conifer ~30 %,
-wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-28 %), then prune at 0.0125 x the height
+wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-35 %), then prune at 0.0125 x the height
 # Why: the leaves around a branch are in its Laplacian, so the leafy crown contracts to the leaf envelope (nodes a
 # median 2.1 cm off the truth axes). Wood only, benchmarks/skeleton.py on the 22 truth clouds with the model's mask
 # (before: 14/22 within 10 %, mean |err| 9.1 %, split/false/missed 96/307/323): wood pruning fraction 0.02 (as
@@ -87,17 +87,23 @@ wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-28 %), t
 # (upper bound, same 0.0125): 22 clouds 16/22, 9.3 %, 54/99/141; seed 7 8/18, 12.0 %, 77/58/148 (sum within 10 %
 # 5 -> 11/18): every column better on both plots. So the contraction change is right, the model's mask (wood
 # recall 77-93 %, precision 75-86 % on the leafy truth clouds) is not good enough yet: off by default. The gap-closing
-# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185.
+# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185. A
+# fixed P(wood) threshold 0.2 / 0.3 for the mask (more wood recall, less precision): 6/22, 165/234/156 / 124/201/170.
 # Conifers are gated out: their needles are ~30 % "leaf"; dropping them lost needled twigs (deg3 17, 30, 13 of 26,
 # 28, 26; before 34, 34, 28). Rejected: the wood mask grown 8 / 16 mm into the leaves (closing short gaps) 12/22,
 # 120/192/169 / 10/22, 123/162/207; join_voxels 3 with it 10/22, 75/136/198 (close true forks merged).
-# Speed: 5-14x fewer contracted points on leafy clouds (plotw s06 summer 31768 -> 5734).
+# Speed: 5-14x fewer contracted points on leafy clouds (plotw s06 summer 31768 -> 5734); 22 clouds median 0.193 ->
+# 0.066-0.073 ms CPU per input point, 0.336 -> ~0.53 ms per contracted point without the leaf mask (which the traits
+# stage computes anyway; 9.3 of 33-35 s CPU). Real trees (no truth): their model leaf share is 16-35 %, so they are
+# unchanged (AdTree 174, 137; pytlidar 108; TreeLS pine 234). The demo NeRF exports (leaf share 73-84 %) are not:
+# s01-07 30 -> 131-146 (truth 30), s02-08 53 -> 36-318 (truth 45; the two runs' masks differed): a NeRF export's
+# "wood" is noisy surface fragments. Turning the option on needs a gate for those.
 prune_max_m: null          # cap on the height-scaled pruning length (null: none)
 # Bare plotw s06 winter (2.5 m, 5 cm pruning) misses 21 of 95 junctions: 11 of them are 4-7 cm twigs (r 2 mm) pruned,
-# the rest thick-limb forks displaced 4-11 cm. Capped at 4 cm: s06 winter 84 -> 90/95 (missed 21 -> 16, nothing
-# else moves: 15/22, 10.8 %, 97/143/191); 3 cm 15/22, 10.4 %, 101/154/186. Not the default: the real AdTree trees
-# (5.2-5.5 m, 10-11 cm pruning, no truth) go 174 -> 556 and 137 -> 385 at 3 cm, and the value was read off a
-# held-out cloud (the fit clouds' heights stay under it).
+# the rest longer branches' forks displaced 4-11 cm. Capped at 4 cm: s06 winter 84 -> 90/95 (missed 21 -> 16, nothing
+# else moves; with wood_contraction on: 15/22, 10.8 %, 97/143/191); 3 cm 15/22, 10.4 %, 101/154/186. Not the
+# default: the real trees (no truth) at 3 cm go AdTree 174 -> 556, 137 -> 385, pytlidar (12.9 m) 108 -> 248, TreeLS
+# pine (20 m) 234 -> 2487, and the value was read off a held-out cloud (the fit clouds' pruning stays under it).
 prune_length_m: height     # twigs shorter than prune_height_fraction x the sapling's height are pruned
 # freeze on/off, node grid (12/16 mm vs FPS), join (0/16 mm) and this fraction were chosen together on the synthetic
 # plot's 6 summer clouds (0.54-2.55 m, one conifer) only; tau 0.9 a priori (0.8 also freezes leaf points: +106..+161 %
