@@ -167,7 +167,8 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
 
     def leaf_mask() -> np.ndarray | None:  # the caller's mask, its function called at most once
         if not resolved:
-            resolved.append(None if leaf is None else np.asarray(leaf() if callable(leaf) else leaf, dtype=bool))
+            mask = leaf() if callable(leaf) else leaf  # a callable may return None too (no voxel model)
+            resolved.append(None if mask is None else np.asarray(mask, dtype=bool))
         return resolved[0]
 
     points, wood_only = contraction_points(xyz, cfg, leaf_mask)
