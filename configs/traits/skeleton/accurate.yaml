@@ -87,8 +87,13 @@ wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-35 %), t
 # (upper bound, same 0.0125): 22 clouds 16/22, 9.3 %, 54/99/141; seed 7 8/18, 12.0 %, 77/58/148 (sum within 10 %
 # 5 -> 11/18): every column better on both plots. So the contraction change is right, the model's mask (wood
 # recall 77-93 %, precision 75-86 % on the leafy truth clouds) is not good enough yet: off by default. The gap-closing
-# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185. A
-# fixed P(wood) threshold 0.2 / 0.3 for the mask (more wood recall, less precision): 6/22, 165/234/156 / 124/201/170.
+# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185.
+# The figures above are with the wood model mixed_flow_extent_winter. With the traits' new default
+# mixed_flow_extent_winter_path (0de2a23; before: 22 clouds 14/22, 8.7 %, 96/307/325; seed 7 8/18, 14.6 %,
+# 93/209/258): 14/22, 10.6 %, 101/134/194 (fit 5/8 8.6 %, sum within 10 % 10 -> 11/22); seed 7 6/18, 17.3 %,
+# 99/87/185 (sum within 10 % 5 -> 7/18): still fewer right counts on the held-out plot, so still off. A fixed
+# P(wood) threshold 0.2 / 0.3 for that model's mask (more wood recall, less precision): 6/22, 165/234/156 /
+# 124/201/170.
 # Conifers are gated out: their needles are ~30 % "leaf"; dropping them lost needled twigs (deg3 17, 30, 13 of 26,
 # 28, 26; before 34, 34, 28). Rejected: the wood mask grown 8 / 16 mm into the leaves (closing short gaps) 12/22,
 # 120/192/169 / 10/22, 123/162/207; join_voxels 3 with it 10/22, 75/136/198 (close true forks merged).
@@ -96,8 +101,8 @@ wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-35 %), t
 # 0.066-0.073 ms CPU per input point, 0.336 -> ~0.53 ms per contracted point without the leaf mask (which the traits
 # stage computes anyway; 9.3 of 33-35 s CPU). Real trees (no truth): their model leaf share is 16-35 %, so they are
 # unchanged (AdTree 174, 137; pytlidar 108; TreeLS pine 234). The demo NeRF exports (leaf share 73-84 %) are not:
-# s01-07 30 -> 131-146 (truth 30), s02-08 53 -> 36-318 (truth 45; the two runs' masks differed): a NeRF export's
-# "wood" is noisy surface fragments. Turning the option on needs a gate for those.
+# s01-07 30 -> 131 (truth 30), s02-08 53 -> 36 (truth 45) with the _path model, 146 and 318 with the previous
+# one: a NeRF export's "wood" is noisy surface fragments. Turning the option on needs a gate for those.
 prune_max_m: null          # cap on the height-scaled pruning length (null: none)
 # Bare plotw s06 winter (2.5 m, 5 cm pruning) misses 21 of 95 junctions: 11 of them are 4-7 cm twigs (r 2 mm) pruned,
 # the rest longer branches' forks displaced 4-11 cm. Capped at 4 cm: s06 winter 84 -> 90/95 (missed 21 -> 16, nothing
