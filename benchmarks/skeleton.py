@@ -33,8 +33,9 @@ than 0.75–2 envelope radii pruned 16.5–38 %; laterals re-hung where their ax
 96/307/324. Kept: short needle-only twigs pruned on clouds of curves (``spur_leaf_share``) 10.4 %, 98/312/320
 (wood model mixed_flow_extent), 9.1 %, 96/307/323 (the default mixed_flow_extent_winter).
 Wood-aware contraction (``--set wood_contraction=true``: the leafy clouds' wood points alone; figures in
-``configs/traits/skeleton/accurate.yaml``): 14/22, 11.1 %, 96/143/196 with the model's leaf mask, 16/22, 9.3 %,
-54/99/141 with the truth labels; on a second plot (seed 7) 3/18 vs 8/18 with the model's mask: off by default.
+``configs/traits/skeleton/accurate.yaml``): 14/22, 11.1 %, 96/143/196 with the leaf mask of the wood model
+mixed_flow_extent_winter (14/22, 10.6 %, 101/134/194 with mixed_flow_extent_winter_path), 16/22, 9.3 %, 54/99/141
+with the truth labels; on a second plot (seed 7) 3/18 (6/18) vs 8/18 with the model's mask: off by default.
 ``--leaf-model NAME``: the mask from ``configs/traits/wood/NAME.yaml``. The leaf mask's CPU is printed apart.
 Conifer bridges (edges joining truth branches > 3 edge lengths + 3 cm apart along the truth graph): 20–29 per
 cloud with or without surgery; two prongs 1–2 cm apart contract onto one midline (``tests/test_topology.py``).
