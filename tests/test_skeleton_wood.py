@@ -69,3 +69,12 @@ def test_contraction_points_keep_every_point_of_a_bare_or_needled_cloud_or_witho
     assert contraction_points(xyz, cfg, lambda: None)[1] is False
     assert contraction_points(xyz, cfg, lambda: np.ones(100, bool))[1] is False  # all leaf: nothing to contract
     assert contraction_points(xyz, {**cfg, "wood_contraction": False}, lambda: np.arange(100) < 80)[1] is False
+
+
+def test_a_leaf_function_without_a_model_leaves_the_skeleton_as_without_a_mask():
+    from test_skeleton import wire_tree
+    from test_traits import TREE_BIFURCATIONS, TREE_TOP
+
+    xyz = wire_tree()  # a cloud of curves: the spur rule asks for the mask too
+    cfg = {**ACCURATE, "wood_contraction": True}
+    assert skeletonize(xyz, cfg, height_m=TREE_TOP, leaf=lambda: None).bifurcations.deg3 == TREE_BIFURCATIONS
