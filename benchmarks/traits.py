@@ -77,13 +77,33 @@ def _config(name: str) -> dict:
     return OmegaConf.to_container(OmegaConf.load(Path(__file__).resolve().parents[1] / "configs" / name))
 
 
+def _time_calls(module, names: tuple[str, ...]) -> dict:
+    """CPU seconds spent in the functions ``names`` of ``module`` from now on (this process only: each stage
+    runs in a fresh one); ``contract`` looks both up at call time."""
+    spent = dict.fromkeys(names, 0.0)
+    for name in names:
+        def timed(*a, _f=getattr(module, name), _name=name, **k):
+            t = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                spent[_name] += time.process_time() - t
+        setattr(module, name, timed)
+    return spent
+
+
 def _stage(args) -> dict:
     stage, n, wood_model, accurate = args
     _, _, xyz, _, _ = sapling_cloud(n)
     t0, c0 = time.perf_counter(), time.process_time()
+    parts = {}
     if stage == "accurate":
+        from sapling_jax.traits import skeleton
+
+        spent = _time_calls(skeleton, ("laplacian_of", "_solve"))
         sk = skeletonize(xyz, {**_config("traits/skeleton/accurate.yaml"), "prune_length_m": 0.03, **accurate})
         contracted = len(sk.contraction.points)
+        parts = {"build_s": spent["laplacian_of"], "solve_s": spent["_solve"], "iterations": sk.contraction.iterations}
     elif stage == "over":
         sk = skeletonize(xyz, {"down_sample": 0.001})
         contracted = len(sk.contraction.points)
@@ -126,7 +146,7 @@ def _stage(args) -> dict:
         contracted = 0
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"stage": stage, "n": len(xyz), "contracted": contracted, "wall_s": wall, "cpu_s": cpu,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, **parts}
 
 
 def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_extent_winter",
@@ -152,6 +172,10 @@ def speed(sizes: list[int], stages: list[str], wood_model: str = "mixed_flow_ext
                     f"{r['cpu_s'] * 1e6 / r['n']:.2f} s CPU per 1e6")
             print(f"{stage:<18} {r['n']:>8} {r['contracted']:>10} {r['wall_s']:>8.2f} {r['cpu_s']:>8.2f} "
                   f"{per_in:>9.4f} {per_c:>11.4f} {r['peak_rss_mb']:>8.0f}   {peer}", flush=True)
+            if "build_s" in r:  # where the contraction's CPU goes: one L^t, M^t build and one solve per step
+                print(f"{'':<18} {r['iterations']} steps; Laplacian builds {r['build_s']:.2f} s CPU "
+                      f"({100 * r['build_s'] / r['cpu_s']:.0f} %), solves {r['solve_s']:.2f} s "
+                      f"({100 * r['solve_s'] / r['cpu_s']:.0f} %)", flush=True)
 
 
 def truth(seeds: list[int], density: float, fast: bool = False) -> None:

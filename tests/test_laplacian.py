@@ -9,7 +9,7 @@ import pytest
 import robust_laplacian
 from scipy.spatial import ConvexHull, Delaunay
 
-from sapling_jax.traits.laplacian import knn, one_ring, one_ring_laplacian
+from sapling_jax.traits.laplacian import cotan_laplacian, fan_triangles, knn, one_ring, one_ring_laplacian
 
 GOLDEN = np.pi * (1 + 5**0.5)
 
@@ -126,6 +126,25 @@ def test_cylinder_gives_the_inverse_radius_along_the_radial_normal():
     assert m[mid].sum() == pytest.approx(2 * np.pi * r * h * mid.mean(), rel=0.03)
 
 
+def test_cotan_laplacian_of_given_triangles_is_robust_laplacians_mesh_laplacian():
+    """A planar Delaunay mesh is its own intrinsic Delaunay triangulation: listed once per corner (as the soup of
+    the vertices' fans lists it), its cotangent Laplacian and barycentric mass are ``robust_laplacian``'s (away
+    from the hull, whose slivers its tufted cover flips)."""
+    P, g = plane(12, seed=3)
+    faces = Delaunay(g).simplices
+    tri = np.vstack([faces, np.roll(faces, 1, axis=1), np.roll(faces, 2, axis=1)])
+    L, m = cotan_laplacian(P, tri, mollify=0.0)
+    Lr, Mr = robust_laplacian.mesh_laplacian(P, faces, mollify_factor=0.0)
+    inner = np.all(np.abs(g - 0.5) < 0.3, axis=1)
+    assert abs(L - Lr)[inner].max() < 1e-9 * abs(Lr).max()
+    np.testing.assert_allclose(m[inner], Mr.diagonal()[inner], rtol=1e-9)
+    assert m.sum() == pytest.approx(Mr.diagonal().sum(), rel=1e-12) == ConvexHull(g).volume
+    # the fans of the points themselves are what one_ring_laplacian weighs
+    L1, m1 = one_ring_laplacian(P, 12)
+    L2, m2 = cotan_laplacian(P, fan_triangles(P, 12))
+    assert abs(L1 - L2).max() == 0.0 and np.array_equal(m1, m2)
+
+
 def test_nonnegative_and_soup_variants_are_laplacians_of_the_same_area():
     P = fibonacci_sphere(1500, 1.0)
     _, m0 = one_ring_laplacian(P, 12)
@@ -146,3 +165,27 @@ def test_degenerate_input_is_refused_or_finite():
     L, m = one_ring_laplacian(P, 12)
     assert np.all(np.isfinite(L.data)) and np.all(np.isfinite(m)) and np.all(m >= 0)
 
+
+
+@pytest.mark.parametrize("f", [0.3, 0.03])
+def test_signed_weights_keep_a_collapsing_tube_free_of_axial_flow_clipped_ones_do_not(f):
+    """A tube shrunk onto its axis (radius ``f r``, as after a contraction step) has mean curvature normal
+    ``L x / M`` radial: the flow along the axis is zero. The fans of such a tube are slivers (a neighbour near
+    the middle of the opposite edge, an angle near π); their cotangent weights are exact on linear functions only
+    signed: setting the long edges' negative weights to 0 leaves the short edges' large positive ones unbalanced,
+    an axial force ~ l / h that slides the points along the tube. ``robust_laplacian`` (intrinsic Delaunay flips
+    remove the slivers) is the reference."""
+    r = 0.006
+    P = cylinder(5, 60, r, 0.45, seed=1) * [f, f, 1.0]  # 5 points around a 6 mm tube: the 8 mm voxel's sampling
+    mid = (P[:, 2] > 0.1) & (P[:, 2] < 0.35)
+    radial = np.c_[P[:, :2], np.zeros(len(P))] / (f * r)
+
+    def axial_share(L):
+        LP = L @ P
+        return np.median(np.abs(LP[mid, 2]) / np.abs((LP[mid] * radial[mid]).sum(axis=1)))
+
+    Lr, _ = robust_laplacian.point_cloud_laplacian(P, mollify_factor=1e-5, n_neighbors=30)
+    signed = axial_share(one_ring_laplacian(P, 16, nonnegative=False)[0])
+    clipped = axial_share(one_ring_laplacian(P, 16, nonnegative=True)[0])
+    assert signed < 0.1 and signed < 1.5 * axial_share(Lr.tocsr()) + 0.01
+    assert clipped > 1.0 > 10 * signed  # measured 4.1 and 21 against 0.047 and 0.0048

@@ -101,28 +101,43 @@ def one_ring(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return order, alive, np.where(alive, nxt, -1)
 
 
-def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5, nonnegative: bool = True,
-                       soup: bool = True) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Cotangent Laplacian ``L`` (N × N, PSD, rows sum to 0) and lumped mass ``M`` (N,) of the points ``P``.
-
-    ``soup``: every fan triangle adds to all three of its edges and vertices, divided by 3 (each triangle lies
-    in up to 3 fans), as Sharp & Crane's tufted cover of the fans; else only the fan centre's edges and mass
-    (Cao et al.). ``nonnegative``: weights ``w_ij < 0`` are set to 0 (an intrinsic Delaunay triangulation, as
-    ``robust_laplacian`` builds, has none)."""
-    P = np.asarray(P, dtype=np.float64)
+def _fans(P: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Neighbours in angular order (N, k), ring mask (N, k) and next ring position (N, k) of every point."""
     n = len(P)
     k = min(k, n - 1)
     if k < 2:
         raise ValueError(f"{n} points: a one-ring needs at least 3")
     nn = knn(P, k)
     Q = P[nn] - P[:, None, :]
-    uv = np.matmul(Q, tangent_frames(Q))
-    order, ring, nxt = one_ring(uv)
-    nn = np.take_along_axis(nn, order, axis=1)
+    order, ring, nxt = one_ring(np.matmul(Q, tangent_frames(Q)))
+    return np.take_along_axis(nn, order, axis=1), ring, nxt
+
+
+def fan_triangles(P: np.ndarray, k: int = 16) -> np.ndarray:
+    """(T, 3) triangles ``(i, j, j')`` of every point's Delaunay fan among its ``k`` projected neighbours."""
+    P = np.asarray(P, dtype=np.float64)
+    nn, ring, nxt = _fans(P, k)
     tri = ring & (nxt >= 0)
-    i = np.broadcast_to(np.arange(n)[:, None], tri.shape)[tri]
-    j = nn[tri]
-    jn = np.take_along_axis(nn, np.maximum(nxt, 0), axis=1)[tri]
+    i = np.broadcast_to(np.arange(len(P))[:, None], tri.shape)[tri]
+    return np.stack([i, nn[tri], np.take_along_axis(nn, np.maximum(nxt, 0), axis=1)[tri]], axis=1)
+
+
+def cotan_laplacian(P: np.ndarray, tri: np.ndarray, mollify: float = 1e-5, nonnegative: bool = True,
+                    soup: bool = True) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Cotangent Laplacian ``L`` (N × N, symmetric, rows sum to 0; PSD when ``nonnegative``) and lumped mass
+    ``M`` (N,) of the fan triangles ``tri`` (T, 3) at the positions ``P`` (the fans of other positions, as Cao
+    et al.'s MATLAB code keeps the input's one-rings through the contraction, or of ``P`` itself).
+
+    ``soup``: every fan triangle adds to all three of its edges and vertices, divided by 3 (each triangle lies
+    in up to 3 fans), as Sharp & Crane's tufted cover of the fans; else only the fan centre's edges and mass
+    (Cao et al.). ``nonnegative``: weights ``w_ij < 0`` are set to 0 (an intrinsic Delaunay triangulation, as
+    ``robust_laplacian`` builds, has none). That breaks the linear precision of sliver fans (a neighbour near the
+    middle of the opposite edge, as on a tube collapsing onto its axis): the long edge's negative weight is
+    dropped, the short edges' large positive ones (~ l / h) stay, and ``L x`` gets an axial part
+    (``tests/test_laplacian.py``). Signed weights keep it, but ``L`` is then indefinite."""
+    P = np.asarray(P, dtype=np.float64)
+    n = len(P)
+    i, j, jn = tri.T
     la = np.linalg.norm(P[j] - P[i], axis=1)  # edge i–j
     lb = np.linalg.norm(P[jn] - P[i], axis=1)  # edge i–j'
     lc = np.linalg.norm(P[jn] - P[j], axis=1)  # edge j–j'
@@ -135,8 +150,8 @@ def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5, nonneg
     four_a = np.maximum(4.0 * area, 1e-300)
     cot_jn = (lb * lb + lc * lc - la * la) / four_a  # at j', opposite edge i–j
     cot_j = (la * la + lc * lc - lb * lb) / four_a  # at j, opposite edge i–j'
+    cot_i = (la * la + lb * lb - lc * lc) / four_a  # at i, opposite edge j–j'
     if soup:  # every fan triangle, all three edges and vertices; each triangle is in up to 3 fans
-        cot_i = (la * la + lb * lb - lc * lc) / four_a
         a, b, w = np.concatenate([i, i, j]), np.concatenate([j, jn, jn]), np.concatenate([cot_jn, cot_j, cot_i]) / 6
         W = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))),
                           shape=(n, n)).tocsr()
@@ -150,3 +165,9 @@ def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5, nonneg
         W.data = np.maximum(W.data, 0.0)
     L = sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
     return L.tocsr(), m
+
+
+def one_ring_laplacian(P: np.ndarray, k: int = 16, mollify: float = 1e-5, nonnegative: bool = True,
+                       soup: bool = True) -> tuple[sp.csr_matrix, np.ndarray]:
+    """:func:`cotan_laplacian` on the fans of ``P`` itself (:func:`fan_triangles`)."""
+    return cotan_laplacian(P, fan_triangles(P, k), mollify, nonnegative, soup)

@@ -65,6 +65,7 @@ class LbcParams:
     max_iterations: int = 20
     n_neighbors: int = 30
     laplacian: str = "robust"  # "robust": robust_laplacian (PC-Skeletor's); "one_ring": Cao et al.'s (laplacian.py)
+    nonnegative: bool = True  # one_ring: negative edge weights set to 0 (False: signed cotangent weights)
     outlier_neighbors: int = 20
     outlier_std_ratio: float = 2.0
     normalised_diagonal: float = 1.6
@@ -202,7 +203,7 @@ def laplacian_of(P: np.ndarray, p: LbcParams, pool: Executor | None = None,
                  tiles: int = 1) -> tuple[sp.csr_matrix, np.ndarray]:
     """``L^t, M^t`` of ``P`` by the configured build: ``robust`` (optionally tiled) or ``one_ring``."""
     if p.laplacian == "one_ring":
-        return one_ring_laplacian(P, p.n_neighbors)
+        return one_ring_laplacian(P, p.n_neighbors, nonnegative=p.nonnegative)
     if p.laplacian != "robust":
         raise ValueError(f"laplacian must be 'robust' or 'one_ring', not {p.laplacian!r}")
     return _laplacian(P, p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
