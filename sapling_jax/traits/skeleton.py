@@ -23,7 +23,9 @@ Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-thr
 14k-point cloud) sets the ≈ 0.38–0.43 ms CPU per contracted point. ``laplacian: one_ring``
 (:mod:`sapling_jax.traits.laplacian`, ~10–15 µs per point at k 16) halves it (median 0.19 vs 0.38 ms on the 22
 truth clouds, same load) at the same bifurcation counts there, but misplaces the junctions of the analytic tube
-tree by 11–12 cm (``configs/traits/skeleton/accurate.yaml``), so robust stays the default. The robust mass of the
+tree by 11–12 cm, so robust stays the default: clipping the negative weights of a collapsed tube's sliver fans
+slides its points along the axis, and signed weights, which keep the forks, stop the leafy clouds contracting
+(``configs/traits/skeleton/accurate.yaml``). The robust mass of the
 collapsing cloud is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t``
 over-contracts, cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``).
 ``stall_ratio`` stops the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in

@@ -15,6 +15,28 @@ laplacian: robust          # robust: robust_laplacian; one_ring: Cao et al.'s fa
 # (tests/test_skeleton.py) its junctions sit 11-12 cm up the stem from the true forks (robust: 2.7-3.4 cm): not the
 # default. Rejected one_ring variants (deg3 within 10 %, mean |err|): signed weights, centre-only fans (Cao's own)
 # k 10 5/22 30 %, k 12 7/22 22 %, k 16 3/22 28 %; soup + non-negative k 10 2/22 44 %, k 12 3/22 28 %.
+# Why the tube tree's forks move (issue 8; tests/test_laplacian.py): after one step a 6 mm tube (5 voxels around)
+# has collapsed, its fans are slivers (a neighbour near the middle of the rim edge, an angle ~ pi at the fan's own
+# point); clipping the rim edge's negative weight leaves the short edges' ~ l/h ones unbalanced: |axial| / radial
+# of L x on a tube shrunk to 3 % of its radius 21 (clipped) vs 0.005 (signed; robust 0.004), the diagonal of L on
+# the tree after one step median 134 (robust 0.59), and the laterals retract along their axes (base 5.8 -> 18 cm
+# from the stem). Fixes measured, 22 truth clouds (deg3 within 10 %, mean |err|, split/false/missed, median CPU
+# ms per contracted point at load 5-15; reference, run side by side at load ~9: robust k 30 14/22, 9.1 %,
+# 96/307/323, 0.364; one_ring k 16 13/22, 8.5 %, 94/312/341, 0.195): signed weights (nonnegative: false) put the tube tree's
+# junctions 1.4-2.2 cm from the forks in 2 steps, but leafy clouds never reach the termination ratio (20 steps):
+# 4/22, 44.6 %, 164/541/241, 0.386; signed only on edges touching a point of k-NN linearity >= 0.9 / 0.97 / 0.995:
+# tube tree right, plot s05 summer deg3 77 / 63 / 71 of 53 (clipped 60); cotangents capped at 20 / 5: 6/22
+# 17.7 % / 8/22 17.5 %; triangles with an angle > 170 deg weightless: 2/22, 27.2 %, 0.151; Cao's own scheme, the
+# input's fans kept and only their cotangents updated (cotan_laplacian): the tube tree's ratio stops at 0.0056
+# after 20 steps, deg3 1 of 3; intrinsic flips within each fan (a spoke leaves the ring) remove ~1 % of a collapsed
+# tube's fan triangles and leave its axial L x as it was (likely: the slivers' long edges lie on the fan rims,
+# shared with other fans, which only the global flips of robust_laplacian's tufted cover reach).
+# Robust with fewer neighbours ends the contraction early (its mass falls faster; plot s05 summer 6 steps vs 9):
+# n_neighbors 16 3/22, 49.8 %, 160/569/219, 0.232; 20 4/22, 31.3 %, 123/456/265, 0.264. termination_ratio 0.006:
+# one step less, 4 leafy probe clouds deg3 18/25/55/35 vs 16/21/52/34 (truth 16/21/53/30): not pursued.
+# Where the robust default's CPU goes (benchmarks/traits.py speed, 1 m synthetic sapling): 1e5 points, 17.5k
+# contracted, 8 steps, 0.339 ms per contracted point, builds 84 %, solves 11 %; 1e6 points, 21.3k contracted,
+# 0.378 ms, builds 73 %, solves 11 %. robust_laplacian's build (~25 us per point at k 16 or 30) is the floor.
 outlier_neighbors: 20
 outlier_std_ratio: 2.0
 normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal before contracting
