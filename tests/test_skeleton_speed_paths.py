@@ -52,3 +52,19 @@ def test_speed_benchmark_times_every_build_and_solve_of_the_contraction(monkeypa
     c = skeleton.contract(xyz, skeleton.LbcParams(max_iterations=3, down_sample=0.01))
     assert calls == {"laplacian_of": c.iterations + 1, "_solve": c.iterations}  # one build before the first step
     assert spent["laplacian_of"] > 0 and spent["_solve"] > 0
+
+
+def voxel_means_reference(xyz: np.ndarray, voxel: float) -> np.ndarray:
+    """Per occupied voxel (lexicographic order of its integer key) the mean of its points, by a dict."""
+    groups: dict[tuple, list] = {}
+    for p, key in zip(xyz, map(tuple, np.floor((xyz - xyz.min(axis=0)) / voxel).astype(np.int64))):
+        groups.setdefault(key, []).append(p)
+    return np.array([np.mean(groups[key], axis=0) for key in sorted(groups)])
+
+
+def test_voxel_down_sample_is_the_voxel_means_also_beyond_one_int64_key():
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(0, 0.1, (3000, 3)) + [500_000.0, 4_000_000.0, 300.0]  # UTM-like offsets
+    np.testing.assert_allclose(skeleton.voxel_down_sample(xyz, 0.02), voxel_means_reference(xyz, 0.02), atol=1e-9)
+    far = np.vstack([xyz[:200], [[xyz[0, 0] + 1e6, xyz[0, 1] - 1e6, xyz[0, 2] + 1e6]]])  # 1e8^3 voxels of 1 cm
+    np.testing.assert_allclose(skeleton.voxel_down_sample(far, 0.01), voxel_means_reference(far, 0.01), atol=1e-9)

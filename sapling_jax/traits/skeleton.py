@@ -112,10 +112,14 @@ def voxel_down_sample(xyz: np.ndarray, voxel: float) -> np.ndarray:
     if voxel <= 0 or len(xyz) == 0:
         return xyz
     keys = np.floor((xyz - xyz.min(axis=0)) / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    dims = keys.max(axis=0) + 1
+    if float(np.prod(dims.astype(np.float64))) < 2.0**62:  # one int64 per voxel, in the rows' lexicographic order
+        _, inverse, counts = np.unique((keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2],
+                                       return_inverse=True, return_counts=True)
+    else:
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse, xyz)
+    sums = np.stack([np.bincount(inverse, weights=xyz[:, d], minlength=len(counts)) for d in range(3)], axis=1)
     return sums / counts[:, None]
 
 
