@@ -36,7 +36,11 @@ laplacian: robust          # robust: robust_laplacian; one_ring: Cao et al.'s fa
 # one step less, 4 leafy probe clouds deg3 18/25/55/35 vs 16/21/52/34 (truth 16/21/53/30): not pursued.
 # Where the robust default's CPU goes (benchmarks/traits.py speed, 1 m synthetic sapling): 1e5 points, 17.5k
 # contracted, 8 steps, 0.339 ms per contracted point, builds 84 %, solves 11 %; 1e6 points, 21.3k contracted,
-# 0.378 ms, builds 73 %, solves 11 %. robust_laplacian's build (~25 us per point at k 16 or 30) is the floor.
+# 0.378 ms, builds 73 %, solves 11 %; with the one-key voxel_down_sample (same means, 1.2 -> 0.14 s CPU on 1e6
+# points) 1e6 0.358 ms (builds 83 %, solves 12 %), 1e5 0.377 ms (load 9-12; one_ring k 16: 0.224 / 0.207 ms).
+# robust_laplacian's build (~25 us per point at k 16 or 30) is the floor. The solve (SuperLU ~3 us per point,
+# 90 % of it the factorisation): Jacobi-preconditioned CG warm-started at P^t needs 2100 iterations per column
+# on the input cloud and > 5000 after 3 steps (plot s05 summer; 56-78 s against 0.04-0.12 s): the direct solve stays.
 outlier_neighbors: 20
 outlier_std_ratio: 2.0
 normalised_diagonal: 1.6   # the cloud is scaled to this bounding-box diagonal before contracting
