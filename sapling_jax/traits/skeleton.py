@@ -23,7 +23,9 @@ Cost: one ``robust_laplacian`` build per step (~30 µs CPU per point, single-thr
 14k-point cloud) sets the ≈ 0.38–0.43 ms CPU per contracted point. ``laplacian: one_ring``
 (:mod:`sapling_jax.traits.laplacian`, ~10–15 µs per point at k 16) halves it (median 0.19 vs 0.38 ms on the 22
 truth clouds, same load) at the same bifurcation counts there, but misplaces the junctions of the analytic tube
-tree by 11–12 cm (``configs/traits/skeleton/accurate.yaml``), so robust stays the default. The robust mass of the
+tree by 11–12 cm, so robust stays the default: clipping the negative weights of a collapsed tube's sliver fans
+slides its points along the axis, and signed weights, which keep the forks, stop the leafy clouds contracting
+(``configs/traits/skeleton/accurate.yaml``). The robust mass of the
 collapsing cloud is what ends the iterations, and it needs the full-resolution build: a stale ``L^t, M^t``
 over-contracts, cluster means stop the ratio falling (see ``configs/traits/skeleton/accurate.yaml``).
 ``stall_ratio`` stops the clouds whose ratio levels off (bare twigs) early. ``tiles`` builds ``L^t`` on slabs in
@@ -65,6 +67,7 @@ class LbcParams:
     max_iterations: int = 20
     n_neighbors: int = 30
     laplacian: str = "robust"  # "robust": robust_laplacian (PC-Skeletor's); "one_ring": Cao et al.'s (laplacian.py)
+    nonnegative: bool = True  # one_ring: negative edge weights set to 0 (False: signed cotangent weights)
     outlier_neighbors: int = 20
     outlier_std_ratio: float = 2.0
     normalised_diagonal: float = 1.6
@@ -109,10 +112,14 @@ def voxel_down_sample(xyz: np.ndarray, voxel: float) -> np.ndarray:
     if voxel <= 0 or len(xyz) == 0:
         return xyz
     keys = np.floor((xyz - xyz.min(axis=0)) / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    dims = keys.max(axis=0) + 1
+    if float(np.prod(dims.astype(np.float64))) < 2.0**62:  # one int64 per voxel, in the rows' lexicographic order
+        _, inverse, counts = np.unique((keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2],
+                                       return_inverse=True, return_counts=True)
+    else:
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse, xyz)
+    sums = np.stack([np.bincount(inverse, weights=xyz[:, d], minlength=len(counts)) for d in range(3)], axis=1)
     return sums / counts[:, None]
 
 
@@ -202,7 +209,7 @@ def laplacian_of(P: np.ndarray, p: LbcParams, pool: Executor | None = None,
                  tiles: int = 1) -> tuple[sp.csr_matrix, np.ndarray]:
     """``L^t, M^t`` of ``P`` by the configured build: ``robust`` (optionally tiled) or ``one_ring``."""
     if p.laplacian == "one_ring":
-        return one_ring_laplacian(P, p.n_neighbors)
+        return one_ring_laplacian(P, p.n_neighbors, nonnegative=p.nonnegative)
     if p.laplacian != "robust":
         raise ValueError(f"laplacian must be 'robust' or 'one_ring', not {p.laplacian!r}")
     return _laplacian(P, p.n_neighbors, tiles=tiles, pool=pool, rings=p.tile_rings)
