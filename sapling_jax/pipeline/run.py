@@ -66,9 +66,14 @@ def compose_stage(name: str, overrides: list[str], run_cfg: DictConfig) -> DictC
         with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
             cfg = compose(config_name=name, overrides=[*overrides, *extra])
     OmegaConf.set_struct(cfg, False)
+    # a key the stage's own overrides set inside a shared group (the pipeline's traits.ground_z) outlives the copy
+    keys = [o.split("=", 1)[0].lstrip("+") for o in [*overrides, *extra] if "=" in o and not o.startswith("~")]
+    kept = {k: OmegaConf.select(cfg, k) for k in keys if k.split(".", 1)[0] in SHARED_GROUPS and "." in k}
     for group in SHARED_GROUPS:
         if group in cfg and group in run_cfg:
             cfg[group] = run_cfg[group]
+    for key, value in kept.items():
+        OmegaConf.update(cfg, key, value, merge=False)
     return cfg
 
 
