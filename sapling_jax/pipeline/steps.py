@@ -176,7 +176,7 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
 def changes(run: PlotRun, per_sapling: dict) -> dict:
     """Across sessions: each sapling's consecutive session pairs through ``change``, reusing the traits stage's
     skeletons and leaf/wood split of both clouds (``before_traits=`` / ``after_traits=``) instead of measuring
-    them again."""
+    them again, with each session's registered cameras (``before_views=`` / ``after_views=``)."""
     out = {}
     by_id: dict[str, list[str]] = {}
     for (sid, session), res in per_sapling.items():
@@ -187,10 +187,13 @@ def changes(run: PlotRun, per_sapling: dict) -> dict:
         for a, b in zip(sessions, sessions[1:]):
             ra, rb = per_sapling[(sid, a)], per_sapling[(sid, b)]
             folder = run.out / "saplings" / sid / f"change_{a}__{b}"
-            res = run.attempt(f"change {sid} {a}→{b}", lambda ra=ra, rb=rb, f=folder, a=a, b=b, sid=sid: run.stage(
-                "change", f, [f"before={ra['cloud']}", f"after={rb['cloud']}", f"name={sid}-{a}-{b}",
-                              f"before_traits={ra['traits_dir']}", f"after_traits={rb['traits_dir']}"],
-                upstream=[ra["keys"]["traits"], rb["keys"]["traits"]]))
+            args = [f"before={ra['cloud']}", f"after={rb['cloud']}", f"name={sid}-{a}-{b}",
+                    f"before_traits={ra['traits_dir']}", f"after_traits={rb['traits_dir']}"]
+            for side, r in (("before", ra), ("after", rb)):  # a part the other session's cameras missed is unobserved
+                if (Path(r["dir"]) / "sfm" / "transforms.json").exists():
+                    args.append(f"{side}_views={Path(r['dir']) / 'sfm' / 'transforms.json'}")
+            res = run.attempt(f"change {sid} {a}→{b}", lambda f=folder, args=args, ra=ra, rb=rb: run.stage(
+                "change", f, args, upstream=[ra["keys"]["traits"], rb["keys"]["traits"]]))
             if res is not None:
                 out[(sid, a, b)] = {**read_json(folder / "change.json"), "dir": folder}
     return out
