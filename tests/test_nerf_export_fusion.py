@@ -176,3 +176,29 @@ def test_blobs_beside_the_sapling_are_dropped_its_crown_pieces_and_ground_kept()
     assert len(keep_sapling(cloud, np.zeros(2), eps=0.0)) == len(cloud)
     far = keep_sapling(cloud, np.array([5.0, 5.0]), eps=0.05, ground=flat).xyz  # no component near the axis:
     assert len(far) < len(cloud) and len(far[far[:, 2] > 0.03]) > 0  # the nearest one is kept
+
+
+def test_a_stem_short_of_the_ground_is_the_sapling_not_a_floater_above_the_ground():
+    """The field leaves the stem's first 10 cm empty (demo s02-08 at 541 CPU steps): the ground plane is then
+    the largest component and the whole sapling (stem and crown, 4800 of 25 000 points) lay "above" it. With
+    the stem found at the box centre (``stem_base``) the sapling is kept and a sheet above its crown still
+    dropped; by the largest component alone (the old rule) the sapling went with the sheet."""
+    from sapling_jax.geometry.ground import GroundGrid
+    from sapling_jax.io import Cloud
+    from sapling_jax.nerf.export import drop_floaters_above, stem_base
+
+    rng = np.random.default_rng(3)
+    ground = np.column_stack([rng.uniform(-0.8, 0.8, (6000, 2)), rng.normal(0.0, 0.002, 6000)])
+    stem = np.column_stack([rng.normal(0.01, 0.003, 800), rng.normal(0.0, 0.003, 800), rng.uniform(0.1, 1.0, 800)])
+    crown = rng.uniform([-0.1, -0.1, 0.85], [0.15, 0.1, 0.95], (1200, 3))
+    sheet = np.column_stack([rng.uniform(-0.3, 0.3, (300, 2)), rng.uniform(1.25, 1.27, 300)])
+    cloud = Cloud(np.concatenate([ground, stem, crown, sheet]))
+    flat = GroundGrid(np.array([-1.0, -1.0]), 0.25, np.zeros((8, 8)))
+    for grid in (flat, None):
+        base = stem_base(cloud.xyz, np.zeros(2), 0.1, grid, 0.08)
+        assert base is not None and 0.08 < cloud.xyz[base, 2] < 0.12  # the stem's lowest point
+        kept = drop_floaters_above(cloud, eps=0.05, stem=base).xyz
+        assert len(kept) == len(ground) + len(stem) + len(crown)
+        assert kept[:, 2].max() == pytest.approx(np.concatenate([stem, crown])[:, 2].max())
+    assert len(drop_floaters_above(cloud, eps=0.05).xyz) == len(ground)  # the old rule: only the ground left
+    assert stem_base(cloud.xyz, np.array([5.0, 5.0]), 0.1, flat, 0.08) is None

@@ -31,9 +31,11 @@ API other stages use:
   remove_outliers / drop_floaters_above / to_frame`` → :class:`~sapling_jax.io.Cloud` (``depth_cloud``
   back-projects the median depth by default; ``min_views=k`` keeps points that ``k`` other views see at the
   same depth, off by default; ``sapling-jax export`` defaults to ``acc_threshold=0.5`` and drops the pieces
-  floating above the crown; ``drop_floaters_above(cloud, eps, gap, box_top)`` keeps a tip starting within ``gap``
-  above the crown and drops other pieces reaching the box top; ``keep_sapling(cloud, centre_xy, eps, axis_radius,
-  ground, band)`` keeps, above the ground band, only the pieces joined to the stem at the box centre).
+  floating above the crown; ``drop_floaters_above(cloud, eps, gap, box_top, stem)`` keeps a tip starting within ``gap``
+  above the crown (the sapling: the largest piece and that of ``stem_base(xyz, centre_xy, axis_radius, ground,
+  band)``, the stem's lowest point at the box centre) and drops other pieces reaching the box top;
+  ``keep_sapling(cloud, centre_xy, eps, axis_radius, ground, band)`` keeps, above the ground band, only the pieces
+  joined to the stem at the box centre).
   ``render_camera_rays(spread=True)`` also returns ``depth_spread`` (``t_¾ − t_¼``), ``normalised=True``
   ``depth_median_normalised`` (where ``A/2`` is reached; ``depth_cloud(normalised=True)`` back-projects it for
   any ``acc_threshold``: twigs thinner than a pixel).

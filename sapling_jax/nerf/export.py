@@ -11,8 +11,8 @@
 - Background and fog (:mod:`.visibility`): pixels whose depth lies within ``min_exit_gap`` of where their ray
   leaves the marching box (the background painted on the box's far faces) are dropped, and optionally points
   that more than ``max_see_through`` of the views observing them look past (space carving).
-- Blobs beside the sapling (:func:`keep_sapling`): above the ground band only the pieces joined to the stem at
-  the box centre are kept.
+- Floaters above the crown (:func:`drop_floaters_above`) and blobs beside the sapling (:func:`keep_sapling`):
+  above the ground band only the pieces joined to the stem at the box centre (:func:`stem_base`) are kept.
 - Statistical outlier removal (open3d): drop points whose mean distance to ``k`` neighbours exceeds
   the global mean by ``std_ratio`` standard deviations.
 Coordinates are local (re-centred) until :func:`to_frame` adds ``offset`` (and optionally maps by
@@ -247,10 +247,27 @@ def keep_sapling(cloud: Cloud, centre_xy: np.ndarray, eps: float = 0.05, axis_ra
     return cloud.select(np.flatnonzero(keep))
 
 
-def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_top: float | None = None) -> Cloud:
+def stem_base(xyz: np.ndarray, centre_xy: np.ndarray, axis_radius: float = 0.1, ground: GroundGrid | None = None,
+              band: float = 0.08, cell_m: float = 0.25) -> int | None:
+    """Index of the lowest point more than ``band`` above the ground ``z_g(x, y)`` (``ground``, else the cloud's
+    lower envelope) within ``axis_radius`` of the vertical axis through ``centre_xy``: the stem leaving the
+    ground at the box centre (the dome is walked around it). None where no point is that close."""
+    if len(xyz) == 0:
+        return None
+    z_g = (ground if ground is not None else ground_grid(xyz, cell_m)).height_at(xyz)
+    r = np.linalg.norm(xyz[:, :2] - np.asarray(centre_xy, np.float64)[:2], axis=1)
+    near = np.flatnonzero((xyz[:, 2] > z_g + band) & (r <= axis_radius))
+    return int(near[np.argmin(xyz[near, 2])]) if len(near) else None
+
+
+def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_top: float | None = None,
+                        stem: int | None = None) -> Cloud:
     """Without the pieces floating above the crown: of the connected components of the ``eps``-radius graph,
-    those starting more than ``gap`` above the top ``z_top`` of the largest one (the sapling with its ground)
-    are dropped, and with ``box_top`` also every other component reaching within ``eps`` of the box's top face.
+    those starting more than ``gap`` above the top ``z_top`` of the sapling are dropped, and with ``box_top``
+    also every other component reaching within ``eps`` of the box's top face. The sapling is the largest
+    component (the sapling with its ground) and, where ``stem`` (a point index, :func:`stem_base`) is given, the
+    component of that point too: a stem the field left a few cm short of the ground is not joined to it, and
+    the ground alone is then the largest piece (demo s02-08 at 541 CPU steps: the whole sapling was dropped).
 
     Height is measured from the cloud (``traits``), so one sheet of density at the top of the box sets it;
     a piece beside or below the crown, such as a twig the export found unconnected, is kept. The leader's last
@@ -260,15 +277,18 @@ def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_t
         return cloud
     label = eps_components(cloud.xyz, eps)
     z = cloud.xyz[:, 2]
-    main = np.argmax(np.bincount(label))
-    top = z[label == main].max()
+    main = np.zeros(label.max() + 1, dtype=bool)
+    main[np.argmax(np.bincount(label))] = True
+    if stem is not None:
+        main[label[stem]] = True
+    top = z[main[label]].max()
     lowest = np.full(label.max() + 1, np.inf)
     highest = np.full(label.max() + 1, -np.inf)
     np.minimum.at(lowest, label, z)
     np.maximum.at(highest, label, z)
     keep = lowest <= top + gap
     if box_top is not None:
-        keep &= (highest < box_top - eps) | (np.arange(len(keep)) == main)
+        keep &= (highest < box_top - eps) | main
     return cloud.select(np.flatnonzero(keep[label]))
 
 
