@@ -24,10 +24,8 @@ from sapling_jax.nerf.export import (
     density_cloud,
     depth_cloud,
     drop_below_ground,
-    drop_floaters_above,
-    keep_sapling,
+    isolate_sapling,
     remove_outliers,
-    stem_base,
     to_frame,
 )
 from sapling_jax.nerf.trained import TrainedField, load_trained
@@ -64,16 +62,12 @@ def export_cloud(tf: TrainedField, cfg: DictConfig, frames_train=None, ground: G
         cloud = drop_below_ground(cloud, ground, float(cfg.get("ground_tol", 0.05)))
     if float(cfg.outliers.std_ratio) > 0:
         cloud = remove_outliers(cloud, int(cfg.outliers.k), float(cfg.outliers.std_ratio))
-    aabb = np.asarray(tf.scene.aabb, np.float64)
-    box_top = float(aabb[1, 2]) if bool(cfg.get("floaters_box_top", False)) else None
-    centre_xy = 0.5 * (aabb[0, :2] + aabb[1, :2])
     sc = cfg.get("sapling_component") or {}
-    axis_radius, band = float(sc.get("axis_radius_m", 0.1)), float(sc.get("ground_band_m", 0.08))
-    cell = float(cfg.get("ground_cell_m", 0.25))
-    stem = stem_base(cloud.xyz, centre_xy, axis_radius, ground, band, cell)
-    cloud = drop_floaters_above(cloud, float(cfg.get("floaters_above_eps", 0.0)), float(cfg.get("floaters_gap", 0.0)),
-                                box_top, stem)
-    return keep_sapling(cloud, centre_xy, float(sc.get("eps", 0.0)), axis_radius, ground, band, cell)
+    return isolate_sapling(cloud, np.asarray(tf.scene.aabb, np.float64), ground,
+                           float(cfg.get("floaters_above_eps", 0.0)), float(cfg.get("floaters_gap", 0.0)),
+                           bool(cfg.get("floaters_box_top", False)), float(sc.get("eps", 0.0)),
+                           float(sc.get("axis_radius_m", 0.1)), float(sc.get("ground_band_m", 0.08)),
+                           float(cfg.get("ground_cell_m", 0.25)))
 
 
 def check_settings(cfg: DictConfig) -> None:

@@ -123,8 +123,9 @@ def export_cloud(result, frames_train: Frames, T_M_cam: np.ndarray, eval_cfg):
     """The trained field as a cloud in local coordinates, the way the export stage makes it
     (``eval.export``: ``depth`` — median depth back-projected from the training views at the coupling's own
     poses ``T_M_cam``, ``A > acc_threshold`` — or ``density``), statistical outliers and the pieces floating
-    above the crown removed."""
-    from sapling_jax.nerf.export import density_cloud, depth_cloud, drop_floaters_above, remove_outliers
+    above the crown removed (:func:`~sapling_jax.nerf.export.isolate_sapling`; ``sapling_component.eps`` > 0
+    also drops the blobs beside it)."""
+    from sapling_jax.nerf.export import density_cloud, depth_cloud, isolate_sapling, remove_outliers
 
     method = str(eval_cfg.get("export", "density"))
     if method == "depth":
@@ -137,7 +138,10 @@ def export_cloud(result, frames_train: Frames, T_M_cam: np.ndarray, eval_cfg):
         raise ValueError(f"eval.export {method!r}: expected depth or density")
     if float(eval_cfg.outlier_std) > 0 and len(cloud) > int(eval_cfg.outlier_k):
         cloud = remove_outliers(cloud, int(eval_cfg.outlier_k), float(eval_cfg.outlier_std))
-    return drop_floaters_above(cloud, float(eval_cfg.get("floaters_above_eps", 0.0)))
+    sc = eval_cfg.get("sapling_component") or {}
+    return isolate_sapling(cloud, np.asarray(result.scene.aabb, np.float64), None,
+                           float(eval_cfg.get("floaters_above_eps", 0.0)), component_eps=float(sc.get("eps", 0.0)),
+                           axis_radius=float(sc.get("axis_radius_m", 0.1)), band=float(sc.get("ground_band_m", 0.08)))
 
 
 def evaluate_case(result, coupling: JointCoupling, sim: SimulatedPoses, frames_test: Frames, test: np.ndarray,

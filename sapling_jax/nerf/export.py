@@ -292,6 +292,20 @@ def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_t
     return cloud.select(np.flatnonzero(keep[label]))
 
 
+def isolate_sapling(cloud: Cloud, aabb: np.ndarray, ground: GroundGrid | None = None, floaters_eps: float = 0.05,
+                    floaters_gap: float = 0.0, box_top: bool = False, component_eps: float = 0.0,
+                    axis_radius: float = 0.1, band: float = 0.08, cell_m: float = 0.25) -> Cloud:
+    """The sapling of the box ``aabb`` (2, 3): the pieces floating above its crown dropped
+    (:func:`drop_floaters_above`, the sapling found from its stem at the box centre, :func:`stem_base`), then the
+    blobs beside it (:func:`keep_sapling`, ``component_eps`` 0: off). The export stage's filters after the
+    outliers, shared with the coupling ablation."""
+    aabb = np.asarray(aabb, np.float64)
+    centre_xy = 0.5 * (aabb[0, :2] + aabb[1, :2])
+    stem = stem_base(cloud.xyz, centre_xy, axis_radius, ground, band, cell_m)
+    cloud = drop_floaters_above(cloud, floaters_eps, floaters_gap, float(aabb[1, 2]) if box_top else None, stem)
+    return keep_sapling(cloud, centre_xy, component_eps, axis_radius, ground, band, cell_m)
+
+
 def drop_below_ground(cloud: Cloud, ground: GroundGrid, tol: float = 0.05) -> Cloud:
     """Without the points under the ground ``z < z_g(x, y) − tol`` (``ground`` from the LiDAR map, in the
     cloud's coordinates): nothing is seen through the ground, so density there is a floater — and the
