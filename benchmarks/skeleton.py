@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import time
 from pathlib import Path
 
@@ -130,6 +131,12 @@ def plot_junctions(path: Path, title: str, sk, offset: np.ndarray, groups_xyz: n
     write_figure(path, fig)
 
 
+def children_cpu() -> float:
+    """CPU seconds of this process's ended children (``tiles`` > 1: the slab workers, reaped at pool shutdown)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, leaf_cfg: dict | None = None) -> dict:
     """One truth cloud; ``leaf_cfg``: the traits' ``leaf`` options, whose wood model gives the leaf mask that
     ``spur_leaf_share`` needs (timed with the skeleton)."""
@@ -145,9 +152,9 @@ def measure(cloud_path: Path, sap: dict, cfg: dict, plot: Path | None = None, le
         leaf_cpu[0] += time.process_time() - t
         return mask
 
-    t_cpu, t_wall = time.process_time(), time.perf_counter()
+    t_cpu, t_kids, t_wall = time.process_time(), children_cpu(), time.perf_counter()
     sk = skeletonize(xyz, cfg, height_m=h.height_m, leaf=None if leaf_cfg is None else leaf)
-    cpu, wall = time.process_time() - t_cpu, time.perf_counter() - t_wall
+    cpu, wall = time.process_time() - t_cpu + children_cpu() - t_kids, time.perf_counter() - t_wall
     groups_xyz = bifurcation_points(sk.tree, sk.join_m)
     graph = json.loads((cloud_path.parent / "graph.json").read_text())
     truth_xyz, _, tj = truth_junctions(graph)
@@ -399,10 +406,13 @@ def main() -> None:
     ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
     print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
     mc = np.array([1e3 * r["cpu_s"] / r["n_contracted"] for r in rows])
-    for basis, v in (("input", ms), ("contracted", mc)):
-        print(f"accurate skeleton CPU {v.min():.3f}-{v.max():.3f} ms per {basis} point (median {np.median(v):.3f}); "
+    wc = np.array([1e3 * r["wall_s"] / r["n_contracted"] for r in rows])
+    for kind, basis, v in (("CPU", "input", ms), ("CPU", "contracted", mc), ("wall", "contracted", wc)):
+        print(f"accurate skeleton {kind} {v.min():.3f}-{v.max():.3f} ms per {basis} point (median {np.median(v):.3f}); "
               f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
               f"{PC_SKELETOR_MS[0] / np.median(v):.1f}-{PC_SKELETOR_MS[1] / np.median(v):.1f}x faster (goal >= 10x)")
+    ratio = np.median([r["wall_s"] / r["cpu_s"] for r in rows])
+    print(f"  median wall / CPU {ratio:.2f} (CPU: this process and its ended children, the tiles' slab workers)")
     own = np.array([r["cpu_s"] - r["leaf_cpu_s"] for r in rows])  # the traits stage computes P(wood) anyway
     n_in, n_c = (np.array([r[k] for r in rows]) for k in ("n_points", "n_contracted"))
     print(f"  of which the wood model's leaf mask {sum(r['leaf_cpu_s'] for r in rows):.1f} of "
