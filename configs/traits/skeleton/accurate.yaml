@@ -34,6 +34,10 @@ laplacian: robust          # robust: robust_laplacian; one_ring: Cao et al.'s fa
 # Robust with fewer neighbours ends the contraction early (its mass falls faster; plot s05 summer 6 steps vs 9):
 # n_neighbors 16 3/22, 49.8 %, 160/569/219, 0.232; 20 4/22, 31.3 %, 123/456/265, 0.264. termination_ratio 0.006:
 # one step less, 4 leafy probe clouds deg3 18/25/55/35 vs 16/21/52/34 (truth 16/21/53/30): not pursued.
+# Not only early: with the termination ratio lowered to keep the steps (s05 summer mass ratio of all points 0.0031
+# after 9 steps at k 30, 0.0017 at k 16, 0.0018 at k 20) n_neighbors 16 / termination_ratio 0.0017 3/22, 50.6 %
+# (leafy clouds +60..+95 %; steps per cloud within +-2 of k 30's), 20 / 0.002 5/22, 29.3 %, 118/464/279: the
+# small-k Laplacian itself over-branches the leaves (2026-12-14; CPU per step there 0.66 / 0.80 vs 0.96 s).
 # Where the robust default's CPU goes (benchmarks/traits.py speed, 1 m synthetic sapling): 1e5 points, 17.5k
 # contracted, 8 steps, 0.339 ms per contracted point, builds 84 %, solves 11 %; 1e6 points, 21.3k contracted,
 # 0.378 ms, builds 73 %, solves 11 %; with the one-key voxel_down_sample (same means, 1.2 -> 0.14 s CPU on 1e6
@@ -71,6 +75,14 @@ tile_min_points: 2500      # ... only where every slab gets this many points (sm
 # main + worker per contracted point median 0.443 vs 0.422 ms (the 31-NN query for the margins ~15 % of a
 # build, margins 2-14 % of the points); main process alone 0.302 vs 0.422 ms (-28..-40 % on the tiled clouds):
 # the wall time with an idle second core. On this loaded machine the wall time did not improve (1.25 vs 1.29).
+# Again 2026-12-14 (benchmarks/skeleton.py, CPU now main + workers, and wall), back to back: 22 clouds tiles 2 vs 1
+# 14/22, 8.8 % vs 8.7 %, 99/307/321 vs 96/307/325; seed 7 plot 9/18 vs 8/18 (15.1 vs 14.6 %); median CPU per
+# contracted point 0.526 vs 0.435 ms (+21 %), wall 0.415 vs 0.433 (22 clouds, 65 vs 77 s in all, load ~1.2); seed 7
+# at load 0.5-0.9: wall 0.317 vs 0.281, 36.5 vs 34.6 s. One build of plot s06 summer (31.8k points) on a kept pool:
+# 0.49-0.58 vs 0.77-0.83 s wall; in the contraction each step 0.47-0.56 s when the second core is free, 0.86-1.07 s
+# when another process holds it (one piece 0.71-1.05 s). The gain needs an idle second core; with JAX loaded
+# (a pipeline run after the NeRF stages) the slabs run one after another in-process: their extra CPU without the
+# parallel part. Still off.
 # Amplification 5 / 10 instead of auto (2 below 10k points): 262 / 257 builds vs 273, deg3 8/22 (17.6 %) / 7/22
 # (19.8 %): rejected. Converged points (moved < 0.1 voxel) as fixed rows: with the 3-ring margin the build still
 # covers 84-99 % of the points (plot s05 summer): not pursued.
