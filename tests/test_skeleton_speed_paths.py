@@ -68,3 +68,26 @@ def test_voxel_down_sample_is_the_voxel_means_also_beyond_one_int64_key():
     np.testing.assert_allclose(skeleton.voxel_down_sample(xyz, 0.02), voxel_means_reference(xyz, 0.02), atol=1e-9)
     far = np.vstack([xyz[:200], [[xyz[0, 0] + 1e6, xyz[0, 1] - 1e6, xyz[0, 2] + 1e6]]])  # 1e8^3 voxels of 1 cm
     np.testing.assert_allclose(skeleton.voxel_down_sample(far, 0.01), voxel_means_reference(far, 0.01), atol=1e-9)
+
+
+def test_morton_order_is_a_permutation_along_a_z_curve_and_keeps_the_tube_tree_forks():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 1, (4000, 3))
+    order = skeleton.morton_order(xyz)
+    assert np.array_equal(np.sort(order), np.arange(len(xyz)))
+    # consecutive points lie close: a 2^10 Z-curve over 4000 uniform points steps a median ~0.1 of the cube
+    step = np.linalg.norm(np.diff(xyz[order], axis=0), axis=1)
+    assert np.median(step) < 0.3 * np.median(np.linalg.norm(np.diff(xyz, axis=0), axis=1))
+    cloud = analytic_tree(spacing=0.005)
+    height = float(np.ptp(cloud.xyz[:, 2]))
+    sk = skeletonize(cloud.xyz, {**ACCURATE, "point_order": "morton"}, height_m=height)
+    assert sk.bifurcations.deg3 == TREE_BIFURCATIONS
+    assert match_junctions(bifurcation_points(sk.tree, sk.join_m), FORKS, 0.04) == JunctionMatch(0, 0, 0)
+    c = sk.contraction  # contracted[i] is points[i]'s: the order is undone
+    assert np.median(np.linalg.norm(c.contracted - c.points, axis=1)) < 0.02
+    try:
+        skeletonize(cloud.xyz, {**ACCURATE, "point_order": "hilbert"}, height_m=height)
+    except ValueError as e:
+        assert "point_order" in str(e)
+    else:
+        raise AssertionError("an unknown point_order was accepted")

@@ -32,6 +32,12 @@ over-contracts, cluster means stop the ratio falling (see ``configs/traits/skele
 parallel processes (the binding holds the GIL): rows equal the one-piece build's to < 10⁻³ on an uncollapsed
 cloud; on a collapsing one the build is not even invariant to the order of the points, and the slabs differ from
 it less than a permuted one-piece build does.
+
+The build's result and cost depend on the order of the points: ``point_order: morton`` (a Z-order curve) costs
+~12 % less CPU per step than the voxel grid's order (random +18 %), but any other order re-draws the build's
+noise on a collapsing cloud (22 truth clouds: deg3 within 10 % 12-15/22, mean |err| 9.1-13.0 % over three
+orders against 14/22, 8.7 % for the input order the constants were fitted under): off
+(``configs/traits/skeleton/accurate.yaml``).
 """
 
 from __future__ import annotations
@@ -82,6 +88,8 @@ class LbcParams:
     tiles: int = 1  # build L on this many slabs, all but one in worker processes (1: one piece, in-process)
     tile_rings: int = 3  # slab margin: steps of the k-NN graph
     tile_min_points: int = 2500  # ... and only where every slab gets at least this many points
+    point_order: str = "input"  # order of the points given to the build: "input" (the voxel grid's), "morton" ...
+    order_seed: int = 0  # ... or "random" (a permutation seeded by this + the point count: the build's order noise)
 
 
 @dataclass
@@ -135,6 +143,32 @@ def sample_for_contraction(xyz: np.ndarray, p: LbcParams) -> tuple[np.ndarray, f
         _, keep = pcd.remove_statistical_outlier(nb_neighbors=p.outlier_neighbors, std_ratio=p.outlier_std_ratio)
         pts = pts[np.asarray(keep, dtype=np.int64)]
     return pts, voxel
+
+
+def morton_order(xyz: np.ndarray, bits: int = 10) -> np.ndarray:
+    """Permutation of ``xyz`` (N, 3) along the Z-order (Morton) curve of a ``2^bits`` grid over its bounding cube.
+
+    ``robust_laplacian``'s build walks each point's neighbours and the triangles of their fans: with the points in
+    space-filling-curve order the neighbours' data lie close in memory (build CPU 43-65 -> 38-51 us per point on
+    a leafy 14k-point cloud, randomly permuted 51-79)."""
+    q = np.floor((xyz - xyz.min(axis=0)) / max(float(np.ptp(xyz, axis=0).max()), 1e-300) * (2**bits - 1))
+    q = q.astype(np.uint64)
+    code = np.zeros(len(xyz), dtype=np.uint64)
+    for b in range(bits):
+        for d in range(3):
+            code |= ((q[:, d] >> np.uint64(b)) & np.uint64(1)) << np.uint64(3 * b + d)
+    return np.argsort(code, kind="stable")
+
+
+def point_order(pts: np.ndarray, p: LbcParams) -> np.ndarray:
+    """The order in which the contraction hands the points to the build (``p.point_order``)."""
+    if p.point_order == "input":
+        return np.arange(len(pts))
+    if p.point_order == "morton":
+        return morton_order(pts)
+    if p.point_order == "random":
+        return np.random.default_rng(p.order_seed + len(pts)).permutation(len(pts))
+    raise ValueError(f"point_order must be 'input', 'morton' or 'random', not {p.point_order!r}")
 
 
 def _eigen(xyz: np.ndarray, k: int) -> np.ndarray:
@@ -291,7 +325,8 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     if extent <= 0:
         raise ValueError("all points coincide")
     scale = p.normalised_diagonal / extent
-    P = (pts - centre) * scale
+    order = point_order(pts, p)
+    P = (pts[order] - centre) * scale
     amp = p.amplification if p.amplification is not None else auto_amplification(len(P))
 
     frozen = np.zeros(len(P), dtype=bool)
@@ -331,4 +366,6 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     finally:
         if pool is not None:
             pool.shutdown()
-    return Contraction(pts, P / scale + centre, it, ratio, voxel, int(frozen.sum()))
+    contracted = np.empty_like(P)
+    contracted[order] = P / scale + centre  # back to the order of ``pts``
+    return Contraction(pts, contracted, it, ratio, voxel, int(frozen.sum()))

@@ -68,6 +68,17 @@ stall_window: 3
 tiles: 1                   # speed option, off: build L^t on this many slabs, all but one in forked processes
 tile_rings: 3              # slab margin: k-NN graph steps (2: rows at the cut off by up to 36 %; 3: < 1e-3)
 tile_min_points: 2500      # ... only where every slab gets this many points (smaller: +20..+100 % CPU, no gain)
+point_order: input         # order of the points handed to the build: input (the voxel grid's), morton, random
+order_seed: 0              # (random: a permutation seeded by this + the point count)
+# The build is not invariant to the order of the points (ties among the fans and flips of a collapsing cloud), and
+# the order alone moves the benchmark by more than HEAD's margins (2026-12-14, 22 truth clouds: deg3 within 10 %,
+# mean |err|, split/false/missed; seed 7 plot deg3 within 10 %, mean |err|): input 14/22, 8.7 %, 96/307/325;
+# 8/18, 14.6 % | random (order_seed 1) 15/22, 11.7 %, 111/296/319; 7/18, 15.1 % | morton 12/22, 13.0 %,
+# 116/323/337; 5/18, 13.9 % | morton with the axes interleaved z, x, y 15/22, 9.1 %, 103/323/331; 6/18, 14.8 %.
+# The constants were fitted under the input order; three other orders each fall short of it somewhere. morton
+# (points along a Z-curve, neighbours close in memory) costs 12 % less CPU per point and step (median of 4 leafy
+# clouds x 2 runs, -7..-29 %; random +18 %), 22 clouds median 0.352 vs 0.435 ms CPU per contracted point, 58 vs
+# 78 s in all (same load ~1.2): not the default while its one draw is below the input order's.
 # 22 truth clouds, contraction only, tiles 2 vs 1 (same code; load 16-19 on the 2 cores): the 11 clouds >= 5000
 # contracted points are tiled; deg3 13/22 within 10 % both, mean |err| 11.3 % both (sum 13.2 vs 12.8 %); per
 # cloud -4..+4, the build's own noise (it is not invariant to the point order on a collapsing cloud: the same
