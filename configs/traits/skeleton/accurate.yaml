@@ -73,9 +73,10 @@ order_seed: 0              # (random: a permutation seeded by this + the point c
 # The build is not invariant to the order of the points (ties among the fans and flips of a collapsing cloud), and
 # the order alone moves the benchmark by more than HEAD's margins (2026-12-14, 22 truth clouds: deg3 within 10 %,
 # mean |err|, split/false/missed; seed 7 plot deg3 within 10 %, mean |err|): input 14/22, 8.7 %, 96/307/325;
-# 8/18, 14.6 % | random (order_seed 1) 15/22, 11.7 %, 111/296/319; 7/18, 15.1 % | morton 12/22, 13.0 %,
-# 116/323/337; 5/18, 13.9 % | morton with the axes interleaved z, x, y 15/22, 9.1 %, 103/323/331; 6/18, 14.8 %.
-# The constants were fitted under the input order; three other orders each fall short of it somewhere. morton
+# 8/18, 14.6 % | random order_seed 1 / 2 / 3 15/22, 11.7 %, 111/296/319 / 13/22, 11.0 %, 96/302/308 / 15/22,
+# 10.8 %, 94/313/319; 7/18 (15.1 %) / 7/18 (14.5 %) / 7/18 (14.9 %) | morton 12/22, 13.0 %, 116/323/337; 5/18, 13.9 %
+# | morton with the axes interleaved z, x, y 15/22, 9.1 %, 103/323/331; 6/18, 14.8 %. The constants were fitted
+# under the input order: its 8.7 % is below all 5 other orders' 9.1-13.0 %, its 8/18 above their 5-7/18. morton
 # (points along a Z-curve, neighbours close in memory) costs 12 % less CPU per point and step (median of 4 leafy
 # clouds x 2 runs, -7..-29 %; random +18 %), 22 clouds median 0.352 vs 0.435 ms CPU per contracted point, 58 vs
 # 78 s in all (same load ~1.2): not the default while its one draw is below the input order's.
