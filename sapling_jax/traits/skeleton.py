@@ -35,7 +35,7 @@ it less than a permuted one-piece build does.
 
 The build's result and cost depend on the order of the points: ``point_order: morton`` (a Z-order curve) costs
 ~12 % less CPU per step than the voxel grid's order (random +18 %), but any other order re-draws the build's
-noise on a collapsing cloud (22 truth clouds: deg3 within 10 % 12-15/22, mean |err| 9.1-13.0 % over three
+noise on a collapsing cloud (22 truth clouds: deg3 within 10 % 12-15/22, mean |err| 9.1-13.0 % over five
 orders against 14/22, 8.7 % for the input order the constants were fitted under): off
 (``configs/traits/skeleton/accurate.yaml``).
 """
