@@ -25,7 +25,7 @@ Measured 2026-12-14 (2-core Xeon, the test suite running beside it; 22 truth clo
 the leafy clouds collapse), ours 0.16–0.35 (median 0.24): ours 1.0–3.8× faster in CPU (median 1.5×), 1.0–4.4× in
 wall. The gain is the steps (ours stop at 7–10 on the leafy clouds where PC-Skeletor's lagging mass test runs 20);
 on the bare and needled clouds both run 20 and on the large leafy ones both 6–10, and there both pay the same
-``robust_laplacian`` build per step (~86 % of ours). Against REFERENCES.md's 1.1–1.7 ms the same runs read 3–7×.
+``robust_laplacian`` build per step (~86 % of ours). Against REFERENCES.md's 1.1–1.7 ms ours reads 4.6–7.1× at its median.
 """
 
 from __future__ import annotations
