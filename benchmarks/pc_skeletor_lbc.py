@@ -25,7 +25,8 @@ Measured 2026-12-14 (2-core Xeon, the test suite running beside it; 22 truth clo
 the leafy clouds collapse), ours 0.16–0.35 (median 0.24): ours 1.0–3.8× faster in CPU (median 1.5×), 1.0–4.4× in
 wall. The gain is the steps (ours stop at 7–10 on the leafy clouds where PC-Skeletor's lagging mass test runs 20);
 on the bare and needled clouds both run 20 and on the large leafy ones both 6–10, and there both pay the same
-``robust_laplacian`` build per step (~86 % of ours). Against REFERENCES.md's 1.1–1.7 ms ours reads 4.6–7.1× at its median.
+``robust_laplacian`` build per step (~86 % of ours). Against REFERENCES.md's 1.1–1.7 ms ours reads 4.6–7.1× at its
+median.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 import yaml
 
-from sapling_jax.io import read_cloud
+from sapling_jax.io import InputError, read_cloud, run_main
 from sapling_jax.traits.skeleton import LbcParams, auto_amplification, contract, sample_for_contraction
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +94,12 @@ def main() -> None:
     args = ap.parse_args()
     cfg = yaml.safe_load((ROOT / "configs/traits/skeleton/accurate.yaml").read_text())
     p = LbcParams(**{k: v for k, v in cfg.items() if k in LbcParams.__dataclass_fields__})
-    clouds = [c for w in args.worlds for c in sorted((w / "ground_truth").glob("saplings/*/*/cloud.ply"))]
+    clouds = []
+    for w in args.worlds:
+        found = sorted((w / "ground_truth").glob("saplings/*/*/cloud.ply"))
+        if not found:
+            raise InputError(w, "no truth clouds (ground_truth/saplings/*/*/cloud.ply): make a world with synth")
+        clouds += found
     rows = []
     for path in clouds[: args.limit]:
         xyz = read_cloud(path).xyz
@@ -110,8 +116,6 @@ def main() -> None:
         print(f"{path.parent.parent.name}/{path.parent.name} {n:6d} pts: PC-Skeletor {row['pc_cpu_ms_per_pt']:.3f} ms "
               f"CPU/pt ({steps_pc} steps), ours {row['our_cpu_ms_per_pt']:.3f} ({ours.iterations} steps): "
               f"{row['cpu_ratio']:.1f}x CPU, {row['wall_ratio']:.1f}x wall", flush=True)
-    if not rows:
-        raise SystemExit(f"no truth clouds under {[str(w) for w in args.worlds]} (ground_truth/saplings/*/*/cloud.ply)")
     med = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if k.endswith(("ms_per_pt", "ratio"))}
     print(f"median over {len(rows)} clouds: PC-Skeletor {med['pc_cpu_ms_per_pt']:.3f} ms CPU per contracted point "
           f"(REFERENCES.md: 1.1-1.7 ms on another 2-core machine), ours {med['our_cpu_ms_per_pt']:.3f}; "
@@ -122,4 +126,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main, "benchmarks/pc_skeletor_lbc.py")

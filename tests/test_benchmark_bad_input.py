@@ -12,6 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("args", [["benchmarks/skeleton.py", "{missing}"],
+                                  ["benchmarks/pc_skeletor_lbc.py", "{missing}"],
                                   ["benchmarks/sfm.py", "synth", "--world", "{missing}", "--merge", "{missing}"]])
 def test_missing_world_is_one_line_and_exit_2(tmp_path, args):
     missing = str(tmp_path / "no_world")
