@@ -48,7 +48,14 @@ listed apart (``WORLD:SEASON:SAPLING`` names one cloud), the goal (bifurcations 
 on the others. Skeleton CPU seconds per input
 point and per contracted (voxel-sampled) point are printed beside PC-Skeletor's ≈ 1.1–1.7 ms per point on 2
 cores (REFERENCES.md; goal ≥ 10× faster). REFERENCES.md does not say which points its figure counts; the
-contraction's cost grows with the contracted points, so per contracted point is the conservative basis.
+contraction's cost grows with the contracted points, so per contracted point is the conservative basis. That
+figure comes from another machine: ``benchmarks/pc_skeletor_lbc.py`` times PC-Skeletor's own loop beside ours here
+(2026-12-14: ours 1.0–3.8× faster, median 1.5×).
+
+The robust Laplacian's build depends on the order of the points (``point_order``), and the counts with it: before
+reading a change of a few clouds as real, run the benchmark under random orders too, e.g.
+``for s in 1 2 3; do python benchmarks/skeleton.py --set point_order=random order_seed=$s --out /tmp/sk_$s.json; done``
+(HEAD: 13–15/22 under three random orders, 14/22 in the input order).
 """
 
 from __future__ import annotations
@@ -410,7 +417,8 @@ def main() -> None:
     for kind, basis, v in (("CPU", "input", ms), ("CPU", "contracted", mc), ("wall", "contracted", wc)):
         print(f"accurate skeleton {kind} {v.min():.3f}-{v.max():.3f} ms per {basis} point (median {np.median(v):.3f}); "
               f"PC-Skeletor {PC_SKELETOR_MS[0]}-{PC_SKELETOR_MS[1]} ms per point: "
-              f"{PC_SKELETOR_MS[0] / np.median(v):.1f}-{PC_SKELETOR_MS[1] / np.median(v):.1f}x faster (goal >= 10x)")
+              f"{PC_SKELETOR_MS[0] / np.median(v):.1f}-{PC_SKELETOR_MS[1] / np.median(v):.1f}x faster (goal >= 10x; "
+              "REFERENCES.md's machine: benchmarks/pc_skeletor_lbc.py times PC-Skeletor's loop on this one)")
     ratio = np.median([r["wall_s"] / r["cpu_s"] for r in rows])
     print(f"  median wall / CPU {ratio:.2f} (CPU: this process and its ended children, the tiles' slab workers)")
     own = np.array([r["cpu_s"] - r["leaf_cpu_s"] for r in rows])  # the traits stage computes P(wood) anyway
