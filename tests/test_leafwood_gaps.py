@@ -1,7 +1,7 @@
 """Gap closing along the path forest (``features.path_forest``, ``features.close_wood_gaps``, a wood model's
 ``gap_closing``): the shortest-path forest and the closed gaps of a stem with two twigs against their analytic
 answer, and the path context of a previous stage's P; the gap-closing model
-(``configs/traits/wood/mixed_flow_extent_winter_gaps.yaml``) and the path context model
+(``mixed_flow_extent_winter.yaml`` + ``gap_closing``) and the path context model
 (``mixed_flow_extent_winter_path.yaml``) against the truth labels of saplings outside their fit set, beside the
 weights without either."""
 
@@ -106,8 +106,10 @@ def test_gap_closing_and_path_context_find_more_twigs_on_unseen_saplings(seed, h
     labels = mesh.labels[face]
     truth = (labels == 1).sum() / (labels == 0).sum()
     f1 = []
-    for name in ("mixed_flow_extent_winter", "mixed_flow_extent_winter_gaps", "mixed_flow_extent_winter_path"):
-        model = voxel_model_from_config(yaml.safe_load((WOOD / f"{name}.yaml").read_text()))
+    winter = yaml.safe_load((WOOD / "mixed_flow_extent_winter.yaml").read_text())
+    path = yaml.safe_load((WOOD / "mixed_flow_extent_winter_path.yaml").read_text())
+    for cfg in (winter, {**winter, "gap_closing": {"p_wood": 0.8, "length_m": 0.16}}, path):
+        model = voxel_model_from_config(cfg)
         p, raw, ground = voxel_wood_probabilities(xyz, model, 0.0, float(xyz[:, 2].max()))
         leaf = (p <= leaf_threshold(model, p, raw)) & ~ground
         f1.append(wood_scores(leaf, labels)["wood_f1"])

@@ -6,8 +6,8 @@
 # and bare) and TLS scans, configs/traits/wood/mixed_flow_extent_winter_path.yaml: its second stage reads the first
 # one's P along the voxels' shortest paths to the stem base, gaps of up to 16 cm between wood voxels along them are
 # closed, the leaf threshold is set per cloud from the expected leaf count Σ(1 − P); the previous default without the
-# path context and gap closing: traits/wood@traits.leaf.model=mixed_flow_extent_winter (with gap closing only:
-# =mixed_flow_extent_winter_gaps); the same features without winter clouds and with one fixed threshold:
+# path context and gap closing: traits/wood@traits.leaf.model=mixed_flow_extent_winter (with gap closing only: add
+# '+traits.leaf.model.gap_closing={p_wood:0.8,length_m:0.16}'); the same features without winter clouds and with one fixed threshold:
 # traits/wood@traits.leaf.model=mixed_flow_extent; without the extent features =mixed_flow, without either =mixed);
 # the older per-point logistic model: traits/wood@traits.leaf.model=demo_s01; the paper's tip-radius rule: traits=paper;
 # terminal subtrees: traits=subtree.

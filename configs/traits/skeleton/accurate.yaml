@@ -137,7 +137,7 @@ wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-35 %), t
 # (upper bound, same 0.0125): 22 clouds 16/22, 9.3 %, 54/99/141; seed 7 8/18, 12.0 %, 77/58/148 (sum within 10 %
 # 5 -> 11/18): every column better on both plots. So the contraction change is right, the model's mask (wood
 # recall 77-93 %, precision 75-86 % on the leafy truth clouds) is not good enough yet: off by default. The gap-closing
-# model mixed_flow_extent_winter_gaps as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185.
+# model mixed_flow_extent_winter + gap_closing as the mask: 8/22, 14.3 %, 92/127/213; seed 7 5/18, 17.4 %, 92/79/185.
 # The figures above are with the wood model mixed_flow_extent_winter. With the traits' new default
 # mixed_flow_extent_winter_path (0de2a23; before: 22 clouds 14/22, 8.7 %, 96/307/325; seed 7 8/18, 14.6 %,
 # 93/209/258): 14/22, 10.6 %, 101/134/194 (fit 5/8 8.6 %, sum within 10 % 10 -> 11/22); seed 7 6/18, 17.3 %,

@@ -15,7 +15,7 @@
 # (FIT_SEED streams); every demo / plot / TLS / NeRF cloud is held out. Chosen on the 16 further generated
 # saplings (96-111: 37 leafy truth clouds + 8 TLS, the voxel rule without the leaf-off check): wood F1 >= 0.8 on
 # 33/37 (before 29/37), F1 and LWR +-25 % both 30/37 (26/37), mean F1 0.876 (0.865); TLS F1 >= 0.8 1/8 (1/8),
-# LWR +-25 % 8/8 (7/8). The gap closing alone on the previous weights (mixed_flow_extent_winter_gaps.yaml): 33/37,
+# LWR +-25 % 8/8 (7/8). The gap closing alone on the previous weights (mixed_flow_extent_winter.yaml + gap_closing): 33/37,
 # 30/37, 0.876, TLS LWR 6/8; its p_wood/length were chosen there over {0.7, 0.8, 0.9} x {2, 4, 8, 16 cm, inf}.
 # A TLS-only refit (96 generated TLS scans) was rejected: generated TLS F1 mean 0.68 (0.64) but the plot world's
 # TLS LWR +24..+48 %. Held out (benchmarks/traits.py leafwood --model this; worlds /tmp/demo_run/world and
