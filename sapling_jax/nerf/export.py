@@ -298,9 +298,13 @@ def isolate_sapling(cloud: Cloud, aabb: np.ndarray, ground: GroundGrid | None = 
     """The sapling of the box ``aabb`` (2, 3): the pieces floating above its crown dropped
     (:func:`drop_floaters_above`, the sapling found from its stem at the box centre, :func:`stem_base`), then the
     blobs beside it (:func:`keep_sapling`, ``component_eps`` 0: off). The export stage's filters after the
-    outliers, shared with the coupling ablation."""
+    outliers, shared with the coupling ablation. Without a LiDAR ``ground`` both use the cloud's lower envelope,
+    built once here."""
+    if len(cloud) < 2:
+        return cloud
     aabb = np.asarray(aabb, np.float64)
     centre_xy = 0.5 * (aabb[0, :2] + aabb[1, :2])
+    ground = ground if ground is not None else ground_grid(cloud.xyz, cell_m)
     stem = stem_base(cloud.xyz, centre_xy, axis_radius, ground, band, cell_m)
     cloud = drop_floaters_above(cloud, floaters_eps, floaters_gap, float(aabb[1, 2]) if box_top else None, stem)
     return keep_sapling(cloud, centre_xy, component_eps, axis_radius, ground, band, cell_m)
