@@ -11,11 +11,12 @@ from jax.test_util import check_grads
 from scipy.interpolate import RegularGridInterpolator
 
 from sapling_jax.io.cameras import CameraModel
+from sapling_jax.io.cameras import distort as _distort
 from sapling_jax.nerf.field import trunc_exp
 from sapling_jax.nerf.hash_encoding import HashGridSpec, encode, init_tables
 from sapling_jax.nerf.losses import distortion, packed_distortion
 from sapling_jax.nerf.occupancy import init_grid, lookup, update_grid
-from sapling_jax.nerf.rays import _distort, pixel_directions, ray_box, undistort_normalized
+from sapling_jax.nerf.rays import pixel_directions, ray_box, undistort_normalized
 from sapling_jax.nerf.render import (
     composite,
     packed_composite,

@@ -47,6 +47,35 @@ class CameraModel:
         return CameraModel(w, h, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, self.model, self.dist.copy())
 
 
+
+def distort(x: np.ndarray, y: np.ndarray, model: str, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV (k1 k2 p1 p2 k3) or fisheye (k1..k4) distortion of normalised image coordinates ``x, y``."""
+    if model == "OPENCV_FISHEYE":
+        k = np.pad(k, (0, 4 - len(k)))
+        r = np.hypot(x, y)
+        th = np.arctan(r)
+        thd = th * (1 + k[0] * th**2 + k[1] * th**4 + k[2] * th**6 + k[3] * th**8)
+        s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0)
+        return x * s, y * s
+    k = np.pad(k, (0, max(0, 5 - len(k))))
+    k1, k2, p1, p2, k3 = k[:5]
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+def project(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates ``(N, 2)`` (distorted, pixel centres at ``+½``) of ``points`` (N, 3) in the frame of
+    ``T_local_cam``, and their camera-frame ``z`` (N,)."""
+    R, t = T_local_cam[:3, :3], T_local_cam[:3, 3]
+    pc = (np.asarray(points, np.float64) - t) @ R
+    z = pc[:, 2]
+    zs = np.where(z > 1e-9, z, 1e-9)
+    xd, yd = distort(pc[:, 0] / zs, pc[:, 1] / zs, camera.model, camera.dist)
+    return np.stack([camera.fx * xd + camera.cx, camera.fy * yd + camera.cy], axis=1), z
+
 @dataclass
 class RigCalibration:
     """The device's cameras: ``cameras[name]`` and ``T_base_cam[name]`` (4×4), names like ``cam0``."""

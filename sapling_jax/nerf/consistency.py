@@ -18,9 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sapling_jax.io.cameras import CameraModel
-
-from .rays import _distort
+from sapling_jax.io.cameras import CameraModel, project
 
 
 @dataclass
@@ -35,16 +33,6 @@ class DepthMap:
     depth: np.ndarray
     acc: np.ndarray
     spread: np.ndarray | None = None
-
-
-def project(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel coordinates ``(N, 2)`` (distorted, pixel centres at ``+½``) and camera-frame ``z`` (N,)."""
-    R, t = T_local_cam[:3, :3], T_local_cam[:3, 3]
-    pc = (np.asarray(points, np.float64) - t) @ R
-    z = pc[:, 2]
-    zs = np.where(z > 1e-9, z, 1e-9)
-    xd, yd = _distort(pc[:, 0] / zs, pc[:, 1] / zs, camera.model, camera.dist)
-    return np.stack([camera.fx * xd + camera.cx, camera.fy * yd + camera.cy], axis=1), z
 
 
 def depth_pixels(points: np.ndarray, view: DepthMap, tol: float

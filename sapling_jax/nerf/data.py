@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sapling_jax.io.cameras import CameraModel
+from sapling_jax.io.cameras import CameraModel, distort
 from sapling_jax.io.errors import InputError
 from sapling_jax.io.frames import Frames
 
@@ -107,12 +107,10 @@ def lidar_depth_map(points: np.ndarray, camera: CameraModel, T_local_cam: np.nda
 
     Points ``p_c = Rᵀ(p − t)`` with ``z > 0`` project through the camera's distortion to a pixel; the
     nearest return per pixel wins (z-buffer); depth along the unit ray is ``z·‖(x/z, y/z, 1)‖``."""
-    from .rays import _distort
-
     pc = (np.asarray(points, np.float64) - T_local_cam[:3, 3]) @ T_local_cam[:3, :3]
     pc = pc[pc[:, 2] > 1e-6]
     x, y = pc[:, 0] / pc[:, 2], pc[:, 1] / pc[:, 2]
-    xd, yd = (x, y) if camera.model == "PINHOLE" or not np.any(camera.dist) else _distort(x, y, camera.model,
+    xd, yd = (x, y) if camera.model == "PINHOLE" or not np.any(camera.dist) else distort(x, y, camera.model,
                                                                                           camera.dist)
     u = np.floor(camera.fx * xd + camera.cx).astype(np.int64)
     v = np.floor(camera.fy * yd + camera.cy).astype(np.int64)

@@ -11,24 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from sapling_jax.io.cameras import CameraModel
-
-
-def _distort(x: np.ndarray, y: np.ndarray, model: str, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    if model == "OPENCV_FISHEYE":
-        k = np.pad(k, (0, 4 - len(k)))
-        r = np.hypot(x, y)
-        th = np.arctan(r)
-        thd = th * (1 + k[0] * th**2 + k[1] * th**4 + k[2] * th**6 + k[3] * th**8)
-        s = np.where(r > 1e-12, thd / np.maximum(r, 1e-12), 1.0)
-        return x * s, y * s
-    k = np.pad(k, (0, max(0, 5 - len(k))))
-    k1, k2, p1, p2, k3 = k[:5]
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    return xd, yd
+from sapling_jax.io.cameras import CameraModel, distort
 
 
 def undistort_normalized(xd: np.ndarray, yd: np.ndarray, model: str, dist: np.ndarray,
@@ -39,10 +22,10 @@ def undistort_normalized(xd: np.ndarray, yd: np.ndarray, model: str, dist: np.nd
     x, y = xd.copy(), yd.copy()
     eps = 1e-7
     for _ in range(iterations):
-        fx, fy = _distort(x, y, model, dist)
+        fx, fy = distort(x, y, model, dist)
         ex, ey = fx - xd, fy - yd
-        ax, ay = _distort(x + eps, y, model, dist)
-        bx, by = _distort(x, y + eps, model, dist)
+        ax, ay = distort(x + eps, y, model, dist)
+        bx, by = distort(x, y + eps, model, dist)
         j00, j10 = (ax - fx) / eps, (ay - fy) / eps
         j01, j11 = (bx - fx) / eps, (by - fy) / eps
         det = j00 * j11 - j01 * j10

@@ -49,6 +49,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import jensenshannon
 
+from sapling_jax.io.cameras import project
 from sapling_jax.io.frames import Frames
 from sapling_jax.traits.height import median_spacing
 from sapling_jax.traits.measure import Traits
@@ -472,16 +473,15 @@ def touches_body(wood: np.ndarray, lost_wood: np.ndarray, body: WoodBody) -> boo
 
 def views_seeing(xyz: np.ndarray, views: Frames, max_range_m: float) -> np.ndarray:
     """(N,) how many of the cameras ``views`` see each point ``xyz`` (the views' frame, offset included): in front,
-    within ``max_range_m`` and projecting inside the image (pinhole; the frustum, not occlusion)."""
+    within ``max_range_m`` and projecting inside the image (:func:`~sapling_jax.io.cameras.project`, distortion
+    included; the frustum, not occlusion)."""
     seen = np.zeros(len(xyz), dtype=np.int64)
     local = np.asarray(xyz, float) - views.offset
     for T, cam in zip(views.T_frame_cam, views.cameras):
-        x = (local - T[:3, 3]) @ T[:3, :3]  # R_cam_frame (p - t) for each row
-        z = x[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u, v = cam.fx * x[:, 0] / z + cam.cx, cam.fy * x[:, 1] / z + cam.cy
-        seen += ((z > 0) & (np.linalg.norm(x, axis=1) < max_range_m) & (u >= 0) & (u < cam.width)
-                 & (v >= 0) & (v < cam.height))
+        uv, z = project(local, cam, T)
+        near = np.linalg.norm(local - T[:3, 3], axis=1) < max_range_m
+        seen += ((z > 0) & near & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0)
+                 & (uv[:, 1] < cam.height))
     return seen
 
 
