@@ -91,6 +91,12 @@ class LbcParams:
     point_order: str = "input"  # order of the points given to the build: "input" (the voxel grid's), "morton" ...
     order_seed: int = 0  # ... or "random" (a permutation seeded by this + the point count: the build's order noise)
 
+    def __post_init__(self) -> None:  # refused before any work, not at the first build
+        if self.laplacian not in ("robust", "one_ring"):
+            raise ValueError(f"laplacian must be 'robust' or 'one_ring', not {self.laplacian!r}")
+        if self.point_order not in ("input", "morton", "random"):
+            raise ValueError(f"point_order must be 'input', 'morton' or 'random', not {self.point_order!r}")
+
 
 @dataclass
 class Contraction:
