@@ -107,7 +107,7 @@ def main() -> None:
     frames = scaled_frames(frames_train, int(tf.cfg.data.downscale))
     c0 = time.process_time()
     lidar_ground = None if cfg.get("ground") is None else map_ground(
-        Path(cfg.ground), np.asarray(tf.summary["offset"], np.float64), tf.scene.aabb, float(cfg.ground_cell_m))
+        Path(cfg.ground), np.asarray(tf.summary["offset"], np.float64), tf.scene.aabb, float(cfg.ground_cell_m))[0]
     exported = to_frame(export_cloud(tf, cfg, frames, lidar_ground), np.asarray(tf.summary["offset"]))
     cpu = time.process_time() - c0
     if args.save:

@@ -7,7 +7,9 @@ above the crown, ``floaters_above_eps``, and above the ground every piece not jo
 centre, ``sapling_component``, are removed), optionally
 ``cloud_earth.ply`` via ``T_E_frame``, and ``export.json`` (``n_points, bbox, frame, epsg``, …). With
 ``ground=MAP`` (a LiDAR map in the run's frame) the points under its ground are dropped first and
-``ground_z`` under the sapling is recorded (the pipeline measures the height above it).
+``ground_z`` under the sapling is recorded (the pipeline measures the height above it): the plane through the
+map's ground returns around the stem base, read at the stem (:func:`sapling_jax.geometry.ground.local_ground`;
+the lower envelope that crops the floaters lies 2σ + slope × 1.5 cells under the ground).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from sapling_jax.geometry.ground import GroundGrid, ground_grid
+from sapling_jax.geometry.ground import GroundGrid, ground_grid, local_ground
 from sapling_jax.io import Cloud, InputError, read_cloud, write_cloud, write_json
 from sapling_jax.nerf.data import scaled_frames
 from sapling_jax.nerf.export import (
@@ -26,6 +28,7 @@ from sapling_jax.nerf.export import (
     drop_below_ground,
     isolate_sapling,
     remove_outliers,
+    stem_base,
     to_frame,
 )
 from sapling_jax.nerf.trained import TrainedField, load_trained
@@ -85,14 +88,34 @@ def check_settings(cfg: DictConfig) -> None:
         raise InputError(None, f"export: multiview.max_see_through must be in (0, 1] (1 = off), got {see}")
 
 
-def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> GroundGrid:
-    """The ground grid under the sapling box (grown by 1 m) from the map cloud at ``path``, in local coordinates."""
+def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> tuple[GroundGrid, np.ndarray]:
+    """The ground grid under the sapling box (grown by 1 m) from the map cloud at ``path``, and the map points it
+    was built from, in local coordinates."""
     xyz = read_cloud(path).xyz - offset
     lo, hi = np.asarray(aabb, np.float64)[0] - 1.0, np.asarray(aabb, np.float64)[1] + 1.0
     near = xyz[np.all((xyz[:, :2] >= lo[:2]) & (xyz[:, :2] <= hi[:2]), axis=1)]
     if len(near) < 10:
         raise InputError(path, f"only {len(near)} map points around the sapling box: is the map in the run's frame?")
-    return ground_grid(near, cell_m)
+    return ground_grid(near, cell_m), near
+
+
+def ground_record(local: Cloud, map_points: np.ndarray, ground: GroundGrid, aabb, offset: np.ndarray,
+                  cfg: DictConfig) -> dict:
+    """``ground_z`` (frame coordinates) at the exported stem's base, how it was found, and the lower envelope's
+    height there for comparison. The stem base (:func:`stem_base`) is looked for above the plane fitted at the
+    box centre, not above the envelope: on a slope the envelope lies so low (~9 cm at 0.1) that the ground itself
+    would pass for the stem; the box centre stands in where no stem is found."""
+    aabb = np.asarray(aabb, np.float64)
+    centre = 0.5 * (aabb[0, :2] + aabb[1, :2])
+    sc = cfg.get("sapling_component") or {}
+    at_centre = local_ground(map_points, centre, ground)
+    stem = stem_base(local.xyz, centre, float(sc.get("axis_radius_m", 0.1)), at_centre,
+                     float(sc.get("ground_band_m", 0.08)))
+    at = local.xyz[stem, :2] if stem is not None else centre
+    lg = local_ground(map_points, at, ground) if stem is not None else at_centre
+    return {"ground_z": lg.z + float(offset[2]), "ground_method": lg.method,
+            "ground_at": ("stem base" if stem is not None else "box centre"), "ground_xy": (at + offset[:2]).tolist(),
+            "ground_envelope_z": float(ground.height_at(at[None])[0]) + float(offset[2])}
 
 
 def _app():
@@ -110,9 +133,9 @@ def _app():
             frames = load_frames(cfg.data if cfg.data is not None else tf.cfg.data.path)
             frames_train = scaled_frames(split_frames(frames, int(tf.cfg.data.holdout_every))[0],
                                          int(tf.cfg.data.downscale))
-        ground = None
+        ground, map_points = None, None
         if cfg.get("ground") is not None:  # a LiDAR map in the run's frame, e.g. the merged map in M1
-            ground = map_ground(Path(cfg.ground), np.asarray(s["offset"], np.float64), tf.scene.aabb,
+            ground, map_points = map_ground(Path(cfg.ground), np.asarray(s["offset"], np.float64), tf.scene.aabb,
                              float(cfg.get("ground_cell_m", 0.25)))
         local = export_cloud(tf, cfg, frames_train, ground)
         if len(local) == 0:
@@ -129,10 +152,9 @@ def _app():
             write_cloud(out / "cloud_earth.ply", earth)
             summary.update(epsg=s["epsg"], earth_cloud="cloud_earth.ply",
                            earth_bbox=[earth.xyz.min(0), earth.xyz.max(0)])
-        if ground is not None:  # the ground under the sapling (box centre), for the height trait
-            centre = 0.5 * (np.asarray(tf.scene.aabb)[0] + np.asarray(tf.scene.aabb)[1])
+        if ground is not None:  # the ground at the stem base (else the box centre), for the height trait
             summary.update(ground=str(cfg.ground), ground_tol=float(cfg.ground_tol),
-                           ground_z=float(ground.height_at(centre[None, :2])[0] + np.asarray(s["offset"])[2]))
+                           **ground_record(local, map_points, ground, tf.scene.aabb, np.asarray(s["offset"]), cfg))
         write_json(out / "export.json", summary)
         print(f"exported {len(cloud)} points in frame {s['frame'] or '?'} -> {out / 'cloud.ply'}")
 

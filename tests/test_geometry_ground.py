@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sapling_jax.geometry import ground_grid
+from sapling_jax.geometry import ground_grid, local_ground
 from sapling_jax.io import Cloud
 from sapling_jax.nerf.export import drop_below_ground
 
@@ -44,3 +44,57 @@ def test_points_under_the_ground_are_dropped_and_the_rest_kept():
     kept = drop_below_ground(Cloud(np.concatenate([above, below])), g, tol=0.05)
     assert len(kept) == len(above)
     np.testing.assert_array_equal(np.sort(kept.xyz[:, 2]), np.sort(above[:, 2]))
+
+
+def test_local_ground_is_unbiased_where_the_envelope_reads_low():
+    """The height trait's ground: the envelope sits ~2σ + slope × 1.5 cells under the terrain; the plane through
+    the ground returns around a point is within millimetres of it, at the trunk and beside the bush too."""
+    rng = np.random.default_rng(2)
+    xyz = _map(rng)
+    g = ground_grid(xyz, cell_m=0.25)
+    q = rng.uniform(-2.0, 2.0, (40, 2))
+    envelope = g.height_at(q) - _terrain(q)
+    local = np.array([local_ground(xyz, p, g).z for p in q]) - _terrain(q)
+    assert np.median(envelope) < -0.03  # the bias this replaces
+    assert np.max(np.abs(local)) < 0.008 and abs(np.median(local)) < 0.002
+    at_trunk = local_ground(xyz, np.zeros(2), g)
+    assert abs(at_trunk.z - _terrain(np.zeros((1, 2)))[0]) < 0.005 and "plane" in at_trunk.method
+    assert 0.005 <= at_trunk.rms_m < 0.02 and at_trunk.n_points >= 30
+    beside = np.array([[0.3, -0.2]])  # the plane carries the slope a few decimetres away
+    assert abs(at_trunk.height_at(beside)[0] - _terrain(beside)[0]) < 0.01
+
+
+def test_local_ground_grows_its_disc_then_falls_back_to_the_envelope():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-3, 3, (4000, 2))  # sparse: ~110 returns / m²
+    xyz = np.c_[xy, _terrain(xy) + rng.normal(0, 0.01, len(xy))]
+    lg = local_ground(xyz, np.array([0.5, 0.5]), radius_m=0.1)
+    assert lg.radius_m > 0.1 and lg.n_points >= 30
+    assert abs(lg.z - _terrain(np.array([[0.5, 0.5]]))[0]) < 0.008
+    few = xyz[np.linalg.norm(xyz[:, :2] - [2.0, 2.0], axis=1) < 0.15]  # a handful of returns only
+    lg = local_ground(np.concatenate([few, [[np.nan, 0.0, 0.0]]]), np.array([2.0, 2.0]))
+    assert "lower envelope" in lg.method and "too few" in lg.method and np.isfinite(lg.z)
+
+
+def test_the_export_records_the_ground_at_the_stem_base_in_frame_coordinates():
+    """``export.json``'s ``ground_z`` (the height trait's ground) is the terrain at the exported stem, 7 cm off
+    the box centre here, plus the frame offset; the envelope's height is recorded beside it, lower."""
+    from omegaconf import OmegaConf
+
+    from experiments.export import ground_record
+
+    rng = np.random.default_rng(4)
+    xyz = _map(rng)
+    offset = np.array([600_000.0, 5_700_000.0, 80.0])  # UTM-like frame origin
+    stem_xy = np.array([0.07, 0.0])
+    xy = rng.uniform(-0.6, 0.6, (3000, 2))
+    z = rng.uniform(0.0, 1.0, 400)
+    stem = np.c_[stem_xy + rng.normal(0, 0.005, (400, 2)), _terrain(np.tile(stem_xy, (400, 1))) + z]
+    local = Cloud(np.concatenate([np.c_[xy, _terrain(xy)], stem]))
+    g = ground_grid(xyz, cell_m=0.25)
+    rec = ground_record(local, xyz, g, [[-0.7, -0.7, -0.2], [0.7, 0.7, 1.2]], offset, OmegaConf.create({}))
+    truth = _terrain(stem_xy[None])[0] + offset[2]
+    assert rec["ground_at"] == "stem base"
+    assert np.abs(np.asarray(rec["ground_xy"]) - offset[:2] - stem_xy).max() < 0.02
+    assert abs(rec["ground_z"] - truth) < 0.006 and rec["ground_envelope_z"] < rec["ground_z"] - 0.01
+    assert rec["ground_method"].startswith("plane")

@@ -6,7 +6,7 @@ first, Sim(3) tangents ``(rho, phi, sigma)`` with ``s = e^sigma``. JAX versions 
 Knows no files.
 """
 
-from sapling_jax.geometry.ground import GroundGrid, ground_grid
+from sapling_jax.geometry.ground import GroundGrid, LocalGround, ground_grid, local_ground
 from sapling_jax.geometry.interpolate import interpolate_poses
 from sapling_jax.geometry.lines import nearest_point_to_lines
 from sapling_jax.geometry.quaternion import (
@@ -55,11 +55,13 @@ from sapling_jax.geometry.umeyama import DegenerateError, robust_umeyama, umeyam
 __all__ = [
     "DegenerateError",
     "GroundGrid",
+    "LocalGround",
     "R_to_quat_wxyz",
     "R_to_quat_xyzw",
     "ground_grid",
     "hat",
     "interpolate_poses",
+    "local_ground",
     "make_T",
     "nearest_point_to_lines",
     "quat_canonical_xyzw",

@@ -1,9 +1,15 @@
-"""The ground under a sapling from a LiDAR map: a lower-envelope height grid ``z_g(x, y)``.
+"""The ground under a sapling from a LiDAR map: a lower-envelope height grid ``z_g(x, y)`` and, for the
+height trait, an unbiased local ground height ``z_0`` at the stem.
 
-Per ``cell_m`` square the ``percentile``-th height of the map points in it, then the minimum over each
+Envelope: per ``cell_m`` square the ``percentile``-th height of the map points in it, then the minimum over each
 3 × 3 block of cells (a cell whose lowest returns are foliage — under a dense crown — takes its lower
 neighbour's ground), empty cells filled from the nearest filled one. The ground is opaque, so a
 reconstruction has nothing below it: points under ``z_g − tol`` are floaters.
+
+The envelope lies under the ground by design: the 2nd percentile of returns with range noise ``σ`` sits ≈ 2σ
+low, and the 3 × 3 minimum takes the lowest cell up to 1.5 cells away (on a slope ``s``: ≈ 1.5 s·cell lower).
+A height measured from it reads high by as much (demo: 2.6–3.8 cm). :func:`local_ground` fits a plane to the
+ground returns around the stem instead and reads it at the stem.
 """
 
 from __future__ import annotations
@@ -28,6 +34,63 @@ class GroundGrid:
         i = np.clip(ij[:, 0], 0, self.z.shape[0] - 1)
         j = np.clip(ij[:, 1], 0, self.z.shape[1] - 1)
         return self.z[i, j]
+
+
+@dataclass
+class LocalGround:
+    """Ground height ``z`` at ``xy`` from the plane ``z + gradient · (p − xy)`` fitted to the map's ground returns
+    around it (zero gradient where the envelope stood in)."""
+
+    z: float
+    method: str
+    n_points: int  # ground returns the plane was fitted to
+    radius_m: float  # disc they were taken from
+    rms_m: float  # robust spread of their residuals (MAD × 1.4826)
+    xy: tuple[float, float] = (0.0, 0.0)
+    gradient: tuple[float, float] = (0.0, 0.0)
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """The plane's height at points ``xy`` (N, ≥2), like :meth:`GroundGrid.height_at`."""
+        d = np.asarray(xy, np.float64)[:, :2] - np.asarray(self.xy)
+        return self.z + d @ np.asarray(self.gradient)
+
+
+def local_ground(xyz: np.ndarray, xy: np.ndarray, grid: GroundGrid | None = None, radius_m: float = 0.5,
+                 band_m: float = 0.15, min_points: int = 30, max_radius_m: float = 2.0,
+                 rounds: int = 3) -> LocalGround:
+    """Ground height ``z_0`` at ``xy`` (2,) from the map points ``xyz`` (N, 3).
+
+    The returns within ``radius_m`` of ``xy`` (the disc grown ×1.5 up to ``max_radius_m`` until ``min_points``
+    qualify) that lie less than ``band_m`` above the lower envelope ``grid`` (built from ``xyz`` when None) are
+    ground candidates; the plane ``z = z_0 + a (x − x_0) + b (y − y_0)`` is fitted to them by least squares and
+    refitted ``rounds`` times on the returns within ``3 σ̂`` of it (``σ̂``: MAD of the residuals, ≥ 5 mm), which
+    drops the stem, low foliage and stray returns the band let in. With too few returns even in the largest disc,
+    the envelope's height is returned and the method says so."""
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    xyz = xyz[np.isfinite(xyz).all(axis=1)]
+    xy = np.asarray(xy, np.float64).reshape(2)
+    grid = grid if grid is not None else ground_grid(xyz)
+    d = np.linalg.norm(xyz[:, :2] - xy, axis=1)
+    candidate = xyz[:, 2] < grid.height_at(xyz) + band_m
+    r = radius_m
+    while (use := candidate & (d <= r)).sum() < min_points and r < max_radius_m:
+        r = min(r * 1.5, max_radius_m)
+    if use.sum() < min_points:
+        z = float(grid.height_at(xy[None])[0])
+        return LocalGround(z, f"lower envelope ({int(use.sum())} ground returns within {r:g} m: too few for a plane)",
+                           int(use.sum()), r, float("nan"), (float(xy[0]), float(xy[1])))
+    pts = xyz[use]
+    A = np.c_[np.ones(len(pts)), pts[:, :2] - xy]
+    inlier = np.ones(len(pts), dtype=bool)
+    for _ in range(rounds + 1):
+        coef = np.linalg.lstsq(A[inlier], pts[inlier, 2], rcond=None)[0]
+        res = pts[:, 2] - A @ coef
+        sigma = max(1.4826 * float(np.median(np.abs(res[inlier]))), 0.005)
+        inlier = np.abs(res) <= 3.0 * sigma
+    method = (f"plane through {int(inlier.sum())} ground returns within {r:g} m (<= {band_m:g} m above the lower "
+              f"envelope, 3 sigma trimmed)")
+    return LocalGround(float(coef[0]), method, int(inlier.sum()), r, sigma, (float(xy[0]), float(xy[1])),
+                       (float(coef[1]), float(coef[2])))
 
 
 def ground_grid(xyz: np.ndarray, cell_m: float = 0.25, percentile: float = 2.0) -> GroundGrid:

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sapling_jax.geometry.ground import GroundGrid, ground_grid
+from sapling_jax.geometry.ground import GroundGrid, LocalGround, ground_grid
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.frames import Frames
 
@@ -247,11 +247,11 @@ def keep_sapling(cloud: Cloud, centre_xy: np.ndarray, eps: float = 0.05, axis_ra
     return cloud.select(np.flatnonzero(keep))
 
 
-def stem_base(xyz: np.ndarray, centre_xy: np.ndarray, axis_radius: float = 0.1, ground: GroundGrid | None = None,
-              band: float = 0.08, cell_m: float = 0.25) -> int | None:
-    """Index of the lowest point more than ``band`` above the ground ``z_g(x, y)`` (``ground``, else the cloud's
-    lower envelope) within ``axis_radius`` of the vertical axis through ``centre_xy``: the stem leaving the
-    ground at the box centre (the dome is walked around it). None where no point is that close."""
+def stem_base(xyz: np.ndarray, centre_xy: np.ndarray, axis_radius: float = 0.1,
+              ground: GroundGrid | LocalGround | None = None, band: float = 0.08, cell_m: float = 0.25) -> int | None:
+    """Index of the lowest point more than ``band`` above the ground ``z_g(x, y)`` (``ground``: a grid or a local
+    plane, else the cloud's lower envelope) within ``axis_radius`` of the vertical axis through ``centre_xy``: the
+    stem leaving the ground at the box centre (the dome is walked around it). None where no point is that close."""
     if len(xyz) == 0:
         return None
     z_g = (ground if ground is not None else ground_grid(xyz, cell_m)).height_at(xyz)
