@@ -10,13 +10,13 @@ import pytest
 from jax.test_util import check_grads
 from scipy.interpolate import RegularGridInterpolator
 
-from sapling_jax.io.cameras import CameraModel
+from sapling_jax.io.cameras import CameraModel, undistort
 from sapling_jax.io.cameras import distort as _distort
 from sapling_jax.nerf.field import trunc_exp
 from sapling_jax.nerf.hash_encoding import HashGridSpec, encode, init_tables
 from sapling_jax.nerf.losses import distortion, packed_distortion
 from sapling_jax.nerf.occupancy import init_grid, lookup, update_grid
-from sapling_jax.nerf.rays import pixel_directions, ray_box, undistort_normalized
+from sapling_jax.nerf.rays import pixel_directions, ray_box
 from sapling_jax.nerf.render import (
     composite,
     packed_composite,
@@ -338,7 +338,7 @@ def test_undistortion_inverts_opencv_model():
     for model, k in (("OPENCV", np.array([-0.1, 0.02, 0.003, -0.002])),
                      ("OPENCV_FISHEYE", np.array([0.05, -0.01, 0.002, 0.0]))):
         xd, yd = _distort(x, y, model, k)
-        ux, uy = undistort_normalized(xd, yd, model, k)
+        ux, uy = undistort(xd, yd, model, k)
         np.testing.assert_allclose(ux, x, atol=1e-7)
         np.testing.assert_allclose(uy, y, atol=1e-7)
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from sapling_jax.io import CameraModel
-from sapling_jax.synth.camera import distort, make_light, pixel_rays, render
+from sapling_jax.io.cameras import distort, pixel_rays
+from sapling_jax.synth.camera import make_light, render
 from sapling_jax.synth.mesh import GROUND, TriMesh
 from sapling_jax.synth.scene import Scene
 
@@ -21,7 +22,7 @@ CAM = CameraModel(48, 36, 30.0, 31.0, 24.3, 17.8, "OPENCV", np.array([-0.08, 0.0
 def test_pixel_rays_invert_the_distortion():
     uv = np.stack(np.meshgrid(np.arange(CAM.width) + 0.5, np.arange(CAM.height) + 0.5), -1)
     x = pixel_rays(CAM)[..., :2]
-    back = distort(CAM, x) * [CAM.fx, CAM.fy] + [CAM.cx, CAM.cy]
+    back = np.stack(distort(x[..., 0], x[..., 1], CAM.model, CAM.dist), -1) * [CAM.fx, CAM.fy] + [CAM.cx, CAM.cy]
     assert np.abs(back - uv).max() < 1e-6
 
 

@@ -66,6 +66,40 @@ def distort(x: np.ndarray, y: np.ndarray, model: str, k: np.ndarray) -> tuple[np
     return xd, yd
 
 
+def undistort(xd: np.ndarray, yd: np.ndarray, model: str, k: np.ndarray,
+              iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Invert :func:`distort`: normalised coordinates ``x, y`` whose distortion is ``xd, yd``, by Newton steps
+    (numeric Jacobian)."""
+    if model == "PINHOLE" or len(k) == 0 or not np.any(k):
+        return xd, yd
+    x, y = xd.copy(), yd.copy()
+    eps = 1e-7
+    for _ in range(iterations):
+        fx, fy = distort(x, y, model, k)
+        ex, ey = fx - xd, fy - yd
+        ax, ay = distort(x + eps, y, model, k)
+        bx, by = distort(x, y + eps, model, k)
+        j00, j10 = (ax - fx) / eps, (ay - fy) / eps
+        j01, j11 = (bx - fx) / eps, (by - fy) / eps
+        det = j00 * j11 - j01 * j10
+        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+        x = x - (j11 * ex - j01 * ey) / det
+        y = y - (-j10 * ex + j00 * ey) / det
+    return x, y
+
+
+def pixel_rays(camera: CameraModel, uv: np.ndarray | None = None) -> np.ndarray:
+    """Camera-frame directions ``(x, y, 1)`` (..., 3) of the pixels ``uv`` (..., 2), by default every pixel centre
+    ``(u + ½, v + ½)`` as an (H, W, 3) grid: the pixels undistorted to normalised coordinates."""
+    if uv is None:
+        u, v = np.meshgrid(np.arange(camera.width) + 0.5, np.arange(camera.height) + 0.5)
+        uv = np.stack([u, v], -1)
+    uv = np.asarray(uv, np.float64)
+    x, y = undistort((uv[..., 0] - camera.cx) / camera.fx, (uv[..., 1] - camera.cy) / camera.fy,
+                     camera.model, camera.dist)
+    return np.stack([x, y, np.ones_like(x)], -1)
+
+
 def project(points: np.ndarray, camera: CameraModel, T_local_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pixel coordinates ``(N, 2)`` (distorted, pixel centres at ``+½``) of ``points`` (N, 3) in the frame of
     ``T_local_cam``, and their camera-frame ``z`` (N,)."""

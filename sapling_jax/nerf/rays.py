@@ -1,9 +1,10 @@
 """Camera rays: per-pixel camera-frame directions (undistorted, host side) and rays in the local frame.
 
-For an OpenCV camera the pixel centre ``(u + ½, v + ½)`` is undistorted to normalised coordinates
-``(x, y)`` and gives the camera-frame direction ``d_c = (x, y, 1)``. A pose ``T_local_cam = [R | t]``
-turns it into the ray ``o = t``, ``d = R d_c / ‖R d_c‖`` (done on the device, inside the jitted step,
-so gradients reach learnable poses). ``ray_box`` is the slab test giving near/far inside the box.
+For an OpenCV camera the pixel centre ``(u + ½, v + ½)`` is undistorted to normalised coordinates ``(x, y)``
+(:func:`sapling_jax.io.cameras.pixel_rays`, shared with the synthetic renderer) and gives the camera-frame
+direction ``d_c = (x, y, 1)``. A pose ``T_local_cam = [R | t]`` turns it into the ray ``o = t``,
+``d = R d_c / ‖R d_c‖`` (done on the device, inside the jitted step, so gradients reach learnable poses).
+``ray_box`` is the slab test giving near/far inside the box.
 """
 
 from __future__ import annotations
@@ -11,37 +12,12 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from sapling_jax.io.cameras import CameraModel, distort
-
-
-def undistort_normalized(xd: np.ndarray, yd: np.ndarray, model: str, dist: np.ndarray,
-                         iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
-    """Invert the OpenCV / fisheye distortion of normalised coordinates by Newton steps (numeric Jacobian)."""
-    if model == "PINHOLE" or len(dist) == 0 or not np.any(dist):
-        return xd, yd
-    x, y = xd.copy(), yd.copy()
-    eps = 1e-7
-    for _ in range(iterations):
-        fx, fy = distort(x, y, model, dist)
-        ex, ey = fx - xd, fy - yd
-        ax, ay = distort(x + eps, y, model, dist)
-        bx, by = distort(x, y + eps, model, dist)
-        j00, j10 = (ax - fx) / eps, (ay - fy) / eps
-        j01, j11 = (bx - fx) / eps, (by - fy) / eps
-        det = j00 * j11 - j01 * j10
-        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
-        x = x - (j11 * ex - j01 * ey) / det
-        y = y - (-j10 * ex + j00 * ey) / det
-    return x, y
+from sapling_jax.io.cameras import CameraModel, pixel_rays
 
 
 def pixel_directions(camera: CameraModel) -> np.ndarray:
     """``(H·W, 3)`` float32 camera-frame directions ``(x, y, 1)`` of the pixel centres, row-major."""
-    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
-    xd = (u.ravel() + 0.5 - camera.cx) / camera.fx
-    yd = (v.ravel() + 0.5 - camera.cy) / camera.fy
-    x, y = undistort_normalized(xd, yd, camera.model, camera.dist)
-    return np.stack([x, y, np.ones_like(x)], axis=-1).astype(np.float32)
+    return pixel_rays(camera).reshape(-1, 3).astype(np.float32)
 
 
 def rays_from_poses(R: jnp.ndarray, t: jnp.ndarray, d_cam: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:

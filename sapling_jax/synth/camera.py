@@ -2,7 +2,7 @@
 
 Pixel rays follow the OpenCV model with the COLMAP / nerfstudio pixel convention (the centre of pixel
 ``(i, j)`` is at ``(u, v) = (i + 0.5, j + 0.5)``): a pixel is
-undistorted by fixed-point iteration of ``x_d = x·(1 + k1 r² + k2 r⁴) + tangential(p1, p2)`` and the
+undistorted (:func:`sapling_jax.io.cameras.pixel_rays`, the one the NeRF casts its rays with) and the
 ray is ``(x, y, 1)`` in the camera frame (x right, y down, z forward). Shading: sun (Lambert, cast
 shadows by a shadow ray, light through leaves from behind) + sky ambient, procedural albedo texture,
 an exposure gain, optional motion blur (sub-frame poses averaged), sensor noise, sRGB-like gamma.
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sapling_jax.io import CameraModel, RigCalibration
+from sapling_jax.io.cameras import pixel_rays
 
 from .mesh import GROUND, LEAF, OTHER, WOOD
 from .scene import Scene
@@ -57,34 +58,6 @@ def make_rig(width: int, height: int, hfov_deg: float = 90.0) -> RigCalibration:
         for name in T
     }
     return RigCalibration(cams, T, {"device": "synthetic handheld (3 cameras + Hesai QT64-like LiDAR)"})
-
-
-def distort(cam: CameraModel, xy: np.ndarray) -> np.ndarray:
-    """OPENCV distortion of normalised coordinates (..., 2)."""
-    k1, k2, p1, p2 = (list(cam.dist) + [0.0] * 4)[:4]
-    x, y = xy[..., 0], xy[..., 1]
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2 * r2
-    return np.stack(
-        [
-            x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
-        ],
-        -1,
-    )
-
-
-def pixel_rays(cam: CameraModel, uv: np.ndarray | None = None) -> np.ndarray:
-    """Camera-frame ray directions ``(x, y, 1)`` of pixels ``uv`` (..., 2), default all (H, W)."""
-    if uv is None:
-        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
-        uv = np.stack([u, v], -1)
-    xd = np.stack([(uv[..., 0] - cam.cx) / cam.fx, (uv[..., 1] - cam.cy) / cam.fy], -1)
-    x = xd.copy()
-    if cam.model != "PINHOLE" and np.any(cam.dist):
-        for _ in range(20):  # fixed point x = xd - (distort(x) - x); converges fast for mild distortion
-            x = x - (distort(cam, x) - xd)
-    return np.concatenate([x, np.ones(x.shape[:-1] + (1,))], -1)
 
 
 @dataclass

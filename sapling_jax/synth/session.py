@@ -36,8 +36,9 @@ from sapling_jax.io import (
     write_trajectory,
     write_transforms_json,
 )
+from sapling_jax.io.cameras import pixel_rays
 
-from .camera import make_light, pixel_rays, render
+from .camera import make_light, render
 from .earth import EarthAnchor
 from .gnss import canopy_cover, simulate_gnss
 from .lidar import spinning_scan
