@@ -7,4 +7,6 @@ defaults:
 
 cloud: ???          # .ply .pcd .xyz .las .laz .e57
 name: null          # file name tag (default: the cloud's file stem)
+ground: null        # a LiDAR map in the cloud's frame: height above its ground at the stem (unless traits.ground_z)
+centre_xy: null     # [x, y] the stem is looked for about with ground= (default: the cloud's box centre)
 progress: true

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from sapling_jax.geometry.ground import GroundGrid, ground_grid, local_ground
+from sapling_jax.geometry.ground import GroundGrid, ground_at_stem, ground_grid
 from sapling_jax.io import Cloud, InputError, read_cloud, write_cloud, write_json
 from sapling_jax.nerf.data import scaled_frames
 from sapling_jax.nerf.export import (
@@ -28,7 +28,6 @@ from sapling_jax.nerf.export import (
     drop_below_ground,
     isolate_sapling,
     remove_outliers,
-    stem_base,
     to_frame,
 )
 from sapling_jax.nerf.trained import TrainedField, load_trained
@@ -101,20 +100,16 @@ def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> tuple[Gro
 
 def ground_record(local: Cloud, map_points: np.ndarray, ground: GroundGrid, aabb, offset: np.ndarray,
                   cfg: DictConfig) -> dict:
-    """``ground_z`` (frame coordinates) at the exported stem's base, how it was found, and the lower envelope's
-    height there for comparison. The stem base (:func:`stem_base`) is looked for above the plane fitted at the
-    box centre, not above the envelope: on a slope the envelope lies so low (~9 cm at 0.1) that the ground itself
-    would pass for the stem; the box centre stands in where no stem is found."""
+    """``ground_z`` (frame coordinates) at the exported stem's base (:func:`ground_at_stem`; the box centre where
+    no stem is found), how it was found, and the lower envelope's height there for comparison."""
     aabb = np.asarray(aabb, np.float64)
     centre = 0.5 * (aabb[0, :2] + aabb[1, :2])
     sc = cfg.get("sapling_component") or {}
-    at_centre = local_ground(map_points, centre, ground)
-    stem = stem_base(local.xyz, centre, float(sc.get("axis_radius_m", 0.1)), at_centre,
-                     float(sc.get("ground_band_m", 0.08)))
-    at = local.xyz[stem, :2] if stem is not None else centre
-    lg = local_ground(map_points, at, ground) if stem is not None else at_centre
+    lg, at_stem = ground_at_stem(local.xyz, map_points, centre, ground, float(sc.get("axis_radius_m", 0.1)),
+                                 float(sc.get("ground_band_m", 0.08)))
+    at = np.asarray(lg.xy)
     return {"ground_z": lg.z + float(offset[2]), "ground_method": lg.method,
-            "ground_at": ("stem base" if stem is not None else "box centre"), "ground_xy": (at + offset[:2]).tolist(),
+            "ground_at": "stem base" if at_stem else "box centre", "ground_xy": (at + offset[:2]).tolist(),
             "ground_envelope_z": float(ground.height_at(at[None])[0]) + float(offset[2])}
 
 

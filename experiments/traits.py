@@ -7,6 +7,11 @@ the root: what ``change before_traits=DIR`` reads back), ``topology-<name>.ply``
 ``rest-region-<name>.pcd``, ``leaf-density-kde-<name>.png`` and ``traits-<name>.png`` (skeleton, leaf, wood); and
 ``point-classes-<name>.npy`` (int8 per finite point of the cloud: 0 wood, 1 leaf, 2 ground), which ``change`` reads
 back to match skeletons against the other session's wood.
+
+Height is measured above ``traits.ground_z`` where given (the pipeline passes the NeRF export's), else with
+``ground=MAP`` (a LiDAR map in the cloud's frame) above the map's ground at the cloud's stem
+(:func:`sapling_jax.geometry.ground.ground_at_stem`, looked for about ``centre_xy``, default the cloud's box
+centre), else above the cloud's lowest point.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import numpy as np
 import open3d as o3d
 from omegaconf import DictConfig
 
+from sapling_jax.geometry.ground import ground_at_stem
 from sapling_jax.io import Cloud, InputError, atomic_path, read_cloud, write_cloud, write_figure, write_json
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.change import DELTA_KEYS, SessionTraits
@@ -121,12 +127,37 @@ def read_traits(folder: Path, n_points: int | None = None) -> SessionTraits:
                          np.asarray(prof["z_m"], float), np.asarray(prof["density"], float), record, wood)
 
 
+def map_ground(cloud_path: Path, map_path: Path, centre_xy=None) -> dict:
+    """``ground_z`` of the LiDAR map at ``map_path`` under the cloud at ``cloud_path``'s stem (same frame), with
+    ``ground_method``, ``ground_at`` and ``ground_xy``: what :func:`ground_at_stem` finds."""
+    xyz = read_cloud(cloud_path).xyz
+    xyz = xyz[np.all(np.isfinite(xyz), axis=1)]
+    if not len(xyz):
+        raise InputError(cloud_path, "no finite points")
+    origin = np.r_[xyz[:, :2].min(axis=0), 0.0]  # local coordinates: UTM-sized numbers stay out of the fits
+    xyz = xyz - origin
+    lo, hi = xyz[:, :2].min(axis=0) - 1.0, xyz[:, :2].max(axis=0) + 1.0
+    m = read_cloud(map_path).xyz - origin
+    near = m[np.all(np.isfinite(m), axis=1) & np.all((m[:, :2] >= lo) & (m[:, :2] <= hi), axis=1)]
+    if len(near) < 10:
+        raise InputError(map_path, f"only {len(near)} map points under the cloud {cloud_path.name}: is the map in "
+                                   "the cloud's frame?")
+    centre = 0.5 * (lo + hi) if centre_xy is None else np.asarray(centre_xy, np.float64)[:2] - origin[:2]
+    lg, at_stem = ground_at_stem(xyz, near, centre)
+    return {"ground_z": lg.z, "ground_method": lg.method, "ground_at": "stem base" if at_stem else "box centre",
+            "ground_xy": (np.asarray(lg.xy) + origin[:2]).tolist(), "ground": str(map_path)}
+
+
 @stage_app("traits")
 def main(cfg: DictConfig, out: Path) -> dict:
     path = Path(cfg.cloud)
     name = cfg.name or path.stem
-    cloud, traits = measure_file(path, to_container(cfg.traits), name, bool(cfg.progress))
-    summary = write_traits(out, cloud, traits, {"cloud": str(path), "config": to_container(cfg.traits)})
+    tcfg, extra = to_container(cfg.traits), {"cloud": str(path)}
+    if cfg.get("ground") is not None and tcfg.get("ground_z") is None:
+        extra.update(map_ground(path, Path(cfg.ground), cfg.get("centre_xy")))
+        tcfg["ground_z"] = extra["ground_z"]
+    cloud, traits = measure_file(path, tcfg, name, bool(cfg.progress))
+    summary = write_traits(out, cloud, traits, {**extra, "config": tcfg})
     log.info("%s: height %.3f m, bifurcations %d, LWR %.2f", name, traits.height.height_m,
              traits.accurate.bifurcations.deg3, traits.leaf_wood.lwr)
     return summary

@@ -98,3 +98,26 @@ def test_the_export_records_the_ground_at_the_stem_base_in_frame_coordinates():
     assert np.abs(np.asarray(rec["ground_xy"]) - offset[:2] - stem_xy).max() < 0.02
     assert abs(rec["ground_z"] - truth) < 0.006 and rec["ground_envelope_z"] < rec["ground_z"] - 0.01
     assert rec["ground_method"].startswith("plane")
+
+
+def test_the_traits_stage_reads_the_map_ground_at_a_tls_columns_stem(tmp_path):
+    """A TLS-like column on the slope (ground all around the stem, 7 cm off the column's centre) in UTM-sized
+    coordinates: ``traits ground=MAP`` reads the map's ground at the stem, within 6 mm, where the column's lowest
+    point (the old "cloud's base") lies > 5 cm under it."""
+    from experiments.traits import map_ground
+    from sapling_jax.io import write_cloud
+
+    rng = np.random.default_rng(5)
+    offset = np.array([600_000.0, 5_700_000.0, 80.0])
+    stem_xy = np.array([0.07, 0.0])
+    xy = rng.uniform(-0.8, 0.8, (6000, 2))
+    stem = np.c_[stem_xy + rng.normal(0, 0.005, (400, 2)), _terrain(np.tile(stem_xy, (400, 1)))
+                 + rng.uniform(0.0, 1.0, 400)]
+    column = np.concatenate([np.c_[xy, _terrain(xy) + rng.normal(0, 0.003, len(xy))], stem]) + offset
+    write_cloud(tmp_path / "tls.ply", Cloud(column))
+    write_cloud(tmp_path / "map.ply", Cloud(_map(rng) + offset))
+    rec = map_ground(tmp_path / "tls.ply", tmp_path / "map.ply", offset[:2])
+    truth = _terrain(stem_xy[None])[0] + offset[2]
+    assert rec["ground_at"] == "stem base" and abs(rec["ground_z"] - truth) < 0.006
+    assert np.abs(np.asarray(rec["ground_xy"]) - offset[:2] - stem_xy).max() < 0.02
+    assert column[:, 2].min() < truth - 0.05  # what the height was measured from before

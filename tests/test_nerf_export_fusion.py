@@ -183,9 +183,9 @@ def test_a_stem_short_of_the_ground_is_the_sapling_not_a_floater_above_the_groun
     the largest component and the whole sapling (stem and crown, 4800 of 25 000 points) lay "above" it. With
     the stem found at the box centre (``stem_base``) the sapling is kept and a sheet above its crown still
     dropped; by the largest component alone (the old rule) the sapling went with the sheet."""
-    from sapling_jax.geometry.ground import GroundGrid
+    from sapling_jax.geometry.ground import GroundGrid, stem_base
     from sapling_jax.io import Cloud
-    from sapling_jax.nerf.export import drop_floaters_above, stem_base
+    from sapling_jax.nerf.export import drop_floaters_above
 
     rng = np.random.default_rng(3)
     ground = np.column_stack([rng.uniform(-0.8, 0.8, (6000, 2)), rng.normal(0.0, 0.002, 6000)])

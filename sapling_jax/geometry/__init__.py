@@ -6,7 +6,7 @@ first, Sim(3) tangents ``(rho, phi, sigma)`` with ``s = e^sigma``. JAX versions 
 Knows no files.
 """
 
-from sapling_jax.geometry.ground import GroundGrid, LocalGround, ground_grid, local_ground
+from sapling_jax.geometry.ground import GroundGrid, LocalGround, ground_at_stem, ground_grid, local_ground, stem_base
 from sapling_jax.geometry.interpolate import interpolate_poses
 from sapling_jax.geometry.lines import nearest_point_to_lines
 from sapling_jax.geometry.quaternion import (
@@ -58,6 +58,7 @@ __all__ = [
     "LocalGround",
     "R_to_quat_wxyz",
     "R_to_quat_xyzw",
+    "ground_at_stem",
     "ground_grid",
     "hat",
     "interpolate_poses",
@@ -91,6 +92,7 @@ __all__ = [
     "so3_left_jacobian_inv",
     "so3_log",
     "so3_project",
+    "stem_base",
     "umeyama",
     "vee",
     "wxyz_to_xyzw",

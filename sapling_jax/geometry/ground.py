@@ -8,8 +8,9 @@ reconstruction has nothing below it: points under ``z_g − tol`` are floaters.
 
 The envelope lies under the ground by design: the 2nd percentile of returns with range noise ``σ`` sits ≈ 2σ
 low, and the 3 × 3 minimum takes the lowest cell up to 1.5 cells away (on a slope ``s``: ≈ 1.5 s·cell lower).
-A height measured from it reads high by as much (demo: 2.6–3.8 cm). :func:`local_ground` fits a plane to the
-ground returns around the stem instead and reads it at the stem.
+A height measured from it reads high by as much (demo: 2.5–4.0 cm). :func:`local_ground` fits a plane to the
+ground returns around the stem instead and reads it at the stem; :func:`stem_base` finds the stem's lowest point
+above a ground and :func:`ground_at_stem` puts the two together for a sapling's cloud over a LiDAR map.
 """
 
 from __future__ import annotations
@@ -115,3 +116,31 @@ def ground_grid(xyz: np.ndarray, cell_m: float = 0.25, percentile: float = 2.0) 
         _, (ii, jj) = ndimage.distance_transform_edt(empty, return_indices=True)
         z = z[ii, jj]
     return GroundGrid(origin, float(cell_m), z)
+
+
+def stem_base(xyz: np.ndarray, centre_xy: np.ndarray, axis_radius: float = 0.1,
+              ground: GroundGrid | LocalGround | None = None, band: float = 0.08, cell_m: float = 0.25) -> int | None:
+    """Index of the lowest point more than ``band`` above the ground ``z_g(x, y)`` (``ground``: a grid or a local
+    plane, else the cloud's lower envelope) within ``axis_radius`` of the vertical axis through ``centre_xy``: the
+    stem leaving the ground at the box centre (the dome is walked around it). None where no point is that close."""
+    if len(xyz) == 0:
+        return None
+    z_g = (ground if ground is not None else ground_grid(xyz, cell_m)).height_at(xyz)
+    r = np.linalg.norm(xyz[:, :2] - np.asarray(centre_xy, np.float64)[:2], axis=1)
+    near = np.flatnonzero((xyz[:, 2] > z_g + band) & (r <= axis_radius))
+    return int(near[np.argmin(xyz[near, 2])]) if len(near) else None
+
+
+def ground_at_stem(xyz: np.ndarray, map_xyz: np.ndarray, centre_xy: np.ndarray, grid: GroundGrid | None = None,
+                   axis_radius: float = 0.1, band: float = 0.08) -> tuple[LocalGround, bool]:
+    """The ground under a sapling's cloud ``xyz`` from the map points ``map_xyz`` (same frame): the plane
+    (:func:`local_ground`) at the stem's base, the stem (:func:`stem_base`) being looked for within
+    ``axis_radius`` of ``centre_xy`` above the plane fitted there — not above the envelope ``grid``, which on a
+    slope lies so low (~9 cm at 0.1) that the ground itself would pass for the stem. Returns the ground and
+    whether a stem was found (else it is the plane at ``centre_xy``); ``LocalGround.xy`` says where it was read."""
+    grid = grid if grid is not None else ground_grid(map_xyz)
+    at_centre = local_ground(map_xyz, centre_xy, grid)
+    stem = stem_base(np.asarray(xyz, np.float64), centre_xy, axis_radius, at_centre, band)
+    if stem is None:
+        return at_centre, False
+    return local_ground(map_xyz, np.asarray(xyz, np.float64)[stem, :2], grid), True

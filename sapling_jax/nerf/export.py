@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sapling_jax.geometry.ground import GroundGrid, LocalGround, ground_grid
+from sapling_jax.geometry.ground import GroundGrid, ground_grid, stem_base
 from sapling_jax.io.cloud import Cloud
 from sapling_jax.io.frames import Frames
 
@@ -245,19 +245,6 @@ def keep_sapling(cloud: Cloud, centre_xy: np.ndarray, eps: float = 0.05, axis_ra
     keep = np.ones(len(cloud), dtype=bool)
     keep[above] = seeds[label]
     return cloud.select(np.flatnonzero(keep))
-
-
-def stem_base(xyz: np.ndarray, centre_xy: np.ndarray, axis_radius: float = 0.1,
-              ground: GroundGrid | LocalGround | None = None, band: float = 0.08, cell_m: float = 0.25) -> int | None:
-    """Index of the lowest point more than ``band`` above the ground ``z_g(x, y)`` (``ground``: a grid or a local
-    plane, else the cloud's lower envelope) within ``axis_radius`` of the vertical axis through ``centre_xy``: the
-    stem leaving the ground at the box centre (the dome is walked around it). None where no point is that close."""
-    if len(xyz) == 0:
-        return None
-    z_g = (ground if ground is not None else ground_grid(xyz, cell_m)).height_at(xyz)
-    r = np.linalg.norm(xyz[:, :2] - np.asarray(centre_xy, np.float64)[:2], axis=1)
-    near = np.flatnonzero((xyz[:, 2] > z_g + band) & (r <= axis_radius))
-    return int(near[np.argmin(xyz[near, 2])]) if len(near) else None
 
 
 def drop_floaters_above(cloud: Cloud, eps: float = 0.03, gap: float = 0.0, box_top: float | None = None,

@@ -79,13 +79,15 @@ def tls_reference(run: PlotRun, plot: Path, sapling_id: str, truth_id: str | Non
     return folder / "tls.ply"
 
 
-def tls_traits(run: PlotRun, sapling_id: str, tls: Path, centre_M1) -> tuple[Path, str]:
+def tls_traits(run: PlotRun, sapling_id: str, tls: Path, centre_M1, lidar_map: Path | None = None
+               ) -> tuple[Path, str]:
     """The TLS reference's traits, measured once per sapling (every session's ``compare`` reuses them).
 
     The TLS scan holds the ground and its neighbours, so it is cut to the column
     (``tls_column.half_width_m``, ``tls_column.height_m``) about the sapling's centre in ``M1``, a box that
-    does not depend on any session's NeRF, and that cut goes through the ``traits`` stage. Returns the
-    ``traits.json`` path and the stage key.
+    does not depend on any session's NeRF, and that cut goes through the ``traits`` stage — with ``lidar_map``
+    its height above the map's ground at the stem, as the NeRF clouds' (the column's lowest point lies under
+    the stem's ground on a slope: +6 cm on the demo's s01). Returns the ``traits.json`` path and the stage key.
     """
     from sapling_jax.eval.cloud_metrics import reference_column
     from sapling_jax.io import read_cloud, write_cloud
@@ -110,7 +112,10 @@ def tls_traits(run: PlotRun, sapling_id: str, tls: Path, centre_M1) -> tuple[Pat
     key = config_key({"tls": fingerprint([tls]), "centre_xy": centre, "half_width_m": half, "height_m": height})
     run.outcomes.append(run_cached("tls_column", column, key, cut, force=run.force, log=log.info))
     folder = run.out / "map" / "tls_traits" / sapling_id
-    res = run.stage("traits", folder, [f"cloud={column / 'tls.ply'}", f"name={sapling_id}-tls"], upstream=[key])
+    args, inputs = [f"cloud={column / 'tls.ply'}", f"name={sapling_id}-tls"], []
+    if lidar_map is not None and lidar_map.exists():
+        args, inputs = [*args, f"ground={lidar_map}", f"centre_xy=[{centre[0]!r},{centre[1]!r}]"], [lidar_map]
+    res = run.stage("traits", folder, args, upstream=[key], inputs=inputs)
     return folder / "traits.json", res.key
 
 
@@ -161,7 +166,7 @@ def sapling(run: PlotRun, plot: Path, dome: dict, merged: dict, centre_M1=None) 
         tls = tls_reference(run, plot, sid, result["truth_id"], merged)
         if tls is not None and bool(run.cfg.get("compare_tls", True)):
             centre = dome.get("centre_M") if centre_M1 is None else centre_M1
-            ref_traits, ref_key = tls_traits(run, sid, tls, centre)
+            ref_traits, ref_key = tls_traits(run, sid, tls, centre, lidar_map)
             # the cloud's traits are the traits stage's: compare's box (the cloud's bounds + margin) holds all of it
             run.stage("compare", root / "compare_tls", [f"cloud={cloud}", f"reference={tls}", f"name={sid}-{session}",
                                                         f"cloud_traits={root / 'traits' / 'traits.json'}",
