@@ -121,3 +121,5 @@ def test_the_traits_stage_reads_the_map_ground_at_a_tls_columns_stem(tmp_path):
     assert rec["ground_at"] == "stem base" and abs(rec["ground_z"] - truth) < 0.006
     assert np.abs(np.asarray(rec["ground_xy"]) - offset[:2] - stem_xy).max() < 0.02
     assert column[:, 2].min() < truth - 0.05  # what the height was measured from before
+    own = map_ground(tmp_path / "tls.ply", tmp_path / "tls.ply", offset[:2])  # the scan as its own map
+    assert own["ground_at"] == "stem base" and abs(own["ground_z"] - truth) < 0.004
