@@ -72,6 +72,27 @@ def test_height_ignores_isolated_outliers_and_uses_given_ground():
     assert not h.inliers[-6:].any()
     assert abs(stem_height(xyz, ground_z=-0.25).height_m - 1.25) < 0.005
     assert "given ground" in stem_height(xyz, ground_z=0.0).method
+    assert "lowest point" in h.method  # a stem alone holds no ground: its base is the ground
+
+
+def test_height_of_a_column_on_a_slope_is_taken_above_its_own_ground_at_the_stem():
+    """A TLS-like column: a 1 m stem 12 cm off the column's centre on a 0.15 slope with ground all around it (3 mm
+    noise). The lowest point lies 12 cm downhill of the stem's ground; the cloud's own ground at the stem gives the
+    height within 5 mm. Cut to the stem alone, the same cloud is measured above its base."""
+    rng = np.random.default_rng(3)
+
+    def terrain(xy):
+        return 0.15 * xy[:, 0] + 0.05 * xy[:, 1]
+
+    stem_xy = np.array([0.12, -0.05])
+    xy = rng.uniform(-0.8, 0.8, (8000, 2))
+    ground = np.c_[xy, terrain(xy) + rng.normal(0, 0.003, len(xy))]
+    z0 = terrain(stem_xy[None])[0]
+    stem = cylinder((*stem_xy, z0), (*stem_xy, z0 + 1.0), 0.01, 0.003, rng)
+    h = stem_height(np.vstack([ground, stem]))
+    assert "own ground" in h.method and abs(h.height_m - 1.0) < 0.005
+    assert np.vstack([ground, stem])[:, 2].min() < z0 - 0.1  # what the height was measured from before
+    assert "lowest point" in stem_height(stem).method
 
 
 # ---------------------------------------------------------------- topology and bifurcations
