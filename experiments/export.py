@@ -20,7 +20,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from sapling_jax.geometry.ground import GroundGrid, ground_at_stem, ground_grid
-from sapling_jax.io import Cloud, InputError, read_cloud, write_cloud, write_json
+from sapling_jax.io import Cloud, InputError, read_map_near, write_cloud, write_json
 from sapling_jax.nerf.data import scaled_frames
 from sapling_jax.nerf.export import (
     density_cloud,
@@ -90,11 +90,8 @@ def check_settings(cfg: DictConfig) -> None:
 def map_ground(path: Path, offset: np.ndarray, aabb, cell_m: float) -> tuple[GroundGrid, np.ndarray]:
     """The ground grid under the sapling box (grown by 1 m) from the map cloud at ``path``, and the map points it
     was built from, in local coordinates."""
-    xyz = read_cloud(path).xyz - offset
-    lo, hi = np.asarray(aabb, np.float64)[0] - 1.0, np.asarray(aabb, np.float64)[1] + 1.0
-    near = xyz[np.all((xyz[:, :2] >= lo[:2]) & (xyz[:, :2] <= hi[:2]), axis=1)]
-    if len(near) < 10:
-        raise InputError(path, f"only {len(near)} map points around the sapling box: is the map in the run's frame?")
+    aabb = np.asarray(aabb, np.float64)
+    near = read_map_near(path, aabb[0, :2], aabb[1, :2], offset)
     return ground_grid(near, cell_m), near
 
 

@@ -25,7 +25,16 @@ import open3d as o3d
 from omegaconf import DictConfig
 
 from sapling_jax.geometry.ground import ground_at_stem
-from sapling_jax.io import Cloud, InputError, atomic_path, read_cloud, write_cloud, write_figure, write_json
+from sapling_jax.io import (
+    Cloud,
+    InputError,
+    atomic_path,
+    read_cloud,
+    read_map_near,
+    write_cloud,
+    write_figure,
+    write_json,
+)
 from sapling_jax.pipeline.app import stage_app, to_container
 from sapling_jax.traits.change import DELTA_KEYS, SessionTraits
 from sapling_jax.traits.measure import Traits, measure_traits
@@ -134,16 +143,23 @@ def map_ground(cloud_path: Path, map_path: Path, centre_xy=None) -> dict:
     xyz = xyz[np.all(np.isfinite(xyz), axis=1)]
     if not len(xyz):
         raise InputError(cloud_path, "no finite points")
+    if centre_xy is not None:
+        try:
+            centre_xy = np.asarray(list(centre_xy), np.float64)
+        except (TypeError, ValueError):
+            centre_xy = None
+        if centre_xy is None or centre_xy.shape != (2,) or not np.isfinite(centre_xy).all():
+            raise InputError(None, "traits: centre_xy must be [x, y] (two finite numbers)")
     origin = np.r_[xyz[:, :2].min(axis=0), 0.0]  # local coordinates: UTM-sized numbers stay out of the fits
     xyz = xyz - origin
-    lo, hi = xyz[:, :2].min(axis=0) - 1.0, xyz[:, :2].max(axis=0) + 1.0
-    m = read_cloud(map_path).xyz - origin
-    near = m[np.all(np.isfinite(m), axis=1) & np.all((m[:, :2] >= lo) & (m[:, :2] <= hi), axis=1)]
-    if len(near) < 10:
-        raise InputError(map_path, f"only {len(near)} map points under the cloud {cloud_path.name}: is the map in "
-                                   "the cloud's frame?")
-    centre = 0.5 * (lo + hi) if centre_xy is None else np.asarray(centre_xy, np.float64)[:2] - origin[:2]
+    lo, hi = xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0)
+    near = read_map_near(map_path, lo, hi, origin)
+    centre = 0.5 * (lo + hi) if centre_xy is None else centre_xy - origin[:2]
     lg, at_stem = ground_at_stem(xyz, near, centre)
+    base = float(xyz[:, 2].min())
+    if not base - 1.0 <= lg.z <= base + 1.0:  # a map in another frame can still hold points under the cloud
+        raise InputError(map_path, f"its ground under the cloud lies {lg.z - base:+.2f} m from the cloud's lowest "
+                                   f"point ({cloud_path.name}): is the map in the cloud's frame?")
     return {"ground_z": lg.z, "ground_method": lg.method, "ground_at": "stem base" if at_stem else "box centre",
             "ground_xy": (np.asarray(lg.xy) + origin[:2]).tolist(), "ground": str(map_path)}
 

@@ -123,3 +123,23 @@ def test_the_traits_stage_reads_the_map_ground_at_a_tls_columns_stem(tmp_path):
     assert column[:, 2].min() < truth - 0.05  # what the height was measured from before
     own = map_ground(tmp_path / "tls.ply", tmp_path / "tls.ply", offset[:2])  # the scan as its own map
     assert own["ground_at"] == "stem base" and abs(own["ground_z"] - truth) < 0.004
+
+
+def test_the_traits_stage_refuses_a_map_in_another_frame_and_a_bad_centre(tmp_path):
+    import pytest
+
+    from experiments.traits import map_ground
+    from sapling_jax.io import InputError, write_cloud
+
+    rng = np.random.default_rng(6)
+    xy = rng.uniform(-0.8, 0.8, (3000, 2))
+    write_cloud(tmp_path / "tls.ply", Cloud(np.c_[xy, _terrain(xy)]))
+    terrain = _map(rng)
+    write_cloud(tmp_path / "far.ply", Cloud(terrain + [50.0, 0.0, 0.0]))  # beside the cloud: no points under it
+    write_cloud(tmp_path / "high.ply", Cloud(terrain + [0.0, 0.0, 2.0]))  # over it, 2 m up: another frame
+    with pytest.raises(InputError, match="only 0 map points"):
+        map_ground(tmp_path / "tls.ply", tmp_path / "far.ply")
+    with pytest.raises(InputError, match=r"\+2\.\d\d m from the cloud's lowest point"):
+        map_ground(tmp_path / "tls.ply", tmp_path / "high.ply")
+    with pytest.raises(InputError, match="centre_xy must be"):
+        map_ground(tmp_path / "tls.ply", tmp_path / "high.ply", [1.0])

@@ -72,6 +72,7 @@ def local_ground(xyz: np.ndarray, xy: np.ndarray, grid: GroundGrid | None = None
     xy = np.asarray(xy, np.float64).reshape(2)
     grid = grid if grid is not None else ground_grid(xyz)
     d = np.linalg.norm(xyz[:, :2] - xy, axis=1)
+    xyz, d = xyz[d <= max(radius_m, max_radius_m)], d[d <= max(radius_m, max_radius_m)]  # the largest disc only
     candidate = xyz[:, 2] < grid.height_at(xyz) + band_m
     r = radius_m
     while (use := candidate & (d <= r)).sum() < min_points and r < max_radius_m:

@@ -6,7 +6,7 @@ Every reader raises :class:`InputError` naming the file (and line) on bad input;
   :func:`write_trajectory`; KITTI ``times.txt``: :func:`read_stamps`
 - pose graphs — VILENS ``slam_pose_graph.g2o`` (``qx qy qz qw``, (t, R) information): :func:`read_pose_graph`
 - clouds — ``.ply .pcd .xyz .las .laz`` (+ ``.e57`` read) (PCD ``VIEWPOINT`` is ``w`` first): :func:`read_cloud`,
-  :func:`write_cloud`
+  :func:`write_cloud`; a map's points over a box: :func:`read_map_near`
 - posed images — nerfstudio ``transforms.json`` (OpenGL on disk, OpenCV in memory), LLFF ``poses_bounds.npy``
   ([down, right, back] columns), COLMAP models via pycolmap (``Rotation3d.quat`` is ``x y z w``)
 - GNSS — ``gnss.csv`` and NMEA GGA/RMC (altitude above MSL): :func:`read_gnss`, :func:`write_gnss_csv`
@@ -19,7 +19,7 @@ from .atomic import atomic_dir, atomic_path, jsonable, to_json, write_bytes, wri
 from .calibration import read_calibration, write_calibration
 from .cameras import CameraModel, RigCalibration
 from .cloud import Cloud
-from .cloud_files import read_cloud, write_cloud
+from .cloud_files import read_cloud, read_map_near, write_cloud
 from .colmap import read_colmap_cameras_bin, read_colmap_model, read_colmap_points3D_bin
 from .errors import InputError, run_main
 from .frames import Frames
@@ -51,7 +51,7 @@ __all__ = [
     "info_Rt_to_tR", "info_tR_to_Rt", "jsonable", "ns_to_image_name", "ns_to_seconds_text",
     "opengl_to_opencv", "read_calibration", "read_cloud", "read_colmap_cameras_bin", "read_colmap_model",
     "read_colmap_points3D_bin", "read_gnss", "read_gnss_csv", "read_image", "read_image_array", "read_kitti",
-    "read_llff", "read_nmea", "read_pose_graph", "read_session", "read_stamps", "read_trajectory",
+    "read_llff", "read_map_near", "read_nmea", "read_pose_graph", "read_session", "read_stamps", "read_trajectory",
     "read_transforms_json", "read_tum", "read_vilens_csv", "run_main", "scan_file_name", "scan_name_to_ns",
     "seconds_text_to_ns", "session_pose_id", "split_pose_id", "to_json", "write_bytes", "write_calibration",
     "write_cloud", "write_figure", "write_gnss_csv", "write_image", "write_json", "write_pose_graph", "write_text",

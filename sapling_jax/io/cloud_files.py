@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .cloud import Cloud
 from .e57 import read_e57
 from .errors import InputError
@@ -24,6 +26,22 @@ def read_cloud(path: str | Path) -> Cloud:
     if reader is None:
         raise InputError(path, f"unknown cloud extension {path.suffix!r}; expected one of {sorted(_READERS)}")
     return reader(path)
+
+
+def read_map_near(path: str | Path, lo_xy, hi_xy, offset=None, margin_m: float = 1.0,
+                  min_points: int = 10) -> np.ndarray:
+    """The finite points (N, 3) of the map cloud at ``path`` minus ``offset`` whose ``xy`` lies in the box
+    ``[lo_xy, hi_xy]`` (in the offset coordinates) grown by ``margin_m``; InputError with fewer than
+    ``min_points`` there (a map in another frame)."""
+    xyz = read_cloud(path).xyz
+    xyz = xyz - (np.zeros(3) if offset is None else np.asarray(offset, np.float64))
+    lo = np.asarray(lo_xy, np.float64)[:2] - margin_m
+    hi = np.asarray(hi_xy, np.float64)[:2] + margin_m
+    near = xyz[np.all(np.isfinite(xyz), axis=1) & np.all((xyz[:, :2] >= lo) & (xyz[:, :2] <= hi), axis=1)]
+    if len(near) < min_points:
+        raise InputError(path, f"only {len(near)} map points within {margin_m:g} m of the cloud's footprint: is "
+                               "the map in the same frame?")
+    return near
 
 
 def write_cloud(path: str | Path, cloud: Cloud) -> Path:
