@@ -178,10 +178,17 @@ def test_needle_spurs_are_pruned_without_losing_true_junctions(conifers):
 
 
 def test_needle_spur_pruning_leaves_bare_twigs_alone(winter):
-    """Bare winter clouds are clouds of curves too: a leaf mask that marks nothing must change nothing, and
-    neither does the wood model's (bare twigs are wood)."""
+    """Bare winter clouds are clouds of curves too: a leaf mask that marks nothing must not prune their twigs as
+    spurs, and neither must the wood model's (bare twigs are wood). Such a mask makes the cloud leaf-off
+    (``leafoff_share``, its own freeze and pruning), so the spur pruning is compared with the leaf-off point off;
+    with it on, the count is no further from the truth and no more truth junctions are missed (2026-12-25: 31 and
+    31 of 37, missed 4 -> 1: these 0.6 m saplings' undercount is junctions closer than the join distance)."""
     lcfg = traits_leaf_config()
-    before = junction_errors(winter, ACCURATE, lambda xyz, t: None)
-    assert np.array_equal(junction_errors(winter, ACCURATE, lambda xyz, t: t["leaf"]), before)
-    after = junction_errors(winter, ACCURATE, lambda xyz, t: leaf_points(xyz, lcfg, stem_height(xyz)))
+    spurs_only = {**ACCURATE, "leafoff_share": None}
+    before = junction_errors(winter, spurs_only, lambda xyz, t: None)
+    assert np.array_equal(junction_errors(winter, spurs_only, lambda xyz, t: t["leaf"]), before)
+    after = junction_errors(winter, spurs_only, lambda xyz, t: leaf_points(xyz, lcfg, stem_height(xyz)))
     assert abs(after[0] - before[0]) <= 1 and after[3] <= before[3] + 1, (before, after)
+    leaf_off = junction_errors(winter, ACCURATE, lambda xyz, t: t["leaf"])
+    truth = sum(t["bifurcations_deg3"] for _, t in winter)
+    assert abs(leaf_off[0] - truth) <= abs(before[0] - truth) and leaf_off[3] <= before[3], (before, leaf_off, truth)

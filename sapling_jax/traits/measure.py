@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import cache
 from typing import Any
 
@@ -121,7 +121,7 @@ class Traits:
             "skeleton": {
                 name: {"down_sample": s.contraction.voxel_m, "n_contracted": len(s.contraction.points),
                        "iterations": s.contraction.iterations, "mass_ratio": s.contraction.mass_ratio,
-                       "n_frozen": s.contraction.n_frozen,
+                       "n_frozen": s.contraction.n_frozen, "leaf_off": s.contraction.leaf_off,
                        "n_nodes": len(s.tree.nodes), "n_topology_nodes": len(s.topology.nodes)}
                 for name, s in (("accurate", self.accurate), ("segmentation", self.segmentation))
             },
@@ -139,7 +139,8 @@ def lbc_params(cfg: Mapping | None) -> LbcParams:
     unknown = set(cfg) - names - {"fps_fraction", "fps_min", "knn", "prune_length_m", "prune_voxels",
                                     "prune_height_fraction", "node_voxels", "join_voxels", "spur_leaf_share",
                                     "spur_max_voxels", "wood_contraction", "wood_leaf_share",
-                                    "wood_prune_height_fraction", "prune_max_m"}
+                                    "wood_prune_height_fraction", "prune_max_m", "leafoff_share",
+                                    "leafoff_prune_max_m"}
     if unknown:
         raise ValueError(f"unknown skeleton options: {sorted(unknown)}")
     return LbcParams(**{k: v for k, v in cfg.items() if k in names})
@@ -149,7 +150,7 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
                 height_m: float | None = None, leaf: np.ndarray | Callable[[], np.ndarray] | None = None) -> Skeleton:
     """Contraction → nodes → MST tree → pruning → topology, at one operating point (``height_m``: the
     sapling's height, for ``prune_length_m: height``; ``leaf``: (N,) leaf mask of ``xyz``, or a function giving
-    it, called at most once and only where ``wood_contraction`` or ``spur_leaf_share`` applies).
+    it, called at most once and only where ``leafoff_share``, ``wood_contraction`` or ``spur_leaf_share`` applies).
 
     With ``wood_contraction`` a leafy cloud's wood points alone are contracted (:func:`contraction_points`) and
     twigs are pruned at ``wood_prune_height_fraction`` × the height instead of ``prune_height_fraction``.
@@ -161,7 +162,11 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     the voxel along the tree count as one bifurcation. With ``spur_leaf_share`` and ``leaf``, on a cloud of curves
     (at least ``min_curves`` of the contracted points frozen: bare or needled, not broad-leaved) twigs shorter
     than ``spur_max_voxels`` × the voxel whose every node stands for more than this share of leaf points are
-    removed too (:func:`prune_spurs`)."""
+    removed too (:func:`prune_spurs`).
+
+    A leaf-off cloud (:func:`leaf_off_cloud`) of thin curves is frozen by the leaf-off rule
+    (:func:`~sapling_jax.traits.skeleton.leaf_off_points`: ``leafoff_neighbors``, ``leafoff_min_curves``) and pruned
+    at no more than ``leafoff_prune_max_m``."""
     cfg = dict(cfg or {})
     resolved: list = []
 
@@ -172,7 +177,10 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
         return resolved[0]
 
     points, wood_only = contraction_points(xyz, cfg, leaf_mask)
-    c = contract(points, lbc_params(cfg), progress=progress)
+    c = contract(points, replace(lbc_params(cfg), leaf_off=leaf_off_cloud(cfg, leaf_mask)), progress=progress)
+    max_m = cfg.get("prune_max_m")
+    if c.leaf_off and cfg.get("leafoff_prune_max_m") is not None:
+        max_m = min(float(cfg["leafoff_prune_max_m"]), float("inf") if max_m is None else float(max_m))
     if cfg.get("node_voxels") is not None:
         nodes = voxel_down_sample(c.contracted, float(cfg["node_voxels"]) * c.voxel_m)
     else:
@@ -184,7 +192,9 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
     if wood_only:  # twigs without their leaves' envelope are shorter
         fraction = float(cfg.get("wood_prune_height_fraction") or fraction)
     length, method = prune_length(cfg.get("prune_length_m", 0.0), float(cfg.get("prune_voxels", 4.0)), c.voxel_m,
-                                  height_m, fraction, cfg.get("prune_max_m"))
+                                  height_m, fraction, max_m)
+    if c.leaf_off:
+        method += " (leaf-off)"
     pruned = prune(tree, length)
     curves = c.n_frozen > 0 and c.n_frozen >= float(cfg.get("min_curves", 0.0)) * len(c.points)
     if cfg.get("spur_leaf_share") is not None and curves:
@@ -195,6 +205,22 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
             spur_m = float(cfg.get("spur_max_voxels") or np.inf) * c.voxel_m
             pruned = prune_spurs(pruned, share, float(cfg["spur_leaf_share"]), spur_m)
     return Skeleton(c, pruned, collapse(pruned), count_bifurcations(pruned, join_m), curve, length, method, join_m)
+
+
+def leaf_off_cloud(cfg: Mapping, leaf_mask: Callable[[], np.ndarray | None]) -> bool:
+    """The cloud is leaf-off (bare wood) when its leaf mask marks fewer than ``leafoff_share`` of its points
+    (the default wood model: bare winter saplings 0.3-1.1 %, the needled conifer 28-36 %, leafy broadleaf 76-89 %).
+
+    Every point of a leaf-off cloud is wood, and what differs is the freeze and the pruning. Its last twigs are
+    chains of a few voxels (a 4-6 cm twig at 8 mm is 5-8 points): ten neighbours reach into the parent, their
+    linearity falls under ``bare_freeze`` and the twig contracts into its parent; seven keep to the twig. With no
+    leaves there are no leaf spurs to prune either, only contraction noise, and a height-scaled length (5 cm on a
+    2.5 m sapling) cuts real twigs: the last twigs of a tall sapling are no longer than a small one's."""
+    share = cfg.get("leafoff_share")
+    if share is None:
+        return False
+    mask = leaf_mask()
+    return mask is not None and len(mask) > 0 and float(np.mean(mask)) < float(share)
 
 
 def contraction_points(xyz: np.ndarray, cfg: Mapping,

@@ -83,6 +83,9 @@ class LbcParams:
     max_sheets: float | None = None  # a cloud with fewer sheet points than this share has no broad leaves: ...
     bare_freeze: float = 0.7  # ... there points with σ >= this are frozen ...
     min_curves: float = 0.0  # ... if at least this share of the points reach it (a cloud of curves, not of blobs)
+    leaf_off: bool = False  # the cloud is bare wood (its leaf mask: measure.leaf_off_cloud): leaf_off_points ...
+    leafoff_neighbors: int = 7  # ... freezes σ >= bare_freeze over this many neighbours ...
+    leafoff_min_curves: float = 0.4  # ... where this share of the points reach σ >= bare_freeze (linear_neighbors)
     stall_ratio: float | None = None  # stop once the mass ratio fell by less than this share (None: off) ...
     stall_window: int = 3  # ... over this many iterations
     tiles: int = 1  # build L on this many slabs, all but one in worker processes (1: one piece, in-process)
@@ -108,6 +111,7 @@ class Contraction:
     mass_ratio: float  # mean M^t / mean M^0 of the free points at the end
     voxel_m: float  # voxel actually used (>= down_sample when max_points forced it)
     n_frozen: int = 0  # points kept in place (already linear)
+    leaf_off: bool = False  # frozen by the leaf-off rule (:func:`leaf_off_points`)
 
 
 def auto_amplification(n: int) -> float:
@@ -219,6 +223,20 @@ def linear_points(xyz: np.ndarray, k: int, tau: float, max_sheets: float | None 
     if max_sheets is not None and sheet_share(ev) < max_sheets and np.mean(sigma >= bare_tau) >= min_curves:
         return sigma >= min(bare_tau, tau)
     return sigma >= tau
+
+
+def leaf_off_points(xyz: np.ndarray, p: LbcParams) -> np.ndarray | None:
+    """The frozen points of a cloud known to be bare wood (``p.leaf_off``), or None where the rule does not hold.
+
+    It holds on a cloud of thin twigs, sampled as chains of voxels: at least ``leafoff_min_curves`` of its points
+    reach ``σ ≥ bare_freeze`` over ``linear_neighbors`` (bare saplings 42–64 %; the analytic tube tree, whose
+    tubes are surfaces at the voxel, 2–27 %). Then the points with ``σ ≥ bare_freeze`` over ``leafoff_neighbors``
+    are frozen, whatever the sheet share (bare saplings read 11–25 % "sheets", about ``max_sheets``). The last
+    twigs of a leafless sapling are 5–8 voxels long: ``linear_neighbors`` reach into the parent, their ``σ`` drops
+    and they contract into it."""
+    if not p.leaf_off or np.mean(linearity(xyz, p.linear_neighbors) >= p.bare_freeze) < p.leafoff_min_curves:
+        return None
+    return linearity(xyz, p.leafoff_neighbors) >= min(p.bare_freeze, p.linear_freeze or 1.0)
 
 
 def _laplacian(P: np.ndarray, k: int, tiles: int = 1, pool: Executor | None = None,
@@ -336,7 +354,10 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     amp = p.amplification if p.amplification is not None else auto_amplification(len(P))
 
     frozen = np.zeros(len(P), dtype=bool)
-    if p.linear_freeze is not None:
+    leaf_off = p.linear_freeze is not None and (bare := leaf_off_points(P, p)) is not None
+    if leaf_off:
+        frozen = bare
+    elif p.linear_freeze is not None:
         frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
     free = ~frozen
     tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points and p.laplacian == "robust" else 1
@@ -374,4 +395,4 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
             pool.shutdown()
     contracted = np.empty_like(P)
     contracted[order] = P / scale + centre  # back to the order of ``pts``
-    return Contraction(pts, contracted, it, ratio, voxel, int(frozen.sum()))
+    return Contraction(pts, contracted, it, ratio, voxel, int(frozen.sum()), leaf_off)

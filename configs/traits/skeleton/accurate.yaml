@@ -121,6 +121,20 @@ spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 
 # of their midpoints 20-43 %, more false (stem axes lie a radius from any point); twigs shorter than 0.75-2 x
 # the junction's envelope radius 16.5-38 %; laterals re-hung where their fitted axis meets the parent
 # 10.9 %, 96/307/324 (noise); node grid 1.0 / 2.0 voxels 14.6 / 13.6 %; knn 6 / 30 12.0 / 11.3 %.
+leafoff_share: 0.1         # a cloud whose leaf mask (the traits' wood model) marks < 10 % of its points is leaf-off
+leafoff_min_curves: 0.4    # (bare winter 0.3-1.1 %, conifer 28-36 %, leafy 76-89 %); if >= 40 % of its points reach
+leafoff_neighbors: 7       # sigma >= bare_freeze (thin twigs; bare saplings 42-64 %, the analytic tube tree 2-27 %),
+leafoff_prune_max_m: 0.035 # every point with sigma >= bare_freeze over 7 neighbours is frozen (no sheet test), twigs
+#                            pruned at <= 3.5 cm
+# Why (measure.leaf_off_cloud): a leaf-off cloud's last twigs are chains of 5-8 voxels; 10 neighbours reach into the
+# parent, the twig's linearity drops under bare_freeze and it contracts into the parent; no leaves, no leaf spurs, so
+# the height-scaled length (5 cm at 2.5 m) cuts real twigs (plot seed 7 s06 winter: 15 of its 27 missed junctions
+# were pruned 4-6 cm twigs, 6 more lost in the contraction). The sheet test (max_sheets) misreads some bare clouds
+# (a generated 1.6 m one: 24.9 % "sheets" at 10 neighbours): the mask decides instead. Bare broadleaf winter clouds,
+# deg3 within 10 % (2026-12-25, benchmarks/skeleton.py; chosen on plotw and seed 7, seed 11 held out): plotw 3/5 ->
+# 4/5, seed 7 1/5 -> 5/5, seed 11 1/5 -> 4/5 (all clouds 14/22 -> 15/22, 9/18 -> 13/18, 8/18 -> 11/18; no leafy or
+# conifer cloud moves). Rejected: 7 neighbours on every cloud (leafy +22..+88 %); 6 (bare plotw 4/5, seed 7 3/5);
+# 8 (3/5, 2/5); 7 without the cap (3/5, 4/5); the cap alone (4/5; seed 7 s06 72 -> 81 of 95).
 wood_contraction: false    # true: contract the wood points only (the traits' wood model's ~leaf mask) ...
 wood_leaf_share: 0.5       # ... of a cloud whose points are >= 50 % leaf (leafy broadleaf 77-88 %, conifer ~30 %,
 wood_prune_height_fraction: 0.0125  # bare ~0, real AdTree/TLS trees 16-35 %), then prune at 0.0125 x the height
