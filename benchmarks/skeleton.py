@@ -55,7 +55,10 @@ figure comes from another machine: ``benchmarks/pc_skeletor_lbc.py`` times PC-Sk
 The robust Laplacian's build depends on the order of the points (``point_order``), and the counts with it: before
 reading a change of a few clouds as real, run the benchmark under random orders too, e.g.
 ``for s in 1 2 3; do python benchmarks/skeleton.py --set point_order=random order_seed=$s --out /tmp/sk_$s.json; done``
-(HEAD: 13–15/22 under three random orders, 14/22 in the input order).
+(HEAD: 13–15/22 under three random orders, 14/22 in the input order), or ``--orders 5``: the input order and
+random orders 1–4 in one run, each order's count within ±10 %, each cloud's median over the orders and the spread
+(2026-12-25, before the leaf-off point: 14 / 15 / 12 / 15 / 12 of 22, medians 16/22; the misses are biases, not
+noise: plotw s03 summer +34 %, the conifer's late and summer clouds +35 / +25 %, s01 and s06 winter −20 / −14 %).
 """
 
 from __future__ import annotations
@@ -185,6 +188,23 @@ def traits_leaf_config(model: str | None = None) -> dict:
     overrides = ["cloud=none"] + ([f"traits/wood@traits.leaf.model={model}"] if model else [])
     with initialize_config_dir(str(REPO / "configs"), version_base=None):
         return OmegaConf.to_container(compose("traits", overrides=overrides).traits.leaf, resolve=True)
+
+
+def print_orders(rows: list[dict]) -> None:
+    """``--orders``: deg3 within ±10 % in each point order, of each cloud's median over the orders, and the spread."""
+    d = np.array([r["orders_deg3"] for r in rows], float)
+    t = np.array([r["truth_deg3"] for r in rows], float)[:, None]
+    ok = np.abs(d - t) <= 0.1 * t
+    med = np.median(d, axis=1, keepdims=True)
+    spread = (d.max(axis=1) - d.min(axis=1)) / t[:, 0]
+    print(f"point orders (input, random 1..{d.shape[1] - 1}): deg3 within ±10 % "
+          f"{' / '.join(str(int(c)) for c in ok.sum(axis=0))} of {len(rows)}; each cloud's median over the orders "
+          f"{int((np.abs(med - t) <= 0.1 * t).sum())}/{len(rows)} (mean |err| {100 * np.mean(np.abs(med - t) / t):.1f} "
+          f"%); spread (max - min) / truth median {100 * np.median(spread):.0f} %, max {100 * spread.max():.0f} %")
+    for r, row in zip(rows, d):
+        if np.ptp(row) > 0.1 * r["truth_deg3"]:
+            print(f"  {r['world']} {r['sapling']} {r['season']}: {', '.join(str(int(x)) for x in row)} of "
+                  f"{r['truth_deg3']}")
 
 
 def change(worlds: list[Path], overrides: list[str]) -> None:
@@ -353,6 +373,8 @@ def main() -> None:
     ap.add_argument("--plots", type=Path, default=None, help="folder for per-cloud skeleton vs truth junction PNGs")
     ap.add_argument("--leaf-model", default=None, help="configs/traits/wood/<NAME>.yaml for the leaf mask "
                     "(default: the traits stage's)")
+    ap.add_argument("--orders", type=int, default=1, help="measure every cloud in the input order and N - 1 random "
+                    "point orders (order_seed 1..N-1): the build's order noise beside the error")
     args = ap.parse_args()
     if args.change:
         change(args.worlds, [f"change.{kv}" for kv in args.set])
@@ -366,7 +388,7 @@ def main() -> None:
         cfg[k] = yaml.safe_load(v)
     fit = {tuple(f.split(":")) for f in args.fit}
     leaf_cfg = (traits_leaf_config(args.leaf_model) if cfg.get("spur_leaf_share") is not None
-                or cfg.get("wood_contraction") else None)
+                or cfg.get("wood_contraction") or cfg.get("leafoff_share") is not None else None)
     rows = []
     print(f"{'world':10s} {'sapling':7s} {'season':12s} {'species':9s} {'set':4s} {'deg3':>9s} {'err':>6s} "
           f"{'sum':>9s} {'err':>6s} {'height err':>10s} {'points':>6s} {'contr':>6s} {'cpu s':>6s} {'ms/pt':>6s} "
@@ -381,6 +403,8 @@ def main() -> None:
         row["deg3_err"] = (r["deg3"] - row["truth_deg3"]) / row["truth_deg3"]
         row["sum_err"] = (r["sum"] - row["truth_sum"]) / row["truth_sum"]
         row["height_err_m"] = r["height_m"] - truth["height_m"]
+        row["orders_deg3"] = [r["deg3"]] + [measure(path, sap, {**cfg, "point_order": "random", "order_seed": k},
+                                                    None, leaf_cfg)["deg3"] for k in range(1, args.orders)]
         rows.append(row)
         print(f"{row['world']:10s} {sid:7s} {season:12s} {row['species']:9s} {'fit' if row['fit'] else '':4s} "
               f"{r['deg3']:4d}/{row['truth_deg3']:<4d} {100 * row['deg3_err']:+5.0f}% "
@@ -409,6 +433,8 @@ def main() -> None:
               f"{len(sel)} (mean |err| {100 * np.abs(su).mean():4.1f} %); junctions split/false/missed "
               f"{sum(r['split'] for r in sel)}/{sum(r['false'] for r in sel)}/{sum(r['missed'] for r in sel)} of "
               f"{sum(r['truth_deg3'] for r in sel)} true, {sum(r['bridges'] for r in sel)} bridges")
+    if args.orders > 1:
+        print_orders(rows)
     h = np.array([abs(r["height_err_m"]) for r in rows])
     ms = np.array([1e3 * r["cpu_s"] / r["n_points"] for r in rows])
     print(f"height |err| max {100 * h.max():.1f} cm, mean {100 * h.mean():.1f} cm (goal <= 2 cm)")
