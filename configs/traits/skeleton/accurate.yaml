@@ -103,6 +103,10 @@ fps_fraction: 0.1          # (node_voxels: null -> PC-Skeletor's farthest-point 
 fps_min: 15
 knn: 15                    # MST over the k-nearest-neighbour graph of the nodes
 join_voxels: 2.0           # junctions within 2 x the voxel (16 mm) along the tree are one bifurcation
+# 2026-12-25, deg3 within 10 % on plotw+demo / plot seed 7 / seed 11 (58 clouds, 15 + 13 + 11 = 39 here): 3 voxels
+# 12 + 15 + 14 = 41 (the conifer 2/9 -> 6/9: its whorls split along the stem, but the 0.5-0.75 m saplings' close
+# junctions merge: plotw 15 -> 12/22); twice each node's median input radius as its join 6 + 7 + 4 (a leafy crown's
+# input radius is its leaf envelope): neither adopted.
 spur_leaf_share: 0.9       # on a cloud of curves (>= min_curves frozen: bare, needled) twigs shorter than
 spur_max_voxels: 8         # 8 voxels (6.4 cm) whose every node stands for > 90 % leaf points (traits' wood model)
 # are pruned: the conifer's needle spurs. 0.9 a priori (0.7: same fit cloud, 0.5: -1 true junction on 2 bare
