@@ -318,7 +318,7 @@ def measure_traits(cloud: Cloud, cfg: Mapping | None = None, name: str = "cloud"
     lcfg = dict(cfg.get("leaf", {}))
     base_z = float(xyz[height.inliers, 2].min())
     voxel_cfg = (lcfg.get("model") or {}) if lcfg.get("rule") == "features" else {}
-    # P(wood) of the voxel model, computed at most once: for the accurate skeleton's spur rule and the split
+    # P(wood) of the voxel model, computed at most once: the accurate skeleton's leaf-off test and spur rule, the split
     wood_probabilities = cache(lambda: voxel_wood_probabilities(xyz, voxel_model_from_config(voxel_cfg), base_z,
                                                                 height.top_z)
                                if voxel_cfg.get("voxel_m") is not None else None)
