@@ -376,6 +376,8 @@ def main() -> None:
     ap.add_argument("--orders", type=int, default=1, help="measure every cloud in the input order and N - 1 random "
                     "point orders (order_seed 1..N-1): the build's order noise beside the error")
     args = ap.parse_args()
+    if args.orders < 1:
+        ap.error(f"--orders must be >= 1, not {args.orders}")
     if args.change:
         change(args.worlds, [f"change.{kv}" for kv in args.set])
         return

@@ -178,9 +178,9 @@ def skeletonize(xyz: np.ndarray, cfg: Mapping | None, pruning_lengths=(0.0,), pr
 
     points, wood_only = contraction_points(xyz, cfg, leaf_mask)
     c = contract(points, replace(lbc_params(cfg), leaf_off=leaf_off_cloud(cfg, leaf_mask)), progress=progress)
-    max_m = cfg.get("prune_max_m")
-    if c.leaf_off and cfg.get("leafoff_prune_max_m") is not None:
-        max_m = min(float(cfg["leafoff_prune_max_m"]), float("inf") if max_m is None else float(max_m))
+    max_m, cap = cfg.get("prune_max_m"), cfg.get("leafoff_prune_max_m")
+    if c.leaf_off and cap is not None:
+        max_m = float(cap) if max_m is None else min(float(cap), float(max_m))
     if cfg.get("node_voxels") is not None:
         nodes = voxel_down_sample(c.contracted, float(cfg["node_voxels"]) * c.voxel_m)
     else:

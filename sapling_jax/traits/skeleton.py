@@ -234,9 +234,11 @@ def leaf_off_points(xyz: np.ndarray, p: LbcParams) -> np.ndarray | None:
     are frozen, whatever the sheet share (bare saplings read 11–25 % "sheets", about ``max_sheets``). The last
     twigs of a leafless sapling are 5–8 voxels long: ``linear_neighbors`` reach into the parent, their ``σ`` drops
     and they contract into it."""
-    if not p.leaf_off or np.mean(linearity(xyz, p.linear_neighbors) >= p.bare_freeze) < p.leafoff_min_curves:
+    if not p.leaf_off or p.linear_freeze is None:
         return None
-    return linearity(xyz, p.leafoff_neighbors) >= min(p.bare_freeze, p.linear_freeze or 1.0)
+    if np.mean(linearity(xyz, p.linear_neighbors) >= p.bare_freeze) < p.leafoff_min_curves:
+        return None
+    return linearity(xyz, p.leafoff_neighbors) >= min(p.bare_freeze, p.linear_freeze)
 
 
 def _laplacian(P: np.ndarray, k: int, tiles: int = 1, pool: Executor | None = None,
@@ -353,12 +355,11 @@ def contract(xyz: np.ndarray, p: LbcParams = LbcParams(), progress: bool = False
     P = (pts[order] - centre) * scale
     amp = p.amplification if p.amplification is not None else auto_amplification(len(P))
 
-    frozen = np.zeros(len(P), dtype=bool)
-    leaf_off = p.linear_freeze is not None and (bare := leaf_off_points(P, p)) is not None
-    if leaf_off:
-        frozen = bare
-    elif p.linear_freeze is not None:
-        frozen = linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves)
+    frozen = leaf_off_points(P, p)
+    leaf_off = frozen is not None
+    if frozen is None:
+        frozen = (np.zeros(len(P), dtype=bool) if p.linear_freeze is None else
+                  linear_points(P, p.linear_neighbors, p.linear_freeze, p.max_sheets, p.bare_freeze, p.min_curves))
     free = ~frozen
     tiles = p.tiles if len(P) >= p.tiles * p.tile_min_points and p.laplacian == "robust" else 1
     pool = _pool(tiles)
