@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from sapling_jax.synth.mesh import sample_surface
@@ -85,3 +86,5 @@ def test_leaf_off_needs_a_mask_with_almost_no_leaf():
     assert not leaf_off_cloud(cfg, lambda: np.r_[np.zeros(70, bool), np.ones(30, bool)])  # a needled conifer
     assert not leaf_off_cloud(cfg, lambda: None)  # no wood model: no mask
     assert not leaf_off_cloud({"leafoff_share": None}, lambda: np.zeros(10, bool))
+    with pytest.raises(ValueError, match="leafoff_share must be"):
+        leaf_off_cloud({"leafoff_share": "abc"}, lambda: np.zeros(10, bool))

@@ -219,6 +219,8 @@ def leaf_off_cloud(cfg: Mapping, leaf_mask: Callable[[], np.ndarray | None]) -> 
     share = cfg.get("leafoff_share")
     if share is None:
         return False
+    if isinstance(share, bool) or not isinstance(share, (int, float)):
+        raise ValueError(f"leafoff_share must be a share of the points (a number) or null, not {share!r}")
     mask = leaf_mask()
     return mask is not None and len(mask) > 0 and float(np.mean(mask)) < float(share)
 
